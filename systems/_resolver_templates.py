@@ -16,16 +16,22 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
-
 from powerassist.systems._ports import errors_named, eval_input
 from powerassist.systems.arm_kinematics import check_lengths
 from powerassist.systems.redundancy import MuscleLimits, activations_to_torques
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
 from powerassist.validation import positive
 
+#: Scalar types of the templates. Symbolic Expression is left out on purpose: the math branches
+#: on values (sectors, cases), which an Expression does not have. Drake then treats every output
+#: as depending on every input, which is true of these systems.
+SCALARS = (float, AutoDiffXd)
 
-def joint_torque_resolver(name: str, resolve: Callable, doc: str, T_list=None):
+
+def joint_torque_resolver(name: str, resolve: Callable, doc: str, T_list=SCALARS):
     """A TemplateSystem mapping ``joint_torque`` (Nm) to ``actuator_torque`` (Nm).
 
     ``resolve(T, tau_max)`` is the vectorised numpy function of the method.
@@ -37,7 +43,9 @@ def joint_torque_resolver(name: str, resolve: Callable, doc: str, T_list=None):
                 LeafSystem_[T].__init__(self, converter)
                 self._tau_max = np.array(positive(tau_max, f"{name} tau_max [Nm]", 3), dtype=float)
                 self._joint_torque = self.DeclareVectorInputPort("joint_torque", 2)
-                self._actuator_torque = self.DeclareVectorOutputPort("actuator_torque", 3, self._calc)
+                self._actuator_torque = self.DeclareVectorOutputPort(
+                    "actuator_torque", 3, self._calc
+                )
 
             def _construct_copy(self, other, converter=None):
                 Impl._construct(self, other._tau_max, converter=converter)
@@ -56,10 +64,10 @@ def joint_torque_resolver(name: str, resolve: Callable, doc: str, T_list=None):
 
     template.__doc__ = doc
     template.__name__ = template.__qualname__ = f"{name}_"
-    return TemplateSystem.define(f"{name}_", T_list=T_list)(template)
+    return TemplateSystem.define(f"{name}_", T_list=list(T_list))(template)
 
 
-def max_force_resolver(name: str, activations: Callable, doc: str, T_list=None, sigma=False):
+def max_force_resolver(name: str, activations: Callable, doc: str, T_list=SCALARS, sigma=False):
     """A TemplateSystem giving the maximum-force activations for a direction and a configuration.
 
     ``activations(system, context, theta_f, q)`` returns the six muscle activations (N).
@@ -68,19 +76,21 @@ def max_force_resolver(name: str, activations: Callable, doc: str, T_list=None, 
 
     def template(T):
         class Impl(LeafSystem_[T]):
-            def _construct(self, limits: MuscleLimits | None = None, lengths=(1.0, 1.0), converter=None):
+            def _construct(
+                self, limits: MuscleLimits | None = None, lengths=(1.0, 1.0), converter=None
+            ):
                 LeafSystem_[T].__init__(self, converter)
                 limits = MuscleLimits.symmetric() if limits is None else limits
                 if not isinstance(limits, MuscleLimits):
-                    raise TypeError(f"{name}: limits must be a MuscleLimits; got {type(limits).__name__}")
+                    raise TypeError(
+                        f"{name}: limits must be a MuscleLimits; got {type(limits).__name__}"
+                    )
                 self._limits = limits
                 self._lengths = np.array(check_lengths(lengths), dtype=float)
                 self._force_direction = self.DeclareVectorInputPort("force_direction", 1)
                 self._joint_position = self.DeclareVectorInputPort("joint_position", 2)
                 if sigma:
-                    self._sigma_index = self.DeclareNumericParameter(
-                        _basic_vector(T, np.zeros(3))
-                    )
+                    self._sigma_index = self.DeclareNumericParameter(_basic_vector(T, np.zeros(3)))
                 self._actuator_torque = self.DeclareVectorOutputPort(
                     "actuator_torque", 3, self._calc_torque
                 )
@@ -133,7 +143,7 @@ def max_force_resolver(name: str, activations: Callable, doc: str, T_list=None, 
 
     template.__doc__ = doc
     template.__name__ = template.__qualname__ = f"{name}_"
-    return TemplateSystem.define(f"{name}_", T_list=T_list)(template)
+    return TemplateSystem.define(f"{name}_", T_list=list(T_list))(template)
 
 
 def _basic_vector(T, value):

@@ -29,8 +29,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linprog
-
 from powerassist.systems.arm_kinematics import (
     TRANSMISSION,
     check_nonsingular,
@@ -39,6 +37,8 @@ from powerassist.systems.arm_kinematics import (
     jacobian,
     joint_torque_direction,
 )
+from scipy.optimize import linprog
+
 from powerassist.validation import as_array, positive, values_of
 
 #: The five methods, in the column order of thesis Tab. 6.3.
@@ -51,7 +51,14 @@ MUSCLES = ("e1", "f1", "e2", "f2", "e3", "f3")
 VERTEX_NAMES = ("alpha", "beta", "gamma", "delta", "epsilon", "zeta")
 
 #: Names of the six sectors; sector k lies between vertex k and vertex k + 1.
-SECTOR_NAMES = ("alpha-beta", "beta-gamma", "gamma-delta", "delta-epsilon", "epsilon-zeta", "zeta-alpha")
+SECTOR_NAMES = (
+    "alpha-beta",
+    "beta-gamma",
+    "gamma-delta",
+    "delta-epsilon",
+    "epsilon-zeta",
+    "zeta-alpha",
+)
 
 # Which antagonistic pair (0-based) varies along each sector's edge of the hexagon.
 _SECTOR_PAIR = np.array([2, 1, 0, 2, 1, 0])
@@ -236,7 +243,10 @@ def infinity_norm_torques(joint_torque, tau_max=(1.0, 1.0, 1.0)) -> np.ndarray:
         (T1 - T2 * m3 / (m2 + m3), T2 * m2 / (m2 + m3), T2 * m3 / (m2 + m3)),
         (T1 * m1 / (m1 + m3), T2 - T1 * m3 / (m1 + m3), T1 * m3 / (m1 + m3)),
     ]
-    out = [np.where(case == 1, cand[0][i], np.where(case == 2, cand[1][i], cand[2][i])) for i in range(3)]
+    out = [
+        np.where(case == 1, cand[0][i], np.where(case == 2, cand[1][i], cand[2][i]))
+        for i in range(3)
+    ]
     return np.stack(out, axis=-1)
 
 
@@ -275,7 +285,9 @@ def max_force_closed_form(method: str, theta_f, q, lengths=(1.0, 1.0), tau_max=(
     return F, tau_unit * F[..., None]
 
 
-def max_force_search(method: str, theta_f, q, lengths=(1.0, 1.0), tau_max=(1.0, 1.0, 1.0), rtol=1e-14):
+def max_force_search(
+    method: str, theta_f, q, lengths=(1.0, 1.0), tau_max=(1.0, 1.0, 1.0), rtol=1e-14
+):
     """Maximum force by the appendix-C search, done exactly by bisection on ``|F|``.
 
     Appendix C grows ``|F|`` in 0.001 N steps until an actuator limit is exceeded; this bisects
@@ -406,7 +418,10 @@ def hexagon_sector(theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0)):
     sector = np.where(inside.any(axis=-1), np.argmax(inside, axis=-1), np.argmin(dv - sv, axis=-1))
     dist, span = np.broadcast_arrays(dist, span)
     pick = sector[..., None]
-    frac = np.take_along_axis(dist, pick, axis=-1)[..., 0] / np.take_along_axis(span, pick, axis=-1)[..., 0]
+    frac = (
+        np.take_along_axis(dist, pick, axis=-1)[..., 0]
+        / np.take_along_axis(span, pick, axis=-1)[..., 0]
+    )
     return sector, frac
 
 
@@ -493,10 +508,12 @@ def nlpdc_sigma_range(theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0)) -> n
     act = nlpdc_activations(theta_f, q, limits, lengths)
     e = values_of(act[..., 0::2])
     f = values_of(act[..., 1::2])
-    return np.minimum(limits.e - e, limits.f - f)
+    return np.maximum(np.minimum(limits.e - e, limits.f - f), 0.0)  # clip round-off below 0
 
 
-def nlpdc_activations(theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0), sigma=None) -> np.ndarray:
+def nlpdc_activations(
+    theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0), sigma=None
+) -> np.ndarray:
     """Non-Linear PDC muscle activations (N) for the maximum force in ``theta_f``, Table 5.3.
 
     Parameters
@@ -531,7 +548,11 @@ def nlpdc_activations(theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0), sigm
     sig = as_array(sigma, "sigma (sigma1, sigma2, sigma3) [N]", last_dim=3)
     sv = values_of(sig)
     if (sv < 0).any():
-        raise ValueError(f"sigma must be >= 0 (eq. (5.63)); got {sv}")
+        bad = np.argwhere(sv < 0)[0]
+        raise ValueError(
+            f"sigma{int(bad[-1]) + 1} must be >= 0 (eq. (5.63)); got {sv[tuple(bad)]} at index "
+            f"{tuple(int(i) for i in bad)}"
+        )
     e, f = values_of(act[..., 0::2]), values_of(act[..., 1::2])
     upper = np.minimum(limits.e - e, limits.f - f)
     over = sv > upper + 1e-12 * np.maximum(limits.e, limits.f)
@@ -587,6 +608,10 @@ def nlpdc_simplified_torques(theta_f, q, tau_max=(1.0, 1.0, 1.0), lengths=(1.0, 
 # --------------------------------------------------------------------------------------------
 # Linear programming, eq. (5.39)
 # --------------------------------------------------------------------------------------------
+#: HiGHS tolerances: tighter than the defaults (1e-7) so that ``T = A tau`` holds to ~1e-10.
+_HIGHS_OPTIONS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
+
+
 def lp_max_force(theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0)):
     """Maximum force in direction ``theta_f`` by linear programming, eq. (5.39) (HiGHS).
 
@@ -611,7 +636,9 @@ def lp_max_force(theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0)):
     c = np.array([0.0, 0.0, 0.0, -1.0])
     for n, bn in enumerate(bf):
         A_eq = np.hstack([TRANSMISSION, -bn[:, None]])
-        res = linprog(c, A_eq=A_eq, b_eq=np.zeros(2), bounds=bounds, method="highs")
+        res = linprog(
+            c, A_eq=A_eq, b_eq=np.zeros(2), bounds=bounds, method="highs", options=_HIGHS_OPTIONS
+        )
         if res.status != 0:
             raise RuntimeError(f"LP (5.39) failed for direction b = {bn}: {res.message}")
         tau[n] = res.x[:3]
@@ -635,10 +662,23 @@ def lp_min_infinity_norm(joint_torque, tau_max=(1.0, 1.0, 1.0)) -> np.ndarray:
     c = np.array([0.0, 0.0, 0.0, 1.0])
     bounds = [(None, None)] * 3 + [(0.0, None)]
     for n, Tn in enumerate(Tf):
-        res = linprog(c, A_ub=A_ub, b_ub=np.zeros(6), A_eq=A_eq, b_eq=Tn, bounds=bounds, method="highs")
+        scale = float(np.max(np.abs(Tn)))  # the problem is homogeneous: solve it for T / |T|
+        if scale == 0.0:
+            out[n] = 0.0
+            continue
+        res = linprog(
+            c,
+            A_ub=A_ub,
+            b_ub=np.zeros(6),
+            A_eq=A_eq,
+            b_eq=Tn / scale,
+            bounds=bounds,
+            method="highs",
+            options=_HIGHS_OPTIONS,
+        )
         if res.status != 0:
             raise RuntimeError(f"infinity-norm LP failed for T = {Tn}: {res.message}")
-        out[n] = res.x[:3]
+        out[n] = res.x[:3] * scale
     return out.reshape((*shape, 3))
 
 
@@ -679,7 +719,9 @@ def max_force(method: str, theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0))
     theta_f = as_array(theta_f, "force_direction theta_f [rad]")
     q = check_nonsingular(q, lengths, where=f"{method} maximum force")
     if method in _RESOLVERS:
-        F, tau = max_force_closed_form(method, theta_f, q, lengths, limits.symmetric_torque_limits(method))
+        F, tau = max_force_closed_form(
+            method, theta_f, q, lengths, limits.symmetric_torque_limits(method)
+        )
         return MaxForce(F[..., None] * direction_vector(theta_f), tau)
     if method == "lp":
         F, tau = lp_max_force(theta_f, q, limits, lengths)

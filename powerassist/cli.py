@@ -1,0 +1,125 @@
+"""The ``powerassist`` command line.
+
+::
+
+    powerassist studies                       list the studies and what they reproduce
+    powerassist run STUDY|all [--quick] [--out DIR]
+    powerassist report [--out DIR]            REPORT.md and report.html from DIR/*/results.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from powerassist import __version__
+
+
+def _cmd_studies(args) -> int:
+    from powerassist.studies import all_studies
+
+    for name, mod in all_studies().items():
+        print(f"{name}: {mod.TITLE}")
+        for art in mod.ARTEFACTS:
+            print(f"    - {art}")
+    return 0
+
+
+def run_study(name: str, out: Path, quick: bool = False) -> dict[str, str]:
+    """Run one study, write its results and figures under ``out/NAME``; return the verdicts."""
+    from powerassist.studies import get_study
+
+    mod = get_study(name)
+    t0 = time.perf_counter()
+    results = mod.run(quick=quick)
+    study_dir = Path(out) / name
+    results.save(study_dir)  # results first: a failing plot loses no numbers
+    results.figures = mod.plot(results, study_dir)
+    results.save(study_dir)
+    verdicts = results.verdicts()
+    n_fail = sum(v == "fail" for v in verdicts.values())
+    n_pass = sum(v == "pass" for v in verdicts.values())
+    print(
+        f"{name}: {n_pass} pass, {n_fail} fail, {len(verdicts) - n_pass - n_fail} reported "
+        f"({time.perf_counter() - t0:.1f} s) -> {study_dir}/results.json"
+    )
+    for k, v in verdicts.items():
+        if v == "fail":
+            print(
+                f"    FAIL {k}: reproduced {results.metrics[k]!r}, document {results.checks[k].document!r}"
+            )
+    return verdicts
+
+
+def _cmd_run(args) -> int:
+    from powerassist.report import write_report
+    from powerassist.studies import STUDY_MODULES
+
+    names = list(STUDY_MODULES) if args.study == "all" else [args.study]
+    unknown = [n for n in names if n not in STUDY_MODULES]
+    if unknown:
+        print(
+            f"powerassist run: unknown study {unknown[0]!r}; known: all, {', '.join(STUDY_MODULES)}",
+            file=sys.stderr,
+        )
+        return 2
+    failed = False
+    for name in names:
+        verdicts = run_study(name, args.out, quick=args.quick)
+        failed |= any(v == "fail" for v in verdicts.values())
+    if args.study == "all":
+        md, html = write_report(args.out)
+        print(f"report: {md} and {html}")
+    return 1 if (failed and args.strict) else 0
+
+
+def _cmd_report(args) -> int:
+    from powerassist.report import write_report
+
+    try:
+        md, html = write_report(args.out)
+    except FileNotFoundError as err:
+        print(f"powerassist report: {err}", file=sys.stderr)
+        return 2
+    print(f"report: {md} and {html}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="powerassist",
+        description="Reproduce and extend the power-assist and bi-articular arm studies "
+        "(Drake diagrams, redundancy resolvers, FSPAC).",
+    )
+    p.add_argument("--version", action="version", version=f"powerassist {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    s = sub.add_parser("studies", help="list every study and the document artefacts it reproduces")
+    s.set_defaults(func=_cmd_studies)
+
+    r = sub.add_parser("run", help="run one study, or all of them (then also write the report)")
+    r.add_argument("study", help="a study name from `powerassist studies`, or `all`")
+    r.add_argument("--quick", action="store_true", help="reduced sweep, for smoke tests")
+    r.add_argument("--out", type=Path, default=Path("out"), help="output folder (default: out/)")
+    r.add_argument(
+        "--strict", action="store_true", help="exit with status 1 if any document check fails"
+    )
+    r.set_defaults(func=_cmd_run)
+
+    rep = sub.add_parser(
+        "report", help="write DIR/REPORT.md and DIR/report.html from DIR/*/results.json"
+    )
+    rep.add_argument("--out", type=Path, default=Path("out"), help="results folder (default: out/)")
+    rep.set_defaults(func=_cmd_report)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,241 @@
+"""Study results: the ``results.json`` format, document checks and their verdicts.
+
+Every study returns a :class:`Results` and writes ``DIR/STUDY/results.json``::
+
+    {"study": ..., "title": ..., "metrics": {name: number | list | bool},
+     "document": {name: value}, "checks": {name: {comparison, tolerance, source, note}},
+     "parameters": {...}, "figures": [...], "series": [...], "version": ..., "commit": ...}
+
+plus one CSV per plotted series (never pickle). ``document`` holds the value each checked
+metric has in the documents; ``checks`` says how it is compared. The report reads only these
+files, so a new study joins it without changes to the report.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import subprocess
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from powerassist import __version__
+
+#: How a metric is compared with its document value.
+COMPARISONS = {
+    "abs": "|reproduced - document| <= tolerance",
+    "rel": "|reproduced - document| <= tolerance * |document|",
+    "lt": "reproduced < document",
+    "le": "reproduced <= document",
+    "ge": "reproduced >= document",
+    "increasing": "the list strictly increases",
+    "equal": "reproduced == document",
+    "report": "reported only; no verdict (see note)",
+}
+
+
+@dataclass(frozen=True)
+class Check:
+    """How one metric is compared with the documents.
+
+    Attributes
+    ----------
+    document : Any
+        The document's value (number, list or bool); ``None`` for ``"increasing"`` or
+        ``"report"``.
+    comparison : str
+        One of :data:`COMPARISONS`.
+    source : str
+        Where the value comes from, e.g. ``"thesis Fig. 6.15, Sec. 6.4.1"``.
+    tolerance : float, optional
+        For ``"abs"`` and ``"rel"``.
+    note : str
+        Known deviation and why, or how the value was derived.
+    """
+
+    document: Any
+    comparison: str
+    source: str
+    tolerance: float | None = None
+    note: str = ""
+
+    def __post_init__(self):
+        if self.comparison not in COMPARISONS:
+            raise ValueError(
+                f"unknown comparison {self.comparison!r}; expected one of {sorted(COMPARISONS)}"
+            )
+        if self.comparison in ("abs", "rel") and (self.tolerance is None or self.tolerance < 0):
+            raise ValueError(f"comparison {self.comparison!r} needs a tolerance >= 0")
+
+
+def verdict(value: Any, check: Check | dict) -> str:
+    """``"pass"``, ``"fail"`` or ``"n/a"`` for a reproduced ``value`` against ``check``."""
+    if isinstance(check, dict):
+        check = Check(**check)
+    cmp, doc, tol = check.comparison, check.document, check.tolerance
+    if cmp == "report" or value is None:
+        return "n/a"
+    if cmp == "increasing":
+        v = np.asarray(value, dtype=float)
+        return "pass" if v.ndim == 1 and np.all(np.diff(v) > 0) else "fail"
+    if cmp == "equal":
+        return "pass" if value == doc else "fail"
+    v = np.asarray(value, dtype=float)
+    d = np.asarray(doc, dtype=float)
+    if v.shape != d.shape and d.ndim > 0:
+        return "fail"
+    if not np.all(np.isfinite(v)):
+        return "fail"
+    ok = {
+        "abs": lambda: np.all(np.abs(v - d) <= tol),
+        "rel": lambda: np.all(np.abs(v - d) <= tol * np.abs(d)),
+        "lt": lambda: np.all(v < d),
+        "le": lambda: np.all(v <= d),
+        "ge": lambda: np.all(v >= d),
+    }[cmp]()
+    return "pass" if ok else "fail"
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, np.bool_ | bool):
+        return bool(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.floating | float):
+        xf = float(x)
+        if not math.isfinite(xf):
+            raise ValueError(f"results must be finite numbers; got {xf}")
+        return xf
+    return x
+
+
+def git_commit(path: Path | None = None) -> str:
+    """The git commit of the source tree (with ``+dirty`` if it has changes), or ``"unknown"``."""
+    cwd = Path(path or Path(__file__).resolve().parent)
+    try:
+        sha = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=cwd,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return sha + ("+dirty" if dirty else "")
+
+
+@dataclass
+class Results:
+    """What a study computed: metrics, the documents' values, parameters and plotted series.
+
+    ``series`` maps a name to a table (column name -> 1-D array, equal lengths); each is saved as
+    ``series_<name>.csv`` and is all that ``plot`` may read besides the metrics.
+    """
+
+    study: str
+    title: str
+    metrics: dict[str, Any]
+    checks: dict[str, Check] = field(default_factory=dict)
+    parameters: dict[str, Any] = field(default_factory=dict)
+    series: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    figures: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    def __post_init__(self):
+        missing = sorted(set(self.checks) - set(self.metrics))
+        if missing:
+            raise ValueError(f"{self.study}: checks without a metric: {missing}")
+
+    @property
+    def document(self) -> dict[str, Any]:
+        """The documents' value of each checked metric."""
+        return {k: c.document for k, c in self.checks.items() if c.document is not None}
+
+    def verdicts(self) -> dict[str, str]:
+        """Verdict of every checked metric."""
+        return {k: verdict(self.metrics[k], c) for k, c in self.checks.items()}
+
+    def to_json(self) -> dict[str, Any]:
+        return _jsonable(
+            {
+                "study": self.study,
+                "title": self.title,
+                "metrics": self.metrics,
+                "document": self.document,
+                "checks": {k: c.__dict__ for k, c in self.checks.items()},
+                "verdicts": self.verdicts(),
+                "parameters": self.parameters,
+                "figures": self.figures,
+                "series": [f"series_{n}.csv" for n in self.series],
+                "notes": self.notes,
+                "version": __version__,
+                "commit": git_commit(),
+            }
+        )
+
+    def save(self, out_dir: Path) -> Path:
+        """Write ``results.json`` and the series CSVs into ``out_dir``; return the JSON path."""
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        for name, table in self.series.items():
+            write_csv(out_dir / f"series_{name}.csv", table)
+        path = out_dir / "results.json"
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(self.to_json(), indent=2) + "\n")
+        tmp.replace(path)  # atomic: an interrupted save never leaves a half-written file
+        return path
+
+    @classmethod
+    def load(cls, out_dir: Path) -> Results:
+        """Read back what :meth:`save` wrote (metrics, checks, parameters and series)."""
+        out_dir = Path(out_dir)
+        data = json.loads((out_dir / "results.json").read_text())
+        series = {
+            Path(f).stem.removeprefix("series_"): read_csv(out_dir / f)
+            for f in data.get("series", [])
+        }
+        return cls(
+            study=data["study"],
+            title=data.get("title", data["study"]),
+            metrics=data["metrics"],
+            checks={k: Check(**c) for k, c in data.get("checks", {}).items()},
+            parameters=data.get("parameters", {}),
+            series=series,
+            figures=data.get("figures", []),
+            notes=data.get("notes", []),
+        )
+
+
+def write_csv(path: Path, table: dict[str, np.ndarray]) -> None:
+    """Write columns of equal length as a CSV with a header row."""
+    cols = {k: np.asarray(v, dtype=float).ravel() for k, v in table.items()}
+    lengths = {len(v) for v in cols.values()}
+    if len(lengths) > 1:
+        raise ValueError(f"{path.name}: columns have different lengths {sorted(lengths)}")
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        for row in zip(*cols.values(), strict=True):
+            w.writerow([repr(float(x)) for x in row])
+
+
+def read_csv(path: Path) -> dict[str, np.ndarray]:
+    """Read a CSV written by :func:`write_csv`."""
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    header, body = rows[0], np.array(rows[1:], dtype=float).reshape(-1, len(rows[0]))
+    return {h: body[:, i] for i, h in enumerate(header)}
