@@ -258,8 +258,9 @@ def run(config: BiwiConfig | None = None, quick: bool = False) -> Results:
             "ge",
             "thesis Sec. 6.4.1: 'F_diff is always positive'",
             None,
-            "infinity-norm F^m >= 2-norm F^m in every direction (zero where T1 T2 < 0 on its "
-            "own diagonal)",
+            "document: >= 0, written -1e-12 to allow round-off; infinity-norm F^m >= 2-norm F^m "
+            "in every direction, equal where the 2-norm solution is already optimal (e.g. T "
+            "along (1, -1))",
         )
     pdc_doc = {"I": 0.007, "II": 0.041, "III": 0.170, "IV": 0.268}
     for name, e5, sup, at in zip(CONFIG_NAMES, fcal5, fcal_sup, fcal_sup_at, strict=True):
