@@ -14,6 +14,7 @@ from types import ModuleType
 #: Study name -> module path, in the order ``run all`` runs them.
 STUDY_MODULES = {
     "biwi_max_force": "powerassist.studies.biwi_max_force",
+    "fspac_door": "powerassist.studies.fspac_door",
 }
 
 

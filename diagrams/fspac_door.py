@@ -1,0 +1,316 @@
+"""FSPAC of the door apparatus (thesis Figs. 3.1-3.2): the controller and the closed loop.
+
+The controller is digital, at ``sample_period`` (1 kHz) with a one-sample computation delay::
+
+    measured angle -> velocity_estimator -> v_a ------------------------------+
+                                             |                                 |
+            applied torque --> disturbance_observer -> d_hat -> model_impedance -> v_m
+                                             |                                 |
+                       feedback_gain(|v_a|) * (v_m - v_a) - DistG d_hat = Ref  |
+                       Ref -> drive (F = Ref / h) -> one-sample delay -> rail force
+
+With ``T0 = T1`` one observer gives both the disturbance and the force to assist (Fig. 3.2).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import (
+    Demultiplexer,
+    DiscreteTimeDelay,
+    MatrixGain,
+    Multiplexer,
+)
+
+from powerassist.systems.disturbance_observer import DisturbanceObserver
+from powerassist.systems.door_apparatus import DoorApparatus
+from powerassist.systems.door_drive import DoorDrive
+from powerassist.systems.door_encoder import DoorEncoder
+from powerassist.systems.door_plant import DoorPlant
+from powerassist.systems.hand_contact_input import HandContactInput, HandParameters, default_hand_schedule
+from powerassist.systems.hanging_weight_input import HangingWeightInput
+from powerassist.systems.model_impedance import ModelImpedance
+from powerassist.systems.velocity_dependent_triangular_gain import (
+    ConstantFeedbackGain,
+    VelocityDependentTriangularGain,
+)
+from powerassist.systems.velocity_estimator import VelocityEstimator
+
+GAINS = ("constant", "vdtg")
+INPUTS = ("weight", "hand", "none")
+
+#: Outputs of the closed-loop diagram, in the order :func:`log_signals` logs them.
+SIGNALS = (
+    "door_angle",
+    "door_velocity",
+    "drive_torque",
+    "torque_reference",
+    "estimated_disturbance",
+    "model_velocity",
+    "feedback_gain",
+    "measured_velocity",
+    "external_torque",
+    "actuator_force",
+)
+
+
+def make_fspac_controller(
+    apparatus: DoorApparatus,
+    gain: str = "vdtg",
+    *,
+    break_loop: bool = False,
+    feedback_gain=None,
+    separate_drive_angle: bool = False,
+) -> Diagram:
+    """The digital FSPAC controller (thesis Fig. 3.1 with a constant gain, Fig. 3.2 with VD-TG).
+
+    Parameters
+    ----------
+    apparatus : DoorApparatus
+        Controller parameters (Tabs. 4.3-4.6) and the drive (force limit, linkage).
+    gain : {"constant", "vdtg"}
+        The feedback gain.
+    break_loop : bool
+        Leave the gain out: the diagram then has the input ``feedback_torque`` (N m) and the
+        output ``velocity_error`` (rad/s), the two ends of the loop broken at the gain, for
+        linear analysis.
+    feedback_gain : System, optional
+        A system with the gain's ports (``door_velocity``, ``velocity_error`` ->
+        ``feedback_torque``, ``feedback_gain``) to use instead of the default.
+    separate_drive_angle : bool
+        Give the drive its own input ``drive_door_angle`` (rad) instead of sharing
+        ``measured_door_angle``; used to freeze the angle in a linearisation.
+
+    Returns
+    -------
+    Diagram
+        Input ``measured_door_angle`` (rad); outputs ``actuator_force`` (N, held one sample),
+        ``torque_reference`` (the applied T1 reference, N m), ``measured_velocity`` (rad/s),
+        ``estimated_disturbance`` (N m), ``model_velocity`` (rad/s), ``velocity_error``
+        (rad/s) and, unless ``break_loop``, ``feedback_gain`` (N m s/rad).
+    """
+    if gain not in GAINS:
+        raise ValueError(f"make_fspac_controller: gain must be one of {GAINS}; got {gain!r}")
+    c = apparatus.controller
+    Ts = c.sample_period
+    b = DiagramBuilder()
+    vel = b.AddNamedSystem("velocity_estimator", VelocityEstimator(c.velocity_filter_time_constant, Ts))
+    dob = b.AddNamedSystem(
+        "disturbance_observer",
+        DisturbanceObserver(c.nominal_inertia, c.nominal_damping, c.observer_time_constant, Ts),
+    )
+    imp = b.AddNamedSystem("model_impedance", ModelImpedance(c.model_inertia, c.model_damping, Ts))
+    err_mux = b.AddNamedSystem("error_mux", Multiplexer([1, 1]))
+    err = b.AddNamedSystem("velocity_error", MatrixGain(np.array([[1.0, -1.0]])))
+    ref_mux = b.AddNamedSystem("reference_mux", Multiplexer([1, 1]))
+    ref = b.AddNamedSystem("torque_reference", MatrixGain(np.array([[1.0, -c.disturbance_gain]])))
+    drive = b.AddNamedSystem("drive", DoorDrive(apparatus.plant))
+    hold_mux = b.AddNamedSystem("hold_mux", Multiplexer([1, 1]))
+    delay = b.AddNamedSystem("delay", DiscreteTimeDelay(Ts, 1, 2))
+    hold = b.AddNamedSystem("hold_demux", Demultiplexer([1, 1]))
+
+    angle_in = b.ExportInput(vel.GetInputPort("measured_door_angle"), "measured_door_angle")
+    if separate_drive_angle:
+        b.ExportInput(drive.GetInputPort("measured_door_angle"), "drive_door_angle")
+    else:
+        b.ConnectInput(angle_in, drive.GetInputPort("measured_door_angle"))
+    b.Connect(vel.GetOutputPort("door_velocity"), dob.GetInputPort("door_velocity"))
+    b.Connect(dob.GetOutputPort("estimated_disturbance"), imp.GetInputPort("estimated_force"))
+    b.Connect(imp.GetOutputPort("model_velocity"), err_mux.get_input_port(0))
+    b.Connect(vel.GetOutputPort("door_velocity"), err_mux.get_input_port(1))
+    b.Connect(err_mux.get_output_port(0), err.get_input_port(0))
+    if break_loop:
+        b.ExportInput(ref_mux.get_input_port(0), "feedback_torque")
+    else:
+        fg = feedback_gain
+        if fg is None:
+            fg = ConstantFeedbackGain(c.constant_gain) if gain == "constant" else VelocityDependentTriangularGain(c.vdtg)
+        fg = b.AddNamedSystem("feedback_gain", fg)
+        b.Connect(vel.GetOutputPort("door_velocity"), fg.GetInputPort("door_velocity"))
+        b.Connect(err.get_output_port(0), fg.GetInputPort("velocity_error"))
+        b.Connect(fg.GetOutputPort("feedback_torque"), ref_mux.get_input_port(0))
+        b.ExportOutput(fg.GetOutputPort("feedback_gain"), "feedback_gain")
+    b.Connect(dob.GetOutputPort("estimated_disturbance"), ref_mux.get_input_port(1))
+    b.Connect(ref_mux.get_output_port(0), ref.get_input_port(0))
+    b.Connect(ref.get_output_port(0), drive.GetInputPort("torque_reference"))
+    b.Connect(ref.get_output_port(0), hold_mux.get_input_port(0))
+    b.Connect(drive.GetOutputPort("actuator_force"), hold_mux.get_input_port(1))
+    b.Connect(hold_mux.get_output_port(0), delay.get_input_port())
+    b.Connect(delay.get_output_port(), hold.get_input_port(0))
+    b.Connect(hold.get_output_port(0), dob.GetInputPort("applied_torque"))
+    b.ExportOutput(hold.get_output_port(1), "actuator_force")
+    b.ExportOutput(hold.get_output_port(0), "torque_reference")
+    b.ExportOutput(vel.GetOutputPort("door_velocity"), "measured_velocity")
+    b.ExportOutput(dob.GetOutputPort("estimated_disturbance"), "estimated_disturbance")
+    b.ExportOutput(imp.GetOutputPort("model_velocity"), "model_velocity")
+    b.ExportOutput(err.get_output_port(0), "velocity_error")
+    d = b.Build()
+    d.set_name(f"fspac_controller_{apparatus.name}_{gain}")
+    return d
+
+
+def make_fspac_door_diagram(
+    apparatus: DoorApparatus,
+    gain: str = "vdtg",
+    user: str = "weight",
+    *,
+    hand: HandParameters | None = None,
+    quantize: bool = True,
+    plant=None,
+    feedback_gain=None,
+) -> Diagram:
+    """The closed loop: door plant, encoder, FSPAC controller and an input.
+
+    Parameters
+    ----------
+    apparatus : DoorApparatus
+        ``LOW_FRICTION`` or ``HIGH_FRICTION`` (or your own).
+    gain : {"constant", "vdtg"}
+        FSPAC with constant impedance or with the VD-TG.
+    user : {"weight", "hand", "none"}
+        The constant-magnitude-force input (Fig. 4.5), a user's hand (Figs. 4.8, 4.11), or
+        none: the plant's ``external_torque`` (N m) is then an input of the diagram.
+    hand : HandParameters, optional
+        The hand's schedule; default :func:`default_hand_schedule`.
+    quantize : bool
+        Quantise the encoder (default True).
+    plant : System, optional
+        A plant with the ports of :class:`DoorPlant` to use instead (a swappable part).
+    feedback_gain : System, optional
+        Passed to :func:`make_fspac_controller`.
+
+    Returns
+    -------
+    Diagram
+        Outputs :data:`SIGNALS` (plus ``hand_contact`` and ``hand_force`` with a hand).
+        Subsystems: ``plant``, ``encoder``, ``controller``, ``user``.
+    """
+    if user not in INPUTS:
+        raise ValueError(f"make_fspac_door_diagram: user must be one of {INPUTS}; got {user!r}")
+    b = DiagramBuilder()
+    p = b.AddNamedSystem("plant", plant if plant is not None else DoorPlant(apparatus.plant))
+    enc = b.AddNamedSystem("encoder", DoorEncoder(apparatus.plant, quantize))
+    ctl = b.AddNamedSystem("controller", make_fspac_controller(apparatus, gain, feedback_gain=feedback_gain))
+    b.Connect(p.GetOutputPort("slider_position"), enc.GetInputPort("slider_position"))
+    b.Connect(enc.GetOutputPort("measured_door_angle"), ctl.GetInputPort("measured_door_angle"))
+    b.Connect(ctl.GetOutputPort("actuator_force"), p.GetInputPort("actuator_force"))
+    if user == "weight":
+        src = b.AddNamedSystem(
+            "user",
+            HangingWeightInput(
+                apparatus.weight_mass,
+                apparatus.plant.door_length,
+                apparatus.pulley_position,
+                np.radians(apparatus.home_angle_deg),
+            ),
+        )
+        b.Connect(p.GetOutputPort("door_angle"), src.GetInputPort("door_angle"))
+        ext = src.GetOutputPort("external_torque")
+    elif user == "hand":
+        src = b.AddNamedSystem(
+            "user",
+            HandContactInput(hand or default_hand_schedule(apparatus.name), apparatus.controller.sample_period),
+        )
+        b.Connect(p.GetOutputPort("door_angle"), src.GetInputPort("door_angle"))
+        b.Connect(p.GetOutputPort("door_velocity"), src.GetInputPort("door_velocity"))
+        b.ExportOutput(src.GetOutputPort("hand_contact"), "hand_contact")
+        b.ExportOutput(src.GetOutputPort("hand_force"), "hand_force")
+        b.ExportOutput(src.GetOutputPort("hand_stroke_active"), "hand_stroke_active")
+        ext = src.GetOutputPort("external_torque")
+    else:
+        ext = None
+        b.ExportInput(p.GetInputPort("external_torque"), "external_torque")
+    if ext is not None:
+        b.Connect(ext, p.GetInputPort("external_torque"))
+    for name in ("door_angle", "door_velocity", "drive_torque"):
+        b.ExportOutput(p.GetOutputPort(name), name)
+    for name in ("torque_reference", "estimated_disturbance", "model_velocity", "feedback_gain", "measured_velocity", "actuator_force"):
+        b.ExportOutput(ctl.GetOutputPort(name), name)
+    if ext is not None:
+        b.ExportOutput(ext, "external_torque")
+    d = b.Build()
+    d.set_name(f"fspac_door_{apparatus.name}_{gain}_{user}")
+    return d
+
+
+def simulate_fspac(
+    diagram: Diagram,
+    duration: float,
+    initial_angle: float,
+    *,
+    initial_velocity: float = 0.0,
+    external_torque: float | None = None,
+    log_period: float = 1e-3,
+    accuracy: float = 1e-6,
+) -> dict[str, np.ndarray]:
+    """Simulate a closed-loop door diagram from rest and return its logged signals.
+
+    Parameters
+    ----------
+    diagram : Diagram
+        From :func:`make_fspac_door_diagram`.
+    duration : float
+        Simulated time, s.
+    initial_angle : float
+        Door angle at t = 0, rad (the door is released there).
+    initial_velocity : float
+        Door velocity at t = 0, rad/s.
+    external_torque : float, optional
+        N m, a constant for a diagram built with ``user="none"``.
+    log_period : float
+        Sample period of the logs, s.
+    accuracy : float
+        Target accuracy of the error-controlled integrator (RK3).
+
+    Returns
+    -------
+    dict
+        ``"time"`` (s) and one array per output port of the diagram (SI units as the ports).
+
+    Raises
+    ------
+    RuntimeError
+        If the simulation fails or a signal becomes non-finite, naming the signal and time.
+    """
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.primitives import LogVectorOutput
+
+    b = DiagramBuilder()
+    d = b.AddNamedSystem("closed_loop", diagram)
+    if diagram.HasInputPort("external_torque"):
+        b.ExportInput(d.GetInputPort("external_torque"), "external_torque")
+    names = [diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())]
+    loggers = {n: LogVectorOutput(d.GetOutputPort(n), b, log_period) for n in names}
+    root = b.Build()
+    sim = Simulator(root)
+    ctx = sim.get_mutable_context()
+    plant = diagram.GetSubsystemByName("plant")
+    plant.set_door_state(plant.GetMyMutableContextFromRoot(ctx), initial_angle, initial_velocity)
+    if diagram.HasInputPort("external_torque"):
+        if external_torque is None:
+            raise ValueError(f"{diagram.get_name()}: give external_torque for a diagram with user='none'")
+        root.GetInputPort("external_torque").FixValue(ctx, [external_torque])
+    ctl = diagram.GetSubsystemByName("controller")
+    vel = ctl.GetSubsystemByName("velocity_estimator")
+    vel.set_initial_angle(vel.GetMyMutableContextFromRoot(ctx), initial_angle, initial_velocity)
+    integ = sim.get_mutable_integrator()
+    integ.set_target_accuracy(accuracy)
+    integ.set_maximum_step_size(log_period)
+    sim.Initialize()
+    try:
+        sim.AdvanceTo(duration)
+    except (RuntimeError, ValueError) as err:
+        raise RuntimeError(f"{diagram.get_name()}: simulation failed at t = {ctx.get_time():.4f} s: {err}") from err
+    out = {"time": None}
+    for n, lg in loggers.items():
+        log = lg.FindLog(ctx)
+        if out["time"] is None:
+            out["time"] = log.sample_times().copy()
+        data = log.data()[0].copy()
+        bad = ~np.isfinite(data)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise RuntimeError(f"{diagram.get_name()}: signal {n!r} is not finite at t = {out['time'][k]:.4f} s")
+        out[n] = data
+    return out

@@ -1,0 +1,186 @@
+"""Linear models of the FSPAC loop, taken from the Drake diagrams at an operating velocity.
+
+The loop mixes a continuous plant and a digital controller, which Drake's ``Linearize`` cannot
+take in one piece, so each part is linearised on its own from the same systems the simulations
+use, with ``FirstOrderTaylorApproximation`` (a door moving at the operating velocity is not at an
+equilibrium):
+
+- the plant with its encoder (quantisation left out), ``actuator_force -> measured_door_angle``,
+  continuous, then discretised with a zero-order hold at the controller's period (the drive
+  holds the force between samples, so this is exact for the linear part);
+- the controller, discrete at its own period, with the loop broken at the feedback gain, by
+  AutoDiffXd through Drake's discrete update (:mod:`powerassist.linearization`; Drake's
+  ``Linearize`` rejects a diagram whose discrete state is in several groups).
+
+python-control joins them into ``L(z)``, the loop the gain sees: with ``y = -(v_m - v_a)`` the
+gain closes ``u = -K y`` (``u`` is the feedback torque), so ``K_max`` is the gain margin of ``L``
+when ``L`` is stable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, FirstOrderTaylorApproximation, Multiplexer
+
+from powerassist.diagrams.fspac_door import make_fspac_controller
+from powerassist.linearization import discrete_taylor_approximation
+from powerassist.stability import remove_fixed_modes
+from powerassist.systems.door_apparatus import DoorApparatus
+from powerassist.systems.door_encoder import DoorEncoder
+from powerassist.systems.door_plant import DoorPlant, friction_force
+from powerassist.systems.velocity_dependent_triangular_gain import vdtg_gain
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """A steady motion of the door at constant velocity under a constant external torque."""
+
+    angle: float  # rad
+    velocity: float  # rad/s
+    gain: float  # N m s/rad, the feedback gain value there
+    torque_reference: float  # N m
+    estimated_disturbance: float  # N m
+    model_velocity: float  # rad/s
+    actuator_force: float  # N
+    external_torque: float  # N m that holds the velocity
+
+
+def operating_point(apparatus: DoorApparatus, velocity: float, gain: float, angle: float | None = None) -> OperatingPoint:
+    """Steady state of plant and controller at ``velocity`` (rad/s) with feedback gain ``gain``.
+
+    Controller: ``d = B_n v - Ref``, ``v_m = d / B_M``, ``Ref = K (v_m - v) - DistG d``. Plant:
+    the external torque that keeps the acceleration zero against friction and the drive.
+    """
+    c, p = apparatus.controller, apparatus.plant
+    th = np.radians(np.mean(p.angle_range_deg)) if angle is None else float(angle)
+    v, K, g = float(velocity), float(gain), c.disturbance_gain
+    Bn, BM = c.nominal_damping, c.model_damping
+    ref = (K * v * (Bn / BM - 1) - g * Bn * v) / (1 + K / BM - g)
+    d = Bn * v - ref
+    vm = d / BM
+    h = float(p.linkage.transmission_ratio(th))
+    dh = float(p.linkage.transmission_ratio_derivative(th))
+    F = ref / h
+    tau = p.hinge_damping * v + h * float(friction_force(h * v, p.friction)) - h * F + p.moving_mass * h * dh * v * v
+    return OperatingPoint(th, v, K, ref, d, vm, F, tau)
+
+
+def linearize_plant(apparatus: DoorApparatus, op: OperatingPoint, plant=None, freeze_angle: bool = True) -> control.StateSpace:
+    """Continuous linear model ``actuator_force (N) -> measured_door_angle (rad)`` at ``op``.
+
+    ``freeze_angle`` drops the dependence of the dynamics on the door angle (the transmission
+    ``h(theta)`` varies slowly as the door moves): a frozen-parameter analysis of the velocity
+    loop. The angle itself is then a pure integrator that the velocity loop cannot see, which
+    :func:`powerassist.stability.fixed_modes` recognises.
+    """
+    b = DiagramBuilder()
+    pl = b.AddNamedSystem("plant", plant if plant is not None else DoorPlant(apparatus.plant))
+    enc = b.AddNamedSystem("encoder", DoorEncoder(apparatus.plant, quantize=False))
+    b.Connect(pl.GetOutputPort("slider_position"), enc.GetInputPort("slider_position"))
+    b.ExportInput(pl.GetInputPort("actuator_force"), "actuator_force")
+    b.ExportInput(pl.GetInputPort("external_torque"), "external_torque")
+    b.ExportOutput(enc.GetOutputPort("measured_door_angle"), "measured_door_angle")
+    d = b.Build()
+    ctx = d.CreateDefaultContext()
+    pl.set_door_state(pl.GetMyMutableContextFromRoot(ctx), op.angle, op.velocity)
+    d.GetInputPort("actuator_force").FixValue(ctx, [op.actuator_force])
+    d.GetInputPort("external_torque").FixValue(ctx, [op.external_torque])
+    aff = FirstOrderTaylorApproximation(
+        d, ctx, d.GetInputPort("actuator_force").get_index(), d.GetOutputPort("measured_door_angle").get_index()
+    )
+    A = aff.A().copy()
+    if freeze_angle:
+        A[1, 0] = 0.0  # d(acceleration)/d(angle): the slow drift of h(theta), frozen
+    return control.ss(A, aff.B(), aff.C(), aff.D(), inputs=["F"], outputs=["theta"])
+
+
+def linearize_controller(apparatus: DoorApparatus, op: OperatingPoint, gain: str = "constant", break_loop: bool = True) -> control.StateSpace:
+    """Discrete linear model of the controller at ``op``.
+
+    With ``break_loop``: inputs ``(theta, u)``, outputs ``(F, e)`` (``u`` the feedback torque,
+    ``e = v_m - v_a``). Without: the whole controller with its gain, ``theta -> F``.
+    """
+    c = apparatus.controller
+    Ts = c.sample_period
+    ctl = make_fspac_controller(apparatus, gain, break_loop=break_loop, separate_drive_angle=True)
+    b = DiagramBuilder()
+    sub = b.AddNamedSystem("controller", ctl)
+    # The drive's angle is a separate input held at the operating point (frozen angle).
+    ang = b.AddSystem(ConstantVectorSource([op.angle]))
+    b.Connect(ang.get_output_port(0), sub.GetInputPort("drive_door_angle"))
+    if break_loop:
+        demux = b.AddSystem(Demultiplexer([1, 1]))
+        b.ExportInput(demux.get_input_port(0), "inputs")
+        b.Connect(demux.get_output_port(0), sub.GetInputPort("measured_door_angle"))
+        b.Connect(demux.get_output_port(1), sub.GetInputPort("feedback_torque"))
+        mux = b.AddSystem(Multiplexer([1, 1]))
+        b.Connect(sub.GetOutputPort("actuator_force"), mux.get_input_port(0))
+        b.Connect(sub.GetOutputPort("velocity_error"), mux.get_input_port(1))
+        b.ExportOutput(mux.get_output_port(0), "outputs")
+    else:
+        b.ExportInput(sub.GetInputPort("measured_door_angle"), "inputs")
+        b.ExportOutput(sub.GetOutputPort("actuator_force"), "outputs")
+    d = b.Build()
+    ctx = d.CreateDefaultContext()
+    sctx = sub.GetMyMutableContextFromRoot(ctx)
+    vel = ctl.GetSubsystemByName("velocity_estimator")
+    vel.set_initial_angle(vel.GetMyMutableContextFromRoot(ctx), op.angle, op.velocity)
+    dob = ctl.GetSubsystemByName("disturbance_observer")
+    dob.GetMyMutableContextFromRoot(ctx).get_mutable_discrete_state(0).SetFromVector(
+        [op.estimated_disturbance - c.nominal_inertia / c.observer_time_constant * op.velocity]
+    )
+    imp = ctl.GetSubsystemByName("model_impedance")
+    imp.GetMyMutableContextFromRoot(ctx).get_mutable_discrete_state(0).SetFromVector([op.model_velocity])
+    delay = ctl.GetSubsystemByName("delay")
+    dctx = delay.GetMyMutableContextFromRoot(ctx)
+    buf = dctx.get_mutable_discrete_state(0)  # a ring buffer of the held (Ref, F) samples
+    buf.SetFromVector(np.tile([op.torque_reference, op.actuator_force], buf.size() // 2))
+    u0 = op.gain * (op.model_velocity - op.velocity)
+    d.GetInputPort("inputs").FixValue(ctx, [op.angle, u0] if break_loop else [op.angle])
+    del sctx
+    A, B, Cm, D, period = discrete_taylor_approximation(d, ctx, d.GetInputPort("inputs"), d.GetOutputPort("outputs"))
+    if abs(period - Ts) > 1e-12:
+        raise RuntimeError(f"linearize_controller: expected a discrete system at {Ts} s; got period {period}")
+    if break_loop:
+        return control.ss(A, B, Cm, D, Ts, inputs=["theta", "u"], outputs=["F", "e"])
+    return control.ss(A, B, Cm, D, Ts, inputs=["theta"], outputs=["F"])
+
+
+@dataclass(frozen=True)
+class FspacLoop:
+    """The linear loop at one operating point."""
+
+    op: OperatingPoint
+    L: control.StateSpace  # u -> y = -e, discrete, the door-angle integrator removed; u = -K y closes it
+    closed_loop_vdtg: control.StateSpace | None  # full loop with the VD-TG inside: force disturbance -> force
+
+
+def fspac_loop(apparatus: DoorApparatus, velocity: float, angle: float | None = None, with_vdtg: bool = True, plant=None) -> FspacLoop:
+    """Linear loop ``L(z)`` broken at the gain, at door ``velocity`` (rad/s).
+
+    ``with_vdtg`` also linearises the loop with the VD-TG in place (gain ``VDTG(v)`` plus the
+    term ``VDTG'(v) e0`` of its velocity dependence), closed, for an eigenvalue check.
+    """
+    c = apparatus.controller
+    Ts = c.sample_period
+    K_v = float(vdtg_gain(velocity, c.vdtg))
+    op = operating_point(apparatus, velocity, K_v, angle)
+    P = control.c2d(linearize_plant(apparatus, op, plant), Ts, "zoh")
+    P = control.ss(P.A, P.B, P.C, P.D, Ts, inputs=["F"], outputs=["theta"])
+    C = linearize_controller(apparatus, op, "constant", break_loop=True)
+    G = control.interconnect([P, C], inplist=["u"], outlist=["e"], inputs=["u"], outputs=["e"], dt=Ts)
+    L = remove_fixed_modes(control.ss(-G))
+    closed = None
+    if with_vdtg:
+        Cv = linearize_controller(apparatus, op, "vdtg", break_loop=False)
+        # The whole loop with the VD-TG inside, from a force disturbance d to the drive force:
+        # F = Cv(theta), theta = P(F + d).
+        Pd = control.ss(P.A, P.B, P.C, P.D, Ts, inputs=["Fin"], outputs=["theta"])
+        Cd = control.ss(Cv.A, Cv.B, Cv.C, Cv.D, Ts, inputs=["theta"], outputs=["F"])
+        add = control.summing_junction(["F", "d"], "Fin", dt=Ts)
+        closed = remove_fixed_modes(control.interconnect([Pd, Cd, add], inplist=["d"], outlist=["F"], dt=Ts))
+    return FspacLoop(op, L, closed)
