@@ -15,20 +15,16 @@ With ``T0 = T1`` one observer gives both the disturbance and the force to assist
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import (
-    Demultiplexer,
-    DiscreteTimeDelay,
-    MatrixGain,
-    Multiplexer,
-)
-
 from powerassist.systems.disturbance_observer import DisturbanceObserver
 from powerassist.systems.door_apparatus import DoorApparatus
 from powerassist.systems.door_drive import DoorDrive
 from powerassist.systems.door_encoder import DoorEncoder
 from powerassist.systems.door_plant import DoorPlant
-from powerassist.systems.hand_contact_input import HandContactInput, HandParameters, default_hand_schedule
+from powerassist.systems.hand_contact_input import (
+    HandContactInput,
+    HandParameters,
+    default_hand_schedule,
+)
 from powerassist.systems.hanging_weight_input import HangingWeightInput
 from powerassist.systems.model_impedance import ModelImpedance
 from powerassist.systems.velocity_dependent_triangular_gain import (
@@ -36,6 +32,13 @@ from powerassist.systems.velocity_dependent_triangular_gain import (
     VelocityDependentTriangularGain,
 )
 from powerassist.systems.velocity_estimator import VelocityEstimator
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import (
+    Demultiplexer,
+    DiscreteTimeDelay,
+    MatrixGain,
+    Multiplexer,
+)
 
 GAINS = ("constant", "vdtg")
 INPUTS = ("weight", "hand", "none")
@@ -95,7 +98,9 @@ def make_fspac_controller(
     c = apparatus.controller
     Ts = c.sample_period
     b = DiagramBuilder()
-    vel = b.AddNamedSystem("velocity_estimator", VelocityEstimator(c.velocity_filter_time_constant, Ts))
+    vel = b.AddNamedSystem(
+        "velocity_estimator", VelocityEstimator(c.velocity_filter_time_constant, Ts)
+    )
     dob = b.AddNamedSystem(
         "disturbance_observer",
         DisturbanceObserver(c.nominal_inertia, c.nominal_damping, c.observer_time_constant, Ts),
@@ -125,7 +130,11 @@ def make_fspac_controller(
     else:
         fg = feedback_gain
         if fg is None:
-            fg = ConstantFeedbackGain(c.constant_gain) if gain == "constant" else VelocityDependentTriangularGain(c.vdtg)
+            fg = (
+                ConstantFeedbackGain(c.constant_gain)
+                if gain == "constant"
+                else VelocityDependentTriangularGain(c.vdtg)
+            )
         fg = b.AddNamedSystem("feedback_gain", fg)
         b.Connect(vel.GetOutputPort("door_velocity"), fg.GetInputPort("door_velocity"))
         b.Connect(err.get_output_port(0), fg.GetInputPort("velocity_error"))
@@ -191,7 +200,9 @@ def make_fspac_door_diagram(
     b = DiagramBuilder()
     p = b.AddNamedSystem("plant", plant if plant is not None else DoorPlant(apparatus.plant))
     enc = b.AddNamedSystem("encoder", DoorEncoder(apparatus.plant, quantize))
-    ctl = b.AddNamedSystem("controller", make_fspac_controller(apparatus, gain, feedback_gain=feedback_gain))
+    ctl = b.AddNamedSystem(
+        "controller", make_fspac_controller(apparatus, gain, feedback_gain=feedback_gain)
+    )
     b.Connect(p.GetOutputPort("slider_position"), enc.GetInputPort("slider_position"))
     b.Connect(enc.GetOutputPort("measured_door_angle"), ctl.GetInputPort("measured_door_angle"))
     b.Connect(ctl.GetOutputPort("actuator_force"), p.GetInputPort("actuator_force"))
@@ -210,7 +221,9 @@ def make_fspac_door_diagram(
     elif user == "hand":
         src = b.AddNamedSystem(
             "user",
-            HandContactInput(hand or default_hand_schedule(apparatus.name), apparatus.controller.sample_period),
+            HandContactInput(
+                hand or default_hand_schedule(apparatus.name), apparatus.controller.sample_period
+            ),
         )
         b.Connect(p.GetOutputPort("door_angle"), src.GetInputPort("door_angle"))
         b.Connect(p.GetOutputPort("door_velocity"), src.GetInputPort("door_velocity"))
@@ -225,7 +238,14 @@ def make_fspac_door_diagram(
         b.Connect(ext, p.GetInputPort("external_torque"))
     for name in ("door_angle", "door_velocity", "drive_torque"):
         b.ExportOutput(p.GetOutputPort(name), name)
-    for name in ("torque_reference", "estimated_disturbance", "model_velocity", "feedback_gain", "measured_velocity", "actuator_force"):
+    for name in (
+        "torque_reference",
+        "estimated_disturbance",
+        "model_velocity",
+        "feedback_gain",
+        "measured_velocity",
+        "actuator_force",
+    ):
         b.ExportOutput(ctl.GetOutputPort(name), name)
     if ext is not None:
         b.ExportOutput(ext, "external_torque")
@@ -243,6 +263,7 @@ def simulate_fspac(
     external_torque: float | None = None,
     log_period: float = 1e-3,
     accuracy: float = 1e-6,
+    initialize=None,
 ) -> dict[str, np.ndarray]:
     """Simulate a closed-loop door diagram from rest and return its logged signals.
 
@@ -262,6 +283,9 @@ def simulate_fspac(
         Sample period of the logs, s.
     accuracy : float
         Target accuracy of the error-controlled integrator (RK3).
+    initialize : callable, optional
+        ``initialize(diagram, root_context)`` after the default initial state is set, e.g. to
+        start the controller at a steady state.
 
     Returns
     -------
@@ -289,11 +313,15 @@ def simulate_fspac(
     plant.set_door_state(plant.GetMyMutableContextFromRoot(ctx), initial_angle, initial_velocity)
     if diagram.HasInputPort("external_torque"):
         if external_torque is None:
-            raise ValueError(f"{diagram.get_name()}: give external_torque for a diagram with user='none'")
+            raise ValueError(
+                f"{diagram.get_name()}: give external_torque for a diagram with user='none'"
+            )
         root.GetInputPort("external_torque").FixValue(ctx, [external_torque])
     ctl = diagram.GetSubsystemByName("controller")
     vel = ctl.GetSubsystemByName("velocity_estimator")
     vel.set_initial_angle(vel.GetMyMutableContextFromRoot(ctx), initial_angle, initial_velocity)
+    if initialize is not None:
+        initialize(diagram, ctx)
     integ = sim.get_mutable_integrator()
     integ.set_target_accuracy(accuracy)
     integ.set_maximum_step_size(log_period)
@@ -301,7 +329,9 @@ def simulate_fspac(
     try:
         sim.AdvanceTo(duration)
     except (RuntimeError, ValueError) as err:
-        raise RuntimeError(f"{diagram.get_name()}: simulation failed at t = {ctx.get_time():.4f} s: {err}") from err
+        raise RuntimeError(
+            f"{diagram.get_name()}: simulation failed at t = {ctx.get_time():.4f} s: {err}"
+        ) from err
     out = {"time": None}
     for n, lg in loggers.items():
         log = lg.FindLog(ctx)
@@ -311,6 +341,8 @@ def simulate_fspac(
         bad = ~np.isfinite(data)
         if bad.any():
             k = int(np.argmax(bad))
-            raise RuntimeError(f"{diagram.get_name()}: signal {n!r} is not finite at t = {out['time'][k]:.4f} s")
+            raise RuntimeError(
+                f"{diagram.get_name()}: signal {n!r} is not finite at t = {out['time'][k]:.4f} s"
+            )
         out[n] = data
     return out

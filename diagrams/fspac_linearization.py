@@ -23,16 +23,21 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, FirstOrderTaylorApproximation, Multiplexer
-
 from powerassist.diagrams.fspac_door import make_fspac_controller
-from powerassist.linearization import discrete_taylor_approximation
-from powerassist.stability import remove_fixed_modes
 from powerassist.systems.door_apparatus import DoorApparatus
 from powerassist.systems.door_encoder import DoorEncoder
 from powerassist.systems.door_plant import DoorPlant, friction_force
 from powerassist.systems.velocity_dependent_triangular_gain import vdtg_gain
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    Demultiplexer,
+    FirstOrderTaylorApproximation,
+    Multiplexer,
+)
+
+from powerassist.linearization import discrete_taylor_approximation
+from powerassist.stability import remove_fixed_modes
 
 
 @dataclass(frozen=True)
@@ -49,7 +54,9 @@ class OperatingPoint:
     external_torque: float  # N m that holds the velocity
 
 
-def operating_point(apparatus: DoorApparatus, velocity: float, gain: float, angle: float | None = None) -> OperatingPoint:
+def operating_point(
+    apparatus: DoorApparatus, velocity: float, gain: float, angle: float | None = None
+) -> OperatingPoint:
     """Steady state of plant and controller at ``velocity`` (rad/s) with feedback gain ``gain``.
 
     Controller: ``d = B_n v - Ref``, ``v_m = d / B_M``, ``Ref = K (v_m - v) - DistG d``. Plant:
@@ -65,11 +72,18 @@ def operating_point(apparatus: DoorApparatus, velocity: float, gain: float, angl
     h = float(p.linkage.transmission_ratio(th))
     dh = float(p.linkage.transmission_ratio_derivative(th))
     F = ref / h
-    tau = p.hinge_damping * v + h * float(friction_force(h * v, p.friction)) - h * F + p.moving_mass * h * dh * v * v
+    tau = (
+        p.hinge_damping * v
+        + h * float(friction_force(h * v, p.friction))
+        - h * F
+        + p.moving_mass * h * dh * v * v
+    )
     return OperatingPoint(th, v, K, ref, d, vm, F, tau)
 
 
-def linearize_plant(apparatus: DoorApparatus, op: OperatingPoint, plant=None, freeze_angle: bool = True) -> control.StateSpace:
+def linearize_plant(
+    apparatus: DoorApparatus, op: OperatingPoint, plant=None, freeze_angle: bool = True
+) -> control.StateSpace:
     """Continuous linear model ``actuator_force (N) -> measured_door_angle (rad)`` at ``op``.
 
     ``freeze_angle`` drops the dependence of the dynamics on the door angle (the transmission
@@ -90,7 +104,10 @@ def linearize_plant(apparatus: DoorApparatus, op: OperatingPoint, plant=None, fr
     d.GetInputPort("actuator_force").FixValue(ctx, [op.actuator_force])
     d.GetInputPort("external_torque").FixValue(ctx, [op.external_torque])
     aff = FirstOrderTaylorApproximation(
-        d, ctx, d.GetInputPort("actuator_force").get_index(), d.GetOutputPort("measured_door_angle").get_index()
+        d,
+        ctx,
+        d.GetInputPort("actuator_force").get_index(),
+        d.GetOutputPort("measured_door_angle").get_index(),
     )
     A = aff.A().copy()
     if freeze_angle:
@@ -98,7 +115,31 @@ def linearize_plant(apparatus: DoorApparatus, op: OperatingPoint, plant=None, fr
     return control.ss(A, aff.B(), aff.C(), aff.D(), inputs=["F"], outputs=["theta"])
 
 
-def linearize_controller(apparatus: DoorApparatus, op: OperatingPoint, gain: str = "constant", break_loop: bool = True) -> control.StateSpace:
+def set_controller_state(
+    apparatus: DoorApparatus, controller, root_context, op: OperatingPoint
+) -> None:
+    """Put the controller diagram's states (in ``root_context``) at the steady state ``op``."""
+    c = apparatus.controller
+    vel = controller.GetSubsystemByName("velocity_estimator")
+    vel.set_initial_angle(vel.GetMyMutableContextFromRoot(root_context), op.angle, op.velocity)
+    dob = controller.GetSubsystemByName("disturbance_observer")
+    dob.GetMyMutableContextFromRoot(root_context).get_mutable_discrete_state(0).SetFromVector(
+        [op.estimated_disturbance - c.nominal_inertia / c.observer_time_constant * op.velocity]
+    )
+    imp = controller.GetSubsystemByName("model_impedance")
+    imp.GetMyMutableContextFromRoot(root_context).get_mutable_discrete_state(0).SetFromVector(
+        [op.model_velocity]
+    )
+    delay = controller.GetSubsystemByName("delay")
+    buf = delay.GetMyMutableContextFromRoot(root_context).get_mutable_discrete_state(
+        0
+    )  # ring buffer of (Ref, F)
+    buf.SetFromVector(np.tile([op.torque_reference, op.actuator_force], buf.size() // 2))
+
+
+def linearize_controller(
+    apparatus: DoorApparatus, op: OperatingPoint, gain: str = "constant", break_loop: bool = True
+) -> control.StateSpace:
     """Discrete linear model of the controller at ``op``.
 
     With ``break_loop``: inputs ``(theta, u)``, outputs ``(F, e)`` (``u`` the feedback torque,
@@ -126,25 +167,21 @@ def linearize_controller(apparatus: DoorApparatus, op: OperatingPoint, gain: str
         b.ExportOutput(sub.GetOutputPort("actuator_force"), "outputs")
     d = b.Build()
     ctx = d.CreateDefaultContext()
-    sctx = sub.GetMyMutableContextFromRoot(ctx)
-    vel = ctl.GetSubsystemByName("velocity_estimator")
-    vel.set_initial_angle(vel.GetMyMutableContextFromRoot(ctx), op.angle, op.velocity)
-    dob = ctl.GetSubsystemByName("disturbance_observer")
-    dob.GetMyMutableContextFromRoot(ctx).get_mutable_discrete_state(0).SetFromVector(
-        [op.estimated_disturbance - c.nominal_inertia / c.observer_time_constant * op.velocity]
-    )
-    imp = ctl.GetSubsystemByName("model_impedance")
-    imp.GetMyMutableContextFromRoot(ctx).get_mutable_discrete_state(0).SetFromVector([op.model_velocity])
-    delay = ctl.GetSubsystemByName("delay")
-    dctx = delay.GetMyMutableContextFromRoot(ctx)
-    buf = dctx.get_mutable_discrete_state(0)  # a ring buffer of the held (Ref, F) samples
-    buf.SetFromVector(np.tile([op.torque_reference, op.actuator_force], buf.size() // 2))
+    set_controller_state(apparatus, ctl, ctx, op)
     u0 = op.gain * (op.model_velocity - op.velocity)
     d.GetInputPort("inputs").FixValue(ctx, [op.angle, u0] if break_loop else [op.angle])
-    del sctx
-    A, B, Cm, D, period = discrete_taylor_approximation(d, ctx, d.GetInputPort("inputs"), d.GetOutputPort("outputs"))
+    A, B, Cm, D, period = discrete_taylor_approximation(
+        d, ctx, d.GetInputPort("inputs"), d.GetOutputPort("outputs")
+    )
     if abs(period - Ts) > 1e-12:
-        raise RuntimeError(f"linearize_controller: expected a discrete system at {Ts} s; got period {period}")
+        raise RuntimeError(
+            f"linearize_controller: expected a discrete system at {Ts} s; got period {period}"
+        )
+    # The force is the output of the one-sample delay, held by Drake over [t_n, t_n+1) from the
+    # state *after* the update at t_n. In the usual discrete-time reading (y[n] from x[n]) that
+    # is C x[n+1] = C A x[n] + C B u[n]; taking C x[n] would add a second sample of delay.
+    D[0, :] = Cm[0, :] @ B + D[0, :]
+    Cm[0, :] = Cm[0, :] @ A
     if break_loop:
         return control.ss(A, B, Cm, D, Ts, inputs=["theta", "u"], outputs=["F", "e"])
     return control.ss(A, B, Cm, D, Ts, inputs=["theta"], outputs=["F"])
@@ -155,11 +192,21 @@ class FspacLoop:
     """The linear loop at one operating point."""
 
     op: OperatingPoint
-    L: control.StateSpace  # u -> y = -e, discrete, the door-angle integrator removed; u = -K y closes it
-    closed_loop_vdtg: control.StateSpace | None  # full loop with the VD-TG inside: force disturbance -> force
+    L: (
+        control.StateSpace
+    )  # u -> y = -e, discrete, the door-angle integrator removed; u = -K y closes it
+    closed_loop_vdtg: (
+        control.StateSpace | None
+    )  # full loop with the VD-TG inside: force disturbance -> force
 
 
-def fspac_loop(apparatus: DoorApparatus, velocity: float, angle: float | None = None, with_vdtg: bool = True, plant=None) -> FspacLoop:
+def fspac_loop(
+    apparatus: DoorApparatus,
+    velocity: float,
+    angle: float | None = None,
+    with_vdtg: bool = True,
+    plant=None,
+) -> FspacLoop:
     """Linear loop ``L(z)`` broken at the gain, at door ``velocity`` (rad/s).
 
     ``with_vdtg`` also linearises the loop with the VD-TG in place (gain ``VDTG(v)`` plus the
@@ -172,7 +219,9 @@ def fspac_loop(apparatus: DoorApparatus, velocity: float, angle: float | None = 
     P = control.c2d(linearize_plant(apparatus, op, plant), Ts, "zoh")
     P = control.ss(P.A, P.B, P.C, P.D, Ts, inputs=["F"], outputs=["theta"])
     C = linearize_controller(apparatus, op, "constant", break_loop=True)
-    G = control.interconnect([P, C], inplist=["u"], outlist=["e"], inputs=["u"], outputs=["e"], dt=Ts)
+    G = control.interconnect(
+        [P, C], inplist=["u"], outlist=["e"], inputs=["u"], outputs=["e"], dt=Ts
+    )
     L = remove_fixed_modes(control.ss(-G))
     closed = None
     if with_vdtg:
@@ -182,5 +231,7 @@ def fspac_loop(apparatus: DoorApparatus, velocity: float, angle: float | None = 
         Pd = control.ss(P.A, P.B, P.C, P.D, Ts, inputs=["Fin"], outputs=["theta"])
         Cd = control.ss(Cv.A, Cv.B, Cv.C, Cv.D, Ts, inputs=["theta"], outputs=["F"])
         add = control.summing_junction(["F", "d"], "Fin", dt=Ts)
-        closed = remove_fixed_modes(control.interconnect([Pd, Cd, add], inplist=["d"], outlist=["F"], dt=Ts))
+        closed = remove_fixed_modes(
+            control.interconnect([Pd, Cd, add], inplist=["d"], outlist=["F"], dt=Ts)
+        )
     return FspacLoop(op, L, closed)

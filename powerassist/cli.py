@@ -5,6 +5,7 @@
     powerassist studies                       list the studies and what they reproduce
     powerassist run STUDY|all [--quick] [--out DIR]
     powerassist report [--out DIR]            REPORT.md and report.html from DIR/*/results.json
+    powerassist analyze fspac --apparatus low|high [--out DIR]
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ import argparse
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 from powerassist import __version__
 
@@ -87,6 +90,39 @@ def _cmd_report(args) -> int:
     return 0
 
 
+def _cmd_analyze_fspac(args) -> int:
+    from powerassist.studies.fspac_stability import analyze, write_analysis
+
+    out = args.out or Path("out") / f"analyze_fspac_{args.apparatus}"
+    t0 = time.perf_counter()
+    res = analyze(args.apparatus, n_velocities=args.velocities, validate=not args.no_validate)
+    files = write_analysis(res, out)
+    m = res.margins_json()
+    print(
+        f"FSPAC {args.apparatus} friction, loop broken at the feedback gain ({time.perf_counter() - t0:.1f} s):"
+    )
+    print(
+        f"  constant gain {res.constant_gain:g} N m s/rad at v = {res.nominal_velocity:g} rad/s: "
+        f"gain margin {res.gain_margin:.4g} ({m['gain_margin_dB']:.1f} dB), phase margin "
+        f"{'none (|K L| < 1)' if not np.isfinite(res.phase_margin_deg) else f'{res.phase_margin_deg:.1f} deg'}"
+    )
+    active = res.velocities >= res.v1
+    print(
+        f"  K_max over [v1, v3] = [{res.v1:g}, {res.v3:g}] rad/s: min {np.min(res.k_max[active]):.4g} N m s/rad "
+        f"(VGmax = {res.vg_max:g})"
+    )
+    print(
+        f"  circle criterion, sector [0, {res.vg_max:g}]: {'holds' if res.circle_holds else 'does not hold'} "
+        f"(certifies up to {res.circle_sector:.4g})"
+    )
+    print(f"  describing function: {len(res.df_intersections)} limit cycle(s) predicted")
+    for k, v in res.validation.items():
+        if isinstance(v, dict):
+            print(f"  simulation, {k} (K = {v['gain']:.4g}): {v['verdict']}")
+    print(f"  wrote {', '.join(files)} and margins.json to {out}/")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="powerassist",
@@ -107,6 +143,35 @@ def build_parser() -> argparse.ArgumentParser:
         "--strict", action="store_true", help="exit with status 1 if any document check fails"
     )
     r.set_defaults(func=_cmd_run)
+
+    an = sub.add_parser("analyze", help="frequency-domain stability analyses")
+    an_sub = an.add_subparsers(dest="what", required=True, metavar="WHAT")
+    fs = an_sub.add_parser(
+        "fspac",
+        help="FSPAC door: Bode, Nyquist, margins, K_max(v), circle criterion, describing function",
+        description="Linearise the FSPAC closed loop from its Drake diagram at operating velocities "
+        "across [0, v3], break it at the feedback gain, and write bode.png, nyquist.png, "
+        "gain_vs_margin.png and margins.json. Gains in N m s/rad, velocities in rad/s.",
+    )
+    fs.add_argument(
+        "--apparatus",
+        choices=["low", "high"],
+        required=True,
+        help="low: linear motor (low friction); high: ballscrew (high friction)",
+    )
+    fs.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: out/analyze_fspac_APPARATUS)",
+    )
+    fs.add_argument(
+        "--velocities", type=int, default=40, help="number of operating velocities (default 40)"
+    )
+    fs.add_argument(
+        "--no-validate", action="store_true", help="skip the validating non-linear simulations"
+    )
+    fs.set_defaults(func=_cmd_analyze_fspac)
 
     rep = sub.add_parser(
         "report", help="write DIR/REPORT.md and DIR/report.html from DIR/*/results.json"

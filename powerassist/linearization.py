@@ -35,15 +35,25 @@ def discrete_taylor_approximation(system, context, input_port, output_port):
         Of ``system``, vector-valued.
     """
     if context.num_continuous_states():
-        raise ValueError(f"{system.get_name()}: discrete_taylor_approximation needs a system without continuous state")
+        raise ValueError(
+            f"{system.get_name()}: discrete_taylor_approximation needs a system without continuous state"
+        )
     period = system.GetUniquePeriodicDiscreteUpdateAttribute()
     if period is None:
-        raise ValueError(f"{system.get_name()}: needs one periodic discrete update period for all its state")
+        raise ValueError(
+            f"{system.get_name()}: needs one periodic discrete update period for all its state"
+        )
     ad = system.ToAutoDiffXd()
     ad_ctx = ad.CreateDefaultContext()
     ad_ctx.SetTimeStateAndParametersFrom(context)
     sizes = _group_sizes(context)
-    x0 = np.concatenate([context.get_discrete_state().get_vector(g).CopyToVector() for g in range(len(sizes))]) if sizes else np.zeros(0)
+    x0 = (
+        np.concatenate(
+            [context.get_discrete_state().get_vector(g).CopyToVector() for g in range(len(sizes))]
+        )
+        if sizes
+        else np.zeros(0)
+    )
     u0 = input_port.Eval(context)
     nx, nu = len(x0), len(u0)
     z = InitializeAutoDiff(np.concatenate([x0, u0]))[:, 0]
@@ -53,7 +63,11 @@ def discrete_taylor_approximation(system, context, input_port, output_port):
         off += n
     ad.get_input_port(input_port.get_index()).FixValue(ad_ctx, z[nx:])
     upd = ad.EvalUniquePeriodicDiscreteUpdate(ad_ctx)
-    xn = np.concatenate([upd.get_vector(g).CopyToVector() for g in range(len(sizes))]) if sizes else np.zeros(0, dtype=object)
+    xn = (
+        np.concatenate([upd.get_vector(g).CopyToVector() for g in range(len(sizes))])
+        if sizes
+        else np.zeros(0, dtype=object)
+    )
     AB = ExtractGradient(xn).reshape(nx, nx + nu) if nx else np.zeros((0, nu))
     y = ad.get_output_port(output_port.get_index()).Eval(ad_ctx)
     CD = ExtractGradient(y).reshape(len(y), nx + nu)

@@ -53,7 +53,9 @@ def fixed_modes(L, tol: float = 1e-9) -> np.ndarray:
         v = V[:, i] / np.linalg.norm(V[:, i])
         j = int(np.argmin(np.abs(lamw.conj() - li)))
         w = W[:, j] / np.linalg.norm(W[:, j])
-        if np.linalg.norm(C @ v) <= tol * max(np.linalg.norm(C), 1.0) or np.linalg.norm(w.conj() @ B) <= tol * max(np.linalg.norm(B), 1.0):
+        if np.linalg.norm(C @ v) <= tol * max(np.linalg.norm(C), 1.0) or np.linalg.norm(
+            w.conj() @ B
+        ) <= tol * max(np.linalg.norm(B), 1.0):
             fixed.append(li)
     return np.asarray(fixed, dtype=complex)
 
@@ -112,7 +114,9 @@ def closed_loop_matrix(L, K: float) -> np.ndarray:
     return A - K * B @ np.linalg.solve(M, C)
 
 
-def stable_gain_limit(L, k_hi: float = 1e6, n_scan: int = 400, rtol: float = 1e-6) -> tuple[float, bool]:
+def stable_gain_limit(
+    L, k_hi: float = 1e6, n_scan: int = 400, rtol: float = 1e-6
+) -> tuple[float, bool]:
     """``(K_max, open_loop_stable)`` for ``u = -K y`` around discrete-time ``L``.
 
     ``K_max`` is the first gain above 0 where a closed-loop eigenvalue reaches the unit circle
@@ -151,6 +155,17 @@ def frequency_response(L, omega: np.ndarray) -> np.ndarray:
     """Complex ``L(e^{j omega dt})`` (discrete) or ``L(j omega)`` (continuous), SISO."""
     resp = control.frequency_response(L, omega)
     return np.asarray(resp.complex).reshape(-1)
+
+
+def margins_from_response(H: np.ndarray, omega: np.ndarray) -> tuple[float, float, float, float]:
+    """Gain margin (factor), phase margin (deg) and their crossover frequencies from ``H(omega)``.
+
+    Computed with python-control's ``stability_margins`` on the frequency-response data (an
+    FRD), which avoids converting a high-order discrete model to a transfer function. ``inf``
+    where there is no crossover.
+    """
+    gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(H, omega), returnall=False)
+    return float(gm), float(pm), float(wpc), float(wgc)
 
 
 @dataclass(frozen=True)
@@ -199,10 +214,14 @@ def circle_criterion(L, k: float, omega: np.ndarray | None = None) -> CircleCrit
     stable = loop_spectral_radius(L, 0.0) < 1.0
     mn = float(np.min(re))
     max_k = float("inf") if mn >= 0 else -1.0 / mn
-    return CircleCriterionResult((0.0, float(k)), bool(stable), mn, max_k, bool(stable and k < max_k))
+    return CircleCriterionResult(
+        (0.0, float(k)), bool(stable), mn, max_k, bool(stable and k < max_k)
+    )
 
 
-def describing_function_check(L, nonlinearity, amplitudes: np.ndarray, omega: np.ndarray | None = None):
+def describing_function_check(
+    L, nonlinearity, amplitudes: np.ndarray, omega: np.ndarray | None = None
+):
     """Limit-cycle candidates ``L(j w) N(a) = -1`` with python-control's describing functions.
 
     Returns
@@ -215,5 +234,7 @@ def describing_function_check(L, nonlinearity, amplitudes: np.ndarray, omega: np
     dt = control.ss(L).dt
     w = unit_circle_frequencies(dt, 2000) if omega is None else omega
     resp = control.describing_function_response(L, nonlinearity, amplitudes, omega=w, refine=True)
-    inter = [] if resp.intersections is None else [(float(a), float(f)) for a, f in resp.intersections]
+    inter = (
+        [] if resp.intersections is None else [(float(a), float(f)) for a, f in resp.intersections]
+    )
     return inter, np.asarray(resp.N_vals)

@@ -15,6 +15,7 @@ from types import ModuleType
 STUDY_MODULES = {
     "biwi_max_force": "powerassist.studies.biwi_max_force",
     "fspac_door": "powerassist.studies.fspac_door",
+    "fspac_stability": "powerassist.studies.fspac_stability",
 }
 
 

@@ -29,11 +29,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from powerassist.systems.door_apparatus import door_apparatus
+from powerassist.systems.velocity_dependent_triangular_gain import vdtg_crossings, vdtg_gain
 from tqdm import tqdm
 
 from powerassist.results import Check, Results
-from powerassist.systems.door_apparatus import door_apparatus
-from powerassist.systems.velocity_dependent_triangular_gain import vdtg_crossings, vdtg_gain
 
 NAME = "fspac_door"
 TITLE = "FSPAC door: constant impedance vs VD-TG on the low- and high-friction apparatus"
@@ -89,14 +89,22 @@ def run(config: FspacDoorConfig | None = None, quick: bool = False) -> Results:
     """Simulate the 8 cases (2 apparatus x 2 gains x 2 inputs) and compute the metrics."""
     cfg = config or (FspacDoorConfig.quick() if quick else FspacDoorConfig())
     cases = [
-        (a, g, u, cfg.weight_duration if u == "weight" else cfg.durations()[a], cfg.hand_start_angle_deg)
+        (
+            a,
+            g,
+            u,
+            cfg.weight_duration if u == "weight" else cfg.durations()[a],
+            cfg.hand_start_angle_deg,
+        )
         for a in APPARATUS
         for u in INPUTS
         for g in GAINS
     ]
     logs = {}
     with ProcessPoolExecutor() as pool:
-        for key, log in tqdm(pool.map(_simulate_case, cases), total=len(cases), desc="FSPAC door cases", unit="run"):
+        for key, log in tqdm(
+            pool.map(_simulate_case, cases), total=len(cases), desc="FSPAC door cases", unit="run"
+        ):
             logs[key] = log
 
     metrics: dict = {}
@@ -109,12 +117,22 @@ def run(config: FspacDoorConfig | None = None, quick: bool = False) -> Results:
         metrics[f"crossing_{a}_rise"] = rise
         metrics[f"crossing_{a}_fall"] = fall
         v = np.linspace(0, c.vdtg.v3 * 1.1, 500)
-        series[f"gain_{a}"] = {"velocity_rad_s": v, "vdtg": vdtg_gain(v, c.vdtg), "constant": np.full_like(v, c.constant_gain)}
+        series[f"gain_{a}"] = {
+            "velocity_rad_s": v,
+            "vdtg": vdtg_gain(v, c.vdtg),
+            "constant": np.full_like(v, c.constant_gain),
+        }
     doc = {"low_rise": 0.0368, "low_fall": 0.388, "high_rise": 0.0390, "high_fall": 0.443}
     for k, val in doc.items():
         a, edge = k.split("_")
         tol = 5e-5 if edge == "rise" else 5e-4  # the documents' last digit
-        checks[f"crossing_{a}_{edge}"] = Check(val, "abs", "thesis Sec. 4.3.1, Figs. 4.7, 4.10, 4.13 (ERRATA 8: v_lb and v_hb swapped)", tol, "rad/s")
+        checks[f"crossing_{a}_{edge}"] = Check(
+            val,
+            "abs",
+            "thesis Sec. 4.3.1, Figs. 4.7, 4.10, 4.13 (ERRATA 8: v_lb and v_hb swapped)",
+            tol,
+            "rad/s",
+        )
 
     for (a, g, u), log in logs.items():
         t = log["time"]
@@ -129,7 +147,15 @@ def run(config: FspacDoorConfig | None = None, quick: bool = False) -> Results:
             "model_velocity_rad_s": log["model_velocity"],
             "feedback_gain_Nms_rad": log["feedback_gain"],
             "external_torque_Nm": log["external_torque"],
-            **({"hand_contact": log["hand_contact"], "hand_force_N": log["hand_force"], "hand_stroke_active": log["hand_stroke_active"]} if u == "hand" else {}),
+            **(
+                {
+                    "hand_contact": log["hand_contact"],
+                    "hand_force_N": log["hand_force"],
+                    "hand_stroke_active": log["hand_stroke_active"],
+                }
+                if u == "hand"
+                else {}
+            ),
         }
         vel, T1 = log["door_velocity"], log["drive_torque"]
         if u == "weight":
@@ -140,49 +166,80 @@ def run(config: FspacDoorConfig | None = None, quick: bool = False) -> Results:
             metrics[f"weight_home_time_{key}"] = t_home
             w = (t >= t_home) & (t <= t_home + cfg.stop_window) if home.size else t >= t[-1]
             metrics[f"stop_torque_sign_changes_{key}"] = _sign_changes(T1[w], cfg.deadband_torque)
-            metrics[f"stop_velocity_sign_changes_{key}"] = _sign_changes(vel[w], cfg.deadband_velocity)
+            metrics[f"stop_velocity_sign_changes_{key}"] = _sign_changes(
+                vel[w], cfg.deadband_velocity
+            )
             last = t >= t_home + 0.5 * cfg.stop_window
-            metrics[f"stop_torque_peak_to_peak_{key}"] = float(np.ptp(T1[w & last])) if np.any(w & last) else 0.0
+            metrics[f"stop_torque_peak_to_peak_{key}"] = (
+                float(np.ptp(T1[w & last])) if np.any(w & last) else 0.0
+            )
             metrics[f"weight_peak_velocity_{key}"] = float(np.max(np.abs(vel)))
         else:
             active = log["hand_stroke_active"] > 0.5
             lost = active & (log["hand_contact"] < 0.5)
             dt = np.diff(t, prepend=t[0])
             metrics[f"hand_out_of_contact_s_{key}"] = float(np.sum(dt[lost]))
-            metrics[f"hand_out_of_contact_fraction_{key}"] = float(np.sum(dt[lost]) / max(np.sum(dt[active]), 1e-12))
+            metrics[f"hand_out_of_contact_fraction_{key}"] = float(
+                np.sum(dt[lost]) / max(np.sum(dt[active]), 1e-12)
+            )
             metrics[f"hand_peak_velocity_{key}"] = float(np.max(np.abs(vel)))
             metrics[f"hand_peak_force_N_{key}"] = float(np.max(log["hand_force"]))
             metrics[f"hand_peak_assist_torque_{key}"] = float(np.max(np.abs(T1)))
             idle = ~active
-            metrics[f"hand_idle_torque_sign_changes_{key}"] = _sign_changes(T1[idle], cfg.deadband_torque)
+            metrics[f"hand_idle_torque_sign_changes_{key}"] = _sign_changes(
+                T1[idle], cfg.deadband_torque
+            )
 
     checks["torque_at_0_5s_const_high"] = Check(
-        0.0, "report", "thesis Sec. 4.2.2, Fig. 4.12(a): 'about 0'", None,
+        0.0,
+        "report",
+        "thesis Sec. 4.2.2, Fig. 4.12(a): 'about 0'",
+        None,
         "N m; measured, read off a plot. The model's constant-gain torque is already ~0.4 N m: "
         "the real ballscrew's stiction (not modelled beyond Stribeck) delays it",
     )
     checks["torque_at_0_5s_vdtg_high"] = Check(
-        0.7, "report", "thesis Sec. 4.2.2, Fig. 4.12(b): 'about 0.7 N m'", None,
+        0.7,
+        "report",
+        "thesis Sec. 4.2.2, Fig. 4.12(b): 'about 0.7 N m'",
+        None,
         "N m; measured, read off a plot",
     )
     metrics["torque_at_0_5s_const_high"] = metrics["torque_at_0_5s_constant_high"]
     metrics["torque_at_0_5s_vdtg_high"] = metrics["torque_at_0_5s_vdtg_high"]
-    metrics["torque_at_0_5s_ratio_vdtg_over_const_high"] = metrics["torque_at_0_5s_vdtg_high"] / max(metrics["torque_at_0_5s_const_high"], 1e-12)
+    metrics["torque_at_0_5s_ratio_vdtg_over_const_high"] = metrics[
+        "torque_at_0_5s_vdtg_high"
+    ] / max(metrics["torque_at_0_5s_const_high"], 1e-12)
     checks["torque_at_0_5s_ratio_vdtg_over_const_high"] = Check(
-        1.5, "ge", "thesis Sec. 4.2.2: 'the assistance torque rises faster' with VD-TG", None,
+        1.5,
+        "ge",
+        "thesis Sec. 4.2.2: 'the assistance torque rises faster' with VD-TG",
+        None,
         "ratio of |T1| at 0.5 s, VD-TG over constant gain",
     )
     checks["weight_home_time_constant_high"] = Check(
-        1.5, "report", "thesis Sec. 4.2.2, Fig. 4.12(a): 'around seconds 1.5'", None,
+        1.5,
+        "report",
+        "thesis Sec. 4.2.2, Fig. 4.12(a): 'around seconds 1.5'",
+        None,
         "calibration target of the pulley position (see DoorApparatus)",
     )
     checks["weight_home_time_vdtg_high"] = Check(
-        1.3, "abs", "thesis Sec. 4.2.2, Fig. 4.12(b): 'around seconds 1.3'", 0.1,
+        1.3,
+        "abs",
+        "thesis Sec. 4.2.2, Fig. 4.12(b): 'around seconds 1.3'",
+        0.1,
         "s; not calibrated: follows from the model. Tolerance: a reading of 'around' off a plot",
     )
-    metrics["weight_home_earlier_vdtg_high_s"] = metrics["weight_home_time_constant_high"] - metrics["weight_home_time_vdtg_high"]
+    metrics["weight_home_earlier_vdtg_high_s"] = (
+        metrics["weight_home_time_constant_high"] - metrics["weight_home_time_vdtg_high"]
+    )
     checks["weight_home_earlier_vdtg_high_s"] = Check(
-        0.0, "ge", "thesis Sec. 4.2.2: VD-TG 'allows the system to better track the input'", None, "s",
+        0.0,
+        "ge",
+        "thesis Sec. 4.2.2: VD-TG 'allows the system to better track the input'",
+        None,
+        "s",
     )
     notes = [
         "The plants' inertia, friction, linkage, encoders and the pulley are assumptions "
@@ -194,7 +251,15 @@ def run(config: FspacDoorConfig | None = None, quick: bool = False) -> Results:
         "(Fig. 4.8(a), 2.1-2.7 s) comes from friction non-linearities of the real guide; the "
         "stop_* metrics report how many sign changes the modelled friction produces.",
     ]
-    return Results(NAME, TITLE, metrics, checks, {"config": cfg.__dict__, "units": "SI; gains N m s/rad"}, series, notes=notes)
+    return Results(
+        NAME,
+        TITLE,
+        metrics,
+        checks,
+        {"config": cfg.__dict__, "units": "SI; gains N m s/rad"},
+        series,
+        notes=notes,
+    )
 
 
 def plot(results: Results, out_dir: Path) -> list[str]:
@@ -206,7 +271,12 @@ def plot(results: Results, out_dir: Path) -> list[str]:
 
     out_dir = Path(out_dir)
     files = []
-    figno = {("low", "hand"): "4_8", ("low", "weight"): "4_9", ("high", "hand"): "4_11", ("high", "weight"): "4_12"}
+    figno = {
+        ("low", "hand"): "4_8",
+        ("low", "weight"): "4_9",
+        ("high", "hand"): "4_11",
+        ("high", "weight"): "4_12",
+    }
     for a in APPARATUS:
         for u in INPUTS:
             fig, ax = plt.subplots(3, 2, figsize=(12, 8), sharex=True, squeeze=False)
@@ -218,19 +288,31 @@ def plot(results: Results, out_dir: Path) -> list[str]:
                 ax[0, j].set_ylabel("velocity [rad/s]")
                 ax[1, j].plot(t, s["drive_torque_T1_Nm"], label="$T_1$ (assist)")
                 ax[1, j].plot(t, s["estimated_disturbance_Nm"], label="estimated disturbance")
-                ax[1, j].plot(t, s["external_torque_Nm"], ":", color="0.4", label="input torque (true)")
+                ax[1, j].plot(
+                    t, s["external_torque_Nm"], ":", color="0.4", label="input torque (true)"
+                )
                 ax[1, j].set_ylabel("torque [N m]")
                 ax2 = ax[2, j]
                 ax2.plot(t, s["feedback_gain_Nms_rad"], color="tab:purple", label="gain")
                 ax2.set_ylabel("gain [N m s/rad]")
                 if u == "hand":
                     ax2b = ax2.twinx()
-                    ax2b.fill_between(t, 0, s["hand_contact"], color="tab:green", alpha=0.2, step="post", label="hand in contact")
+                    ax2b.fill_between(
+                        t,
+                        0,
+                        s["hand_contact"],
+                        color="tab:green",
+                        alpha=0.2,
+                        step="post",
+                        label="hand in contact",
+                    )
                     ax2b.plot(t, s["hand_stroke_active"], color="tab:green", lw=0.8, label="stroke")
                     ax2b.set_ylim(0, 4)
                     ax2b.set_yticks([])
                     ax2b.legend(loc="upper right", fontsize=7)
-                ax[0, j].set_title(f"{a} friction, {'constant gain' if g == 'constant' else 'VD-TG'}, {u} input")
+                ax[0, j].set_title(
+                    f"{a} friction, {'constant gain' if g == 'constant' else 'VD-TG'}, {u} input"
+                )
                 ax[2, j].set_xlabel("time [s]")
                 for r in range(3):
                     ax[r, j].grid(alpha=0.3)
@@ -248,7 +330,9 @@ def plot(results: Results, out_dir: Path) -> list[str]:
         ax[j].plot(v, s["vdtg"], label="VD-TG")
         ax[j].plot(v, s["constant"], label="constant gain")
         r, f = results.metrics[f"crossing_{a}_rise"], results.metrics[f"crossing_{a}_fall"]
-        ax[j].axvspan(r, f, color="tab:orange", alpha=0.15, label=f"VD-TG > constant: {r:.4f}-{f:.3f} rad/s")
+        ax[j].axvspan(
+            r, f, color="tab:orange", alpha=0.15, label=f"VD-TG > constant: {r:.4f}-{f:.3f} rad/s"
+        )
         ax[j].set_xlabel("|v_a| [rad/s]")
         ax[j].set_ylabel("gain [N m s/rad]")
         ax[j].set_title(f"{a} friction (Tab. {'4.4' if a == 'low' else '4.6'})")

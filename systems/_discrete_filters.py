@@ -8,11 +8,11 @@ and state, so a chain of them at one period has no hidden extra delay.
 from __future__ import annotations
 
 import numpy as np
+from powerassist.systems._ports import eval_input
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, EventStatus, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from powerassist.systems._ports import eval_input
 from powerassist.validation import positive
 
 SCALARS = [float, AutoDiffXd]
@@ -33,7 +33,9 @@ def observer_template(name: str, output_name: str, doc: str):
 
     def template(T):
         class Impl(LeafSystem_[T]):
-            def _construct(self, nominal_inertia, nominal_damping, time_constant, sample_period, converter=None):
+            def _construct(
+                self, nominal_inertia, nominal_damping, time_constant, sample_period, converter=None
+            ):
                 LeafSystem_[T].__init__(self, converter)
                 vals = positive(
                     [nominal_inertia, nominal_damping, time_constant, sample_period],
@@ -64,7 +66,9 @@ def observer_template(name: str, output_name: str, doc: str):
                 tau = eval_input(self, self._torque, context)[0]
                 z = context.get_discrete_state(self._z).GetAtIndex(0)
                 u = self._gain * v - tau
-                discrete_state.get_mutable_vector(self._z).SetAtIndex(0, self._a * z + (1 - self._a) * u)
+                discrete_state.get_mutable_vector(self._z).SetAtIndex(
+                    0, self._a * z + (1 - self._a) * u
+                )
                 return EventStatus.Succeeded()
 
         return Impl

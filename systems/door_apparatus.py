@@ -20,9 +20,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-
 from powerassist.systems.door_linkage import LinkageGeometry
 from powerassist.systems.velocity_dependent_triangular_gain import VdtgParameters
+
 from powerassist.validation import as_array, positive
 
 
@@ -46,7 +46,11 @@ class FrictionParameters:
     smoothing_velocity: float  # m/s, regularisation of sign(v)
 
     def __post_init__(self):
-        _positive_fields(self, ("viscous", "coulomb", "static", "stribeck_velocity", "smoothing_velocity"), "FrictionParameters")
+        _positive_fields(
+            self,
+            ("viscous", "coulomb", "static", "stribeck_velocity", "smoothing_velocity"),
+            "FrictionParameters",
+        )
         if self.static < self.coulomb:
             raise ValueError(
                 f"FrictionParameters: static friction {self.static} N must be >= Coulomb friction {self.coulomb} N"
@@ -71,12 +75,22 @@ class DoorPlantParameters:
     def __post_init__(self):
         _positive_fields(
             self,
-            ("door_inertia", "hinge_damping", "moving_mass", "force_limit", "continuous_force", "encoder_resolution", "door_length"),
+            (
+                "door_inertia",
+                "hinge_damping",
+                "moving_mass",
+                "force_limit",
+                "continuous_force",
+                "encoder_resolution",
+                "door_length",
+            ),
             "DoorPlantParameters",
         )
         lo, hi = self.angle_range_deg
         if not lo < hi:
-            raise ValueError(f"DoorPlantParameters.angle_range_deg must be increasing; got {self.angle_range_deg}")
+            raise ValueError(
+                f"DoorPlantParameters.angle_range_deg must be increasing; got {self.angle_range_deg}"
+            )
         th = np.radians(np.linspace(lo, hi, 50))
         self.linkage.check_reachable(th, "DoorPlantParameters.angle_range_deg")
 
@@ -99,12 +113,22 @@ class FspacControllerParameters:
     constant_gain: float  # N m s/rad, FSPAC with constant impedance (P gain)
     vdtg: VdtgParameters
     sample_period: float = 1e-3  # s: 1 kHz, one-sample computation delay  # assumption
-    velocity_filter_time_constant: float = 0.005  # s, on the encoder's backward difference  # assumption
+    velocity_filter_time_constant: float = (
+        0.005  # s, on the encoder's backward difference  # assumption
+    )
 
     def __post_init__(self):
         _positive_fields(
             self,
-            ("nominal_inertia", "nominal_damping", "model_inertia", "model_damping", "observer_time_constant", "sample_period", "velocity_filter_time_constant"),
+            (
+                "nominal_inertia",
+                "nominal_damping",
+                "model_inertia",
+                "model_damping",
+                "observer_time_constant",
+                "sample_period",
+                "velocity_filter_time_constant",
+            ),
             "FspacControllerParameters",
         )
         as_array([self.disturbance_gain, self.constant_gain], "FspacControllerParameters gains")
@@ -156,7 +180,9 @@ LOW_FRICTION = DoorApparatus(
             stribeck_velocity=5e-4,  # assumption: decayed below v1 = 0.005 rad/s (Sec. 3.2)
             smoothing_velocity=5e-5,  # assumption
         ),
-        linkage=LinkageGeometry(l1=0.3, l2=0.6, rail_axis="x", rail_offset=-0.2, branch=1),  # assumption
+        linkage=LinkageGeometry(
+            l1=0.3, l2=0.6, rail_axis="x", rail_offset=-0.2, branch=1
+        ),  # assumption
         force_limit=220.0,  # thesis Tab. 4.1, peak
         continuous_force=80.0,  # thesis Tab. 4.1
         encoder_resolution=0.078e-6,  # assumption: 20 um scale with 256-fold interpolation
@@ -183,7 +209,8 @@ HIGH_FRICTION = DoorApparatus(
     plant=DoorPlantParameters(
         door_inertia=5.0,  # the same door as the low-friction apparatus
         hinge_damping=0.5,  # assumption
-        moving_mass=0.5 + _ROTOR_INERTIA * (2 * np.pi / _LEAD) ** 2,  # nut and table + rotor reflected
+        moving_mass=0.5
+        + _ROTOR_INERTIA * (2 * np.pi / _LEAD) ** 2,  # nut and table + rotor reflected
         friction=FrictionParameters(
             viscous=280.0,  # assumption: N s/m, preloaded ballscrew; ~25 N m s/rad vs B_n = 29.15
             coulomb=15.0,  # assumption
@@ -191,8 +218,14 @@ HIGH_FRICTION = DoorApparatus(
             stribeck_velocity=1e-3,  # assumption: decayed below v1 = 0.01 rad/s (Sec. 4.2.2)
             smoothing_velocity=1e-4,  # assumption
         ),
-        linkage=LinkageGeometry(l1=0.3, l2=0.4, rail_axis="y", rail_offset=0.35, branch=-1),  # assumption
-        force_limit=2 * np.pi * 0.557 * 0.9 / _LEAD,  # assumption: 0.557 N m peak motor torque, 90 % screw efficiency
+        linkage=LinkageGeometry(
+            l1=0.3, l2=0.4, rail_axis="y", rail_offset=0.35, branch=-1
+        ),  # assumption
+        force_limit=2
+        * np.pi
+        * 0.557
+        * 0.9
+        / _LEAD,  # assumption: 0.557 N m peak motor torque, 90 % screw efficiency
         continuous_force=2 * np.pi * 0.159 * 0.9 / _LEAD,  # assumption: 0.159 N m rated
         encoder_resolution=_LEAD / 2**20,  # assumption: 20-bit rotary encoder on the motor
     ),

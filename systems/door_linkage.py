@@ -53,7 +53,9 @@ class LinkageGeometry:
     def __post_init__(self):
         positive([self.l1, self.l2], "LinkageGeometry (l1, l2) [m]", 2)
         if self.rail_axis not in ("x", "y"):
-            raise ValueError(f"LinkageGeometry.rail_axis must be 'x' or 'y'; got {self.rail_axis!r}")
+            raise ValueError(
+                f"LinkageGeometry.rail_axis must be 'x' or 'y'; got {self.rail_axis!r}"
+            )
         if self.branch not in (1, -1):
             raise ValueError(f"LinkageGeometry.branch must be +1 or -1; got {self.branch!r}")
 
@@ -101,7 +103,9 @@ class LinkageGeometry:
 
     def transmission_ratio_derivative(self, theta1, step: float = 1e-6):
         """``dh/dtheta1`` in m/rad^2 (central difference of the analytic ``h``)."""
-        return (self.transmission_ratio(theta1 + step) - self.transmission_ratio(theta1 - step)) / (2 * step)
+        return (self.transmission_ratio(theta1 + step) - self.transmission_ratio(theta1 - step)) / (
+            2 * step
+        )
 
     def link_angle(self, theta1):
         """Absolute link angle ``theta12 = theta1 + theta2`` (rad)."""
@@ -122,7 +126,9 @@ class LinkageGeometry:
         c = (tx * tx + ty * ty + self.l1**2 - self.l2**2) / (2 * self.l1 * r)
         cv = values_of(c)
         if np.any(np.abs(cv) > 1):
-            raise ValueError(f"door_angle: slider position {values_of(s)} m is outside the drive's workspace")
+            raise ValueError(
+                f"door_angle: slider position {values_of(s)} m is outside the drive's workspace"
+            )
         base = np.arctan2(ty, tx)
         off = np.arccos(c)
         # the sign whose solution gives back the reference angle (same assembly mode)

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+from powerassist.systems._ports import eval_input
+from powerassist.systems.door_apparatus import DoorPlantParameters, FrictionParameters
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from powerassist.systems._ports import eval_input
-from powerassist.systems.door_apparatus import DoorPlantParameters, FrictionParameters
 from powerassist.validation import values_of
 
 
@@ -18,9 +18,12 @@ def friction_force(slider_velocity, f: FrictionParameters):
     ``b v + (F_c + (F_s - F_c) exp(-(v/v_s)^2)) tanh(v / v_eps)``; float or AutoDiffXd.
     """
     v = slider_velocity
-    return f.viscous * v + (f.coulomb + (f.static - f.coulomb) * np.exp(-((v / f.stribeck_velocity) ** 2))) * np.tanh(
-        v / f.smoothing_velocity
-    )
+    # exp(-x^2) -> 0 and tanh(x) -> +-1 (derivative -> 0) far from zero velocity, as meant
+    with np.errstate(over="ignore", under="ignore"):
+        stribeck = np.exp(-((v / f.stribeck_velocity) ** 2))
+        return f.viscous * v + (f.coulomb + (f.static - f.coulomb) * stribeck) * np.tanh(
+            v / f.smoothing_velocity
+        )
 
 
 def door_acceleration(theta, omega, force, external_torque, p: DoorPlantParameters):
@@ -32,7 +35,11 @@ def door_acceleration(theta, omega, force, external_torque, p: DoorPlantParamete
     h = p.linkage.transmission_ratio(theta)
     dh = p.linkage.transmission_ratio_derivative(theta)
     M = p.door_inertia + p.moving_mass * h * h
-    rhs = h * (force - friction_force(h * omega, p.friction)) + external_torque - p.hinge_damping * omega
+    rhs = (
+        h * (force - friction_force(h * omega, p.friction))
+        + external_torque
+        - p.hinge_damping * omega
+    )
     return (rhs - p.moving_mass * h * dh * omega * omega) / M
 
 
@@ -63,16 +70,30 @@ def DoorPlant_(T):
         def _construct(self, params: DoorPlantParameters, converter=None):
             LeafSystem_[T].__init__(self, converter)
             if not isinstance(params, DoorPlantParameters):
-                raise TypeError(f"DoorPlant: params must be DoorPlantParameters; got {type(params).__name__}")
+                raise TypeError(
+                    f"DoorPlant: params must be DoorPlantParameters; got {type(params).__name__}"
+                )
             self._p = params
             th0 = np.radians(np.mean(params.angle_range_deg))
             self._state_index = self.DeclareContinuousState(BasicVector_[T]([th0, 0.0]), 1, 1, 0)
             self._force = self.DeclareVectorInputPort("actuator_force", 1)
             self._torque = self.DeclareVectorInputPort("external_torque", 1)
             state = {self.all_state_ticket()}
-            self.DeclareVectorOutputPort("door_angle", 1, lambda c, o: o.SetAtIndex(0, self._x(c)[0]), prerequisites_of_calc=state)
-            self.DeclareVectorOutputPort("door_velocity", 1, lambda c, o: o.SetAtIndex(0, self._x(c)[1]), prerequisites_of_calc=state)
-            self.DeclareVectorOutputPort("slider_position", 1, self._calc_slider, prerequisites_of_calc=state)
+            self.DeclareVectorOutputPort(
+                "door_angle",
+                1,
+                lambda c, o: o.SetAtIndex(0, self._x(c)[0]),
+                prerequisites_of_calc=state,
+            )
+            self.DeclareVectorOutputPort(
+                "door_velocity",
+                1,
+                lambda c, o: o.SetAtIndex(0, self._x(c)[1]),
+                prerequisites_of_calc=state,
+            )
+            self.DeclareVectorOutputPort(
+                "slider_position", 1, self._calc_slider, prerequisites_of_calc=state
+            )
             self.DeclareVectorOutputPort("drive_torque", 1, self._calc_drive_torque)
             self.DeclareStateOutputPort("state", self._state_index)
 
@@ -98,7 +119,9 @@ def DoorPlant_(T):
             lo, hi = np.radians(self._p.angle_range_deg)
             a = float(values_of(angle))
             if not (np.isfinite(a) and np.isfinite(velocity)):
-                raise ValueError(f"DoorPlant.set_door_state: angle and velocity must be finite; got {angle}, {velocity}")
+                raise ValueError(
+                    f"DoorPlant.set_door_state: angle and velocity must be finite; got {angle}, {velocity}"
+                )
             if not lo <= a <= hi:
                 raise ValueError(
                     f"DoorPlant.set_door_state: door angle {np.degrees(a):.4g} deg is outside the usable range "

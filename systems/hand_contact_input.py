@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from powerassist.systems._ports import eval_input
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
-from powerassist.systems._ports import eval_input
 from powerassist.validation import positive
 
 
@@ -26,9 +26,13 @@ class HandStroke:
 
     def __post_init__(self):
         if not self.end > self.start >= 0:
-            raise ValueError(f"HandStroke: need 0 <= start < end; got start={self.start}, end={self.end}")
+            raise ValueError(
+                f"HandStroke: need 0 <= start < end; got start={self.start}, end={self.end}"
+            )
         if self.direction not in (1, -1):
-            raise ValueError(f"HandStroke.direction must be +1 (push) or -1 (pull); got {self.direction}")
+            raise ValueError(
+                f"HandStroke.direction must be +1 (push) or -1 (pull); got {self.direction}"
+            )
         positive([self.stroke_deg], "HandStroke.stroke_deg", 1)
 
 
@@ -42,7 +46,11 @@ class HandParameters:
     damping: float = 15.0  # N s/m  # assumption
 
     def __post_init__(self):
-        positive([self.lever, self.stiffness, self.damping], "HandParameters (lever, stiffness, damping)", 3)
+        positive(
+            [self.lever, self.stiffness, self.damping],
+            "HandParameters (lever, stiffness, damping)",
+            3,
+        )
         for a, b in zip(self.strokes, self.strokes[1:], strict=False):
             if b.start < a.end:
                 raise ValueError(f"HandParameters: strokes overlap ({a} and {b})")
@@ -77,10 +85,20 @@ class HandContactInput(LeafSystem):
         # (index of the latched stroke or -1, hand start angle)
         self._latch = self.DeclareDiscreteState(BasicVector([-1.0, 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._update)
-        self.DeclareVectorOutputPort("external_torque", 1, lambda c, o: o.SetAtIndex(0, self._contact(c)[0]))
-        self.DeclareVectorOutputPort("hand_force", 1, lambda c, o: o.SetAtIndex(0, self._contact(c)[1]))
-        self.DeclareVectorOutputPort("hand_contact", 1, lambda c, o: o.SetAtIndex(0, float(self._contact(c)[1] > 0)))
-        self.DeclareVectorOutputPort("hand_stroke_active", 1, lambda c, o: o.SetAtIndex(0, float(self._active(c.get_time()) >= 0)))
+        self.DeclareVectorOutputPort(
+            "external_torque", 1, lambda c, o: o.SetAtIndex(0, self._contact(c)[0])
+        )
+        self.DeclareVectorOutputPort(
+            "hand_force", 1, lambda c, o: o.SetAtIndex(0, self._contact(c)[1])
+        )
+        self.DeclareVectorOutputPort(
+            "hand_contact", 1, lambda c, o: o.SetAtIndex(0, float(self._contact(c)[1] > 0))
+        )
+        self.DeclareVectorOutputPort(
+            "hand_stroke_active",
+            1,
+            lambda c, o: o.SetAtIndex(0, float(self._active(c.get_time()) >= 0)),
+        )
 
     def _active(self, t: float) -> int:
         for i, s in enumerate(self._p.strokes):
@@ -129,6 +147,8 @@ def default_hand_schedule(apparatus: str) -> HandParameters:
     for k in range(n):
         d = 1 if k % 2 == 0 else -1
         # the low-friction door coasts far after a push: shorter strokes keep it in its range
-        strokes.append(HandStroke(t, t + 1.7 if d > 0 else t + 1.3, d, 15.0 if apparatus == "low" else 25.0))
+        strokes.append(
+            HandStroke(t, t + 1.7 if d > 0 else t + 1.3, d, 15.0 if apparatus == "low" else 25.0)
+        )
         t = strokes[-1].end + 0.7
     return HandParameters(tuple(strokes))

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+from powerassist.systems._ports import eval_input
 from pydrake.systems.framework import LeafSystem
 
-from powerassist.systems._ports import eval_input
 from powerassist.validation import positive, values_of
 
 GRAVITY = 9.80665  # m/s^2
@@ -48,7 +48,12 @@ class HangingWeightInput(LeafSystem):
     def __init__(self, mass: float, door_length: float, pulley_position, home_angle: float):
         super().__init__()
         positive([mass, door_length], "HangingWeightInput (mass [kg], door_length [m])", 2)
-        self._args = (float(mass), float(door_length), tuple(float(v) for v in pulley_position), float(home_angle))
+        self._args = (
+            float(mass),
+            float(door_length),
+            tuple(float(v) for v in pulley_position),
+            float(home_angle),
+        )
         self._angle = self.DeclareVectorInputPort("door_angle", 1)
         self.DeclareVectorOutputPort("external_torque", 1, self._calc)
 

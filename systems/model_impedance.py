@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+from powerassist.systems._discrete_filters import SCALARS
+from powerassist.systems._ports import eval_input
 from pydrake.systems.framework import BasicVector_, EventStatus, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from powerassist.systems._discrete_filters import SCALARS
-from powerassist.systems._ports import eval_input
 from powerassist.validation import positive
 
 
@@ -37,7 +37,11 @@ def ModelImpedance_(T):
     class Impl(LeafSystem_[T]):
         def _construct(self, model_inertia, model_damping, sample_period, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            vals = positive([model_inertia, model_damping, sample_period], "ModelImpedance (J_M, B_M, sample_period)", 3)
+            vals = positive(
+                [model_inertia, model_damping, sample_period],
+                "ModelImpedance (J_M, B_M, sample_period)",
+                3,
+            )
             self._args = tuple(float(v) for v in vals)
             JM, BM, Ts = self._args
             self._a = float(np.exp(-Ts * BM / JM))

@@ -11,11 +11,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from powerassist.systems._ports import eval_input
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from powerassist.systems._ports import eval_input
 from powerassist.validation import as_array, values_of
 
 
@@ -41,15 +41,23 @@ class VdtgParameters:
     v3: float
 
     def __post_init__(self):
-        vals = as_array([self.vg_max, self.v1, self.v2, self.v3], "VdtgParameters (vg_max, v1, v2, v3)")
+        vals = as_array(
+            [self.vg_max, self.v1, self.v2, self.v3], "VdtgParameters (vg_max, v1, v2, v3)"
+        )
         if vals[0] <= 0:
-            raise ValueError(f"VdtgParameters: vg_max must be > 0 (a negative gain destabilises); got {self.vg_max}")
+            raise ValueError(
+                f"VdtgParameters: vg_max must be > 0 (a negative gain destabilises); got {self.vg_max}"
+            )
         if self.v1 < 0:
             raise ValueError(f"VdtgParameters: v1 must be >= 0 rad/s; got {self.v1}")
         if not self.v1 < self.v2:
-            raise ValueError(f"VdtgParameters: inconsistent VD-TG, need v1 < v2; got v1 = {self.v1} >= v2 = {self.v2} rad/s")
+            raise ValueError(
+                f"VdtgParameters: inconsistent VD-TG, need v1 < v2; got v1 = {self.v1} >= v2 = {self.v2} rad/s"
+            )
         if not self.v2 < self.v3:
-            raise ValueError(f"VdtgParameters: inconsistent VD-TG, need v2 < v3; got v2 = {self.v2} >= v3 = {self.v3} rad/s")
+            raise ValueError(
+                f"VdtgParameters: inconsistent VD-TG, need v2 < v3; got v2 = {self.v2} >= v3 = {self.v3} rad/s"
+            )
 
 
 def vdtg_gain(velocity, params: VdtgParameters):
@@ -64,7 +72,9 @@ def vdtg_gain(velocity, params: VdtgParameters):
     rise = params.vg_max * (a - params.v1) / (params.v2 - params.v1)
     fall = params.vg_max * (params.v3 - a) / (params.v3 - params.v2)
     zero = 0.0 * a
-    return np.where(av < params.v1, zero, np.where(av < params.v2, rise, np.where(av < params.v3, fall, zero)))
+    return np.where(
+        av < params.v1, zero, np.where(av < params.v2, rise, np.where(av < params.v3, fall, zero))
+    )
 
 
 def vdtg_crossings(params: VdtgParameters, constant_gain: float) -> tuple[float, float]:
@@ -156,7 +166,7 @@ ConstantFeedbackGain_ = _gain_template(
 VelocityDependentTriangularGain = VelocityDependentTriangularGain_[None]
 
 
-def ConstantFeedbackGain(gain: float):  # noqa: N802 (a constructor, named like the class)
+def ConstantFeedbackGain(gain: float):
     """The float instance of :data:`ConstantFeedbackGain_` with gain ``gain`` (N m s/rad, >= 0)."""
     g = float(as_array([gain], "ConstantFeedbackGain gain [N m s/rad]")[0])
     if g < 0:

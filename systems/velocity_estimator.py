@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from pydrake.systems.framework import BasicVector_, EventStatus, LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
-
 from powerassist.systems._discrete_filters import SCALARS, lowpass_pole
 from powerassist.systems._ports import eval_input
+from pydrake.systems.framework import BasicVector_, EventStatus, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
 
 
 @TemplateSystem.define("VelocityEstimator_", T_list=SCALARS)
@@ -44,7 +43,9 @@ def VelocityEstimator_(T):
 
         def set_initial_angle(self, context, angle, velocity=0.0) -> None:
             """Start at ``angle`` (rad) moving at ``velocity`` (rad/s): no jump at the first sample."""
-            context.get_mutable_discrete_state(self._x).SetFromVector([angle - velocity * self._Ts, velocity])
+            context.get_mutable_discrete_state(self._x).SetFromVector(
+                [angle - velocity * self._Ts, velocity]
+            )
 
         def _estimate(self, context):
             th = eval_input(self, self._angle, context)[0]
