@@ -16,6 +16,7 @@ STUDY_MODULES = {
     "biwi_max_force": "powerassist.studies.biwi_max_force",
     "fspac_door": "powerassist.studies.fspac_door",
     "fspac_stability": "powerassist.studies.fspac_stability",
+    "infnorm_dynamic": "powerassist.studies.infnorm_dynamic",
 }
 
 

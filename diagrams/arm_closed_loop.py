@@ -1,0 +1,177 @@
+"""Closed-loop diagrams of the bi-articularly actuated arm (both papers) and their simulation.
+
+One diagram can hold an ensemble of ``num_arms`` independent arms (ports of size N x k), so a
+sweep over directions or configurations is a single simulation. Settling times and total errors
+are taken from the integrator's dense output, not from a fixed logging grid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
+from powerassist.systems.arm_controllers import PAPER_GAINS, MaxForceArmController, OperationalSpacePdController
+from powerassist.systems.arm_dynamics import TwoLinkArmParameters, forward_kinematics
+from powerassist.systems.biarticular_transmission import BiarticularTransmission
+from powerassist.systems.muscle_model import MuscleModel
+from powerassist.systems.redundancy import MuscleLimits
+from powerassist.systems.two_link_arm_plant import TwoLinkArmPlant
+
+CONTROLLERS = ("two_norm", "infinity_norm", "pdc", "nlpdc")
+
+#: Muscle maxima (Nm) for PDC/NLPDC: "designed big enough not to saturate" (NLPDC paper Sec. V);
+#: the result does not depend on the value since eq. (20) scales the activations.
+NONSATURATING_LIMITS = (1000.0, 1000.0, 1000.0)
+
+
+def make_arm_diagram(
+    controller: str,
+    num_arms: int = 1,
+    *,
+    params: TwoLinkArmParameters | None = None,
+    gains=PAPER_GAINS,
+    limit_mode: str = "none",
+    tau_max: float = 0.5760,
+    limits: MuscleLimits | None = None,
+    plant=None,
+) -> Diagram:
+    """Plant, controller and transmission for ``num_arms`` arms.
+
+    Parameters
+    ----------
+    controller : {"two_norm", "infinity_norm", "pdc", "nlpdc"}
+        Eq. (17) with the 2-norm or infinity norm (infinity-norm paper), or the NLPDC paper's
+        PDC / NLPDC controller.
+    num_arms : int
+        Ensemble size.
+    limit_mode, tau_max
+        Actuator limit for the 2-norm / infinity-norm controllers (see
+        :class:`~powerassist.systems.arm_controllers.OperationalSpacePdController`).
+    limits : MuscleLimits
+        Maximum muscle forces for PDC / NLPDC (default :data:`NONSATURATING_LIMITS`).
+    plant : System, optional
+        A plant with the ports of :class:`TwoLinkArmPlant` (e.g. the MultibodyPlant version).
+
+    Returns
+    -------
+    Diagram
+        Input ``desired_position`` (m, 2 per arm); outputs ``state``, ``end_effector_position``,
+        ``actuator_torque`` and ``joint_torque`` (and ``muscle_activation`` for PDC/NLPDC).
+        Subsystems ``plant``, ``controller``, ``transmission`` (and ``muscles``).
+    """
+    if controller not in CONTROLLERS:
+        raise ValueError(f"make_arm_diagram: controller must be one of {CONTROLLERS}; got {controller!r}")
+    p = params or TwoLinkArmParameters()
+    b = DiagramBuilder()
+    pl = b.AddNamedSystem("plant", plant if plant is not None else TwoLinkArmPlant(p, num_arms))
+    tr = b.AddNamedSystem("transmission", BiarticularTransmission(num_arms))
+    if controller in ("two_norm", "infinity_norm"):
+        ctl = b.AddNamedSystem("controller", OperationalSpacePdController(controller, p, gains, tau_max, limit_mode, num_arms))
+        tau = ctl.GetOutputPort("actuator_torque")
+    else:
+        lim = limits or MuscleLimits.symmetric(NONSATURATING_LIMITS)
+        ctl = b.AddNamedSystem("controller", MaxForceArmController(controller, p, lim, gains, num_arms))
+        mus = b.AddNamedSystem("muscles", MuscleModel(lim, num_arms))
+        b.Connect(ctl.GetOutputPort("muscle_activation"), mus.GetInputPort("muscle_activation"))
+        b.ExportOutput(ctl.GetOutputPort("muscle_activation"), "muscle_activation")
+        tau = mus.GetOutputPort("actuator_torque")
+    b.Connect(tau, tr.GetInputPort("actuator_torque"))
+    b.Connect(tr.GetOutputPort("joint_torque"), pl.GetInputPort("joint_torque"))
+    b.Connect(pl.GetOutputPort("state"), ctl.GetInputPort("state"))
+    b.ExportInput(ctl.GetInputPort("desired_position"), "desired_position")
+    b.ExportOutput(pl.GetOutputPort("state"), "state")
+    b.ExportOutput(pl.GetOutputPort("end_effector_position"), "end_effector_position")
+    b.ExportOutput(tau, "actuator_torque")
+    b.ExportOutput(tr.GetOutputPort("joint_torque"), "joint_torque")
+    d = b.Build()
+    d.set_name(f"arm_{controller}_x{num_arms}")
+    return d
+
+
+@dataclass
+class ArmRun:
+    """A simulated ensemble: the dense state trajectory and what was asked of it."""
+
+    diagram: Diagram
+    trajectory: object  # PiecewisePolynomial of the plant state (4 N), from dense output
+    desired_position: np.ndarray  # (N, 2), m
+    initial_state: np.ndarray  # (N, 4)
+    t_final: float
+    params: TwoLinkArmParameters
+
+    def states(self, t: float) -> np.ndarray:
+        """Plant states at time ``t`` (s), shape ``(N, 4)``."""
+        return np.asarray(self.trajectory.value(t)).reshape(-1, 4)
+
+
+def simulate_arms(diagram: Diagram, q0, X_des, t_final: float, accuracy: float = 1e-8, params: TwoLinkArmParameters | None = None) -> ArmRun:
+    """Simulate from rest at configurations ``q0`` (rad, ``(N, 2)`` or ``(2,)``) towards ``X_des``.
+
+    Uses Drake's error-controlled RK3 with dense output (Hermite interpolation between steps).
+    """
+    p = params or TwoLinkArmParameters()
+    plant = diagram.GetSubsystemByName("plant")
+    n = getattr(plant, "num_arms", 1)
+    q0 = np.broadcast_to(np.asarray(q0, dtype=float), (n, 2))
+    X_des = np.broadcast_to(np.asarray(X_des, dtype=float), (n, 2))
+    x0 = np.column_stack([q0, np.zeros((n, 2))])
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    pctx = plant.GetMyMutableContextFromRoot(ctx)
+    if hasattr(plant, "set_arm_states"):
+        plant.set_arm_states(pctx, x0)
+    else:
+        plant.SetPositionsAndVelocities(pctx, x0.ravel())
+    diagram.GetInputPort("desired_position").FixValue(ctx, X_des.ravel())
+    integ = sim.get_mutable_integrator()
+    integ.set_target_accuracy(accuracy)
+    sim.Initialize()
+    integ.StartDenseIntegration()
+    try:
+        sim.AdvanceTo(t_final)
+    except (RuntimeError, ValueError) as err:
+        integ.StopDenseIntegration()
+        raise RuntimeError(f"{diagram.get_name()}: simulation failed at t = {ctx.get_time():.4f} s: {err}") from err
+    traj = integ.StopDenseIntegration()
+    return ArmRun(diagram, traj, np.array(X_des), x0, t_final, p)
+
+
+def settling(run: ArmRun, dist: float, band: float = 0.02, dt: float = 1e-3):
+    """Settling time ``st`` (s) and total error ``errtot`` (m s) per arm (NLPDC paper (21)-(22)).
+
+    ``err(t) = |X_des - X(t)|`` is evaluated from the dense output every ``dt``; ``st`` is the
+    last time err enters the band ``band * dist`` and stays, interpolated linearly between
+    samples; ``errtot`` is the trapezoidal integral of err from 0 to ``st`` (ERRATA). Arms not
+    settled by the end get NaN.
+    """
+    lim = band * dist
+    ts = np.arange(0.0, run.t_final + 0.5 * dt, dt)
+    n = run.desired_position.shape[0]
+    inside = np.zeros(n, dtype=bool)
+    st = np.full(n, np.nan)
+    errtot = np.full(n, np.nan)
+    integral = np.zeros(n)
+    e_prev = None
+    t_prev = 0.0
+    for t in ts:
+        X = forward_kinematics(run.states(t)[:, :2], run.params.lengths)
+        e = np.hypot(*(run.desired_position - X).T)
+        if e_prev is not None:
+            now_in = e <= lim
+            enter = now_in & ~inside
+            # crossing time within [t_prev, t], linear in err
+            frac = np.clip((e_prev - lim) / np.maximum(e_prev - e, 1e-300), 0.0, 1.0)
+            tc = t_prev + frac * (t - t_prev)
+            part = 0.5 * (e_prev + (e_prev + frac * (e - e_prev))) * (tc - t_prev)
+            st = np.where(enter, tc, st)
+            errtot = np.where(enter, integral + part, errtot)
+            left = inside & ~now_in
+            st = np.where(left, np.nan, st)
+            errtot = np.where(left, np.nan, errtot)
+            integral = integral + 0.5 * (e_prev + e) * (t - t_prev)
+            inside = now_in
+        e_prev, t_prev = e, t
+    return st, errtot

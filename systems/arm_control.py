@@ -1,0 +1,109 @@
+"""Controller math for the two-link arm papers, vectorised over many arms.
+
+References
+----------
+Infinity-norm paper eq. (17) (operational-space PD with inertia linearisation) and the
+actuator-limit scaling of Sec. V; NLPDC paper eqs. (19)-(20) with the equivalent-force reading
+of ERRATA.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from powerassist.systems import redundancy as rr
+from powerassist.systems.arm_dynamics import TwoLinkArmParameters, forward_kinematics, jacobian_dot_qdot, mass_matrix
+from powerassist.systems.arm_kinematics import check_nonsingular, jacobian
+
+#: Step of the papers' scaling loop: T_inp (1 - 0.001 j), j = 0, 1, ...
+SCALING_STEP = 1e-3
+
+
+def _solve2(A, b):
+    det = A[..., 0, 0] * A[..., 1, 1] - A[..., 0, 1] * A[..., 1, 0]
+    return np.stack(
+        [(A[..., 1, 1] * b[..., 0] - A[..., 0, 1] * b[..., 1]) / det, (-A[..., 1, 0] * b[..., 0] + A[..., 0, 0] * b[..., 1]) / det], -1
+    )
+
+
+def end_effector_state(x, p: TwoLinkArmParameters):
+    """``(q, qd, X, Xdot, J)`` from plant states ``x`` of shape ``(..., 4)``."""
+    q, qd = x[..., :2], x[..., 2:]
+    J = jacobian(q, p.lengths)
+    return q, qd, forward_kinematics(q, p.lengths), np.einsum("...ij,...j->...i", J, qd), J
+
+
+def operational_space_pd(x, X_des, p: TwoLinkArmParameters, P: float, D: float) -> np.ndarray:
+    """Joint torques of eq. (17): ``T = I(q) J^-1 (P (X_des - X) - D Xdot - Jdot qdot)`` (Nm).
+
+    Coriolis terms are in the plant but not compensated (ERRATA).
+
+    Raises
+    ------
+    ValueError
+        At a singular configuration (theta2 = 0 or 180 deg), naming it.
+    """
+    q, qd, X, Xd, J = end_effector_state(x, p)
+    check_nonsingular(q, p.lengths, where="operational-space controller")
+    a = P * (X_des - X) - D * Xd - jacobian_dot_qdot(q, qd, p.lengths)
+    return np.einsum("...ij,...j->...i", mass_matrix(q, p), _solve2(J, a))
+
+
+def resolve_with_limit(T, method: str, tau_max: float, mode: str) -> np.ndarray:
+    """Actuator torques for joint torques ``T`` with the papers' actuator limit.
+
+    Parameters
+    ----------
+    T : array_like, shape (..., 2)
+        Desired joint torques, Nm.
+    method : {"two_norm", "infinity_norm"}
+        Redundancy resolution (equal limits, so the weights are equal).
+    tau_max : float or array_like, shape (...)
+        Actuator limit, Nm (one per arm allowed).
+    mode : {"none", "loop", "exact"}
+        ``"none"``: actuator_lim = 1, no limit. ``"loop"``: actuator_lim = 2 as the paper,
+        ``T (1 - 0.001 j)`` for the first j that respects the limit. ``"exact"``: the largest
+        scaling ``min(1, tau_max / max |tau|)`` (the resolvers are homogeneous).
+    """
+    resolver = {"two_norm": rr.two_norm_torques, "infinity_norm": rr.infinity_norm_torques}[method]
+    w = (1.0, 1.0, 1.0)
+    tau = resolver(T, w)
+    if mode == "none":
+        return tau
+    peak = np.max(np.abs(tau), axis=-1)
+    tau_max = np.asarray(tau_max, dtype=float)
+    if mode == "exact":
+        s = np.minimum(1.0, tau_max / np.maximum(peak, 1e-300))
+    elif mode == "loop":
+        # smallest j with peak (1 - 0.001 j) <= tau_max (the loop tests the resolved torques)
+        j = np.where(peak > tau_max, np.ceil((1.0 - tau_max / np.maximum(peak, 1e-300)) / SCALING_STEP - 1e-9), 0.0)
+        s = np.maximum(1.0 - SCALING_STEP * j, 0.0)
+    else:
+        raise ValueError(f"resolve_with_limit: mode must be 'none', 'loop' or 'exact'; got {mode!r}")
+    return tau * s[..., None]
+
+
+def max_force_activations(x, X_des, p: TwoLinkArmParameters, P: float, D: float, method: str, limits: rr.MuscleLimits):
+    """NLPDC paper controller: muscle activations (N) for PDC or NLPDC, eqs. (19)-(20).
+
+    ``F^v = P (X_des - X) - D Xdot`` (19); the equivalent end-effector force that also carries the
+    inertia compensation of Fig. 6 is ``F_eq = J^-T I(q) J^-1 (F^v - Jdot qdot)`` (ERRATA); its
+    direction selects the maximum-force activations (Tab. I), scaled by ``|F_eq| / |F^max|`` (20).
+
+    Returns
+    -------
+    activations : numpy.ndarray, shape (..., 6)
+    F_eq : numpy.ndarray, shape (..., 2)
+    """
+    q, qd, X, Xd, J = end_effector_state(x, p)
+    check_nonsingular(q, p.lengths, where=f"{method} arm controller")
+    Fv = P * (X_des - X) - D * Xd
+    T = np.einsum("...ij,...j->...i", mass_matrix(q, p), _solve2(J, Fv - jacobian_dot_qdot(q, qd, p.lengths)))
+    F_eq = _solve2(np.swapaxes(J, -1, -2), T)
+    mag = np.hypot(F_eq[..., 0], F_eq[..., 1])
+    theta = np.arctan2(F_eq[..., 1], F_eq[..., 0])
+    fn = rr.pdc_activations if method == "pdc" else rr.nlpdc_activations
+    act_max = fn(theta, q, limits, p.lengths)
+    F_max = rr.end_effector_force(rr.activations_to_torques(act_max, limits.moment_arm) @ rr.TRANSMISSION.T, q, p.lengths)
+    scale = mag / np.maximum(np.hypot(F_max[..., 0], F_max[..., 1]), 1e-300)
+    return act_max * scale[..., None], F_eq
