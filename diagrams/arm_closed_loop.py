@@ -10,15 +10,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Diagram, DiagramBuilder
-
-from powerassist.systems.arm_controllers import PAPER_GAINS, MaxForceArmController, OperationalSpacePdController
+from powerassist.systems.arm_controllers import (
+    PAPER_GAINS,
+    MaxForceArmController,
+    OperationalSpacePdController,
+)
 from powerassist.systems.arm_dynamics import TwoLinkArmParameters, forward_kinematics
 from powerassist.systems.biarticular_transmission import BiarticularTransmission
 from powerassist.systems.muscle_model import MuscleModel
 from powerassist.systems.redundancy import MuscleLimits
 from powerassist.systems.two_link_arm_plant import TwoLinkArmPlant
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder
 
 CONTROLLERS = ("two_norm", "infinity_norm", "pdc", "nlpdc")
 
@@ -63,17 +66,24 @@ def make_arm_diagram(
         Subsystems ``plant``, ``controller``, ``transmission`` (and ``muscles``).
     """
     if controller not in CONTROLLERS:
-        raise ValueError(f"make_arm_diagram: controller must be one of {CONTROLLERS}; got {controller!r}")
+        raise ValueError(
+            f"make_arm_diagram: controller must be one of {CONTROLLERS}; got {controller!r}"
+        )
     p = params or TwoLinkArmParameters()
     b = DiagramBuilder()
     pl = b.AddNamedSystem("plant", plant if plant is not None else TwoLinkArmPlant(p, num_arms))
     tr = b.AddNamedSystem("transmission", BiarticularTransmission(num_arms))
     if controller in ("two_norm", "infinity_norm"):
-        ctl = b.AddNamedSystem("controller", OperationalSpacePdController(controller, p, gains, tau_max, limit_mode, num_arms))
+        ctl = b.AddNamedSystem(
+            "controller",
+            OperationalSpacePdController(controller, p, gains, tau_max, limit_mode, num_arms),
+        )
         tau = ctl.GetOutputPort("actuator_torque")
     else:
         lim = limits or MuscleLimits.symmetric(NONSATURATING_LIMITS)
-        ctl = b.AddNamedSystem("controller", MaxForceArmController(controller, p, lim, gains, num_arms))
+        ctl = b.AddNamedSystem(
+            "controller", MaxForceArmController(controller, p, lim, gains, num_arms)
+        )
         mus = b.AddNamedSystem("muscles", MuscleModel(lim, num_arms))
         b.Connect(ctl.GetOutputPort("muscle_activation"), mus.GetInputPort("muscle_activation"))
         b.ExportOutput(ctl.GetOutputPort("muscle_activation"), "muscle_activation")
@@ -107,10 +117,89 @@ class ArmRun:
         return np.asarray(self.trajectory.value(t)).reshape(-1, 4)
 
 
-def simulate_arms(diagram: Diagram, q0, X_des, t_final: float, accuracy: float = 1e-8, params: TwoLinkArmParameters | None = None) -> ArmRun:
+def _arm_logger(diagram: Diagram, log, params: TwoLinkArmParameters, X_des: np.ndarray):
+    """A Simulator monitor writing every step's signals of every arm to ``log`` (an McapLog)."""
+    from powerassist.systems.arm_kinematics import end_effector_force
+    from pydrake.systems.framework import EventStatus
+
+    n = X_des.shape[0]
+    has_act = diagram.HasOutputPort("muscle_activation")
+    for k in range(n):
+        log.channel(
+            f"/arm{k}/joint",
+            ("q1", "q2", "qd1", "qd2"),
+            {"q1": "rad", "q2": "rad", "qd1": "rad/s", "qd2": "rad/s"},
+        )
+        log.channel(
+            f"/arm{k}/end_effector",
+            ("x", "y", "x_des", "y_des", "err"),
+            dict.fromkeys(("x", "y", "x_des", "y_des", "err"), "m"),
+        )
+        log.channel(
+            f"/arm{k}/torque",
+            ("T1", "T2", "tau1", "tau2", "tau3"),
+            dict.fromkeys(("T1", "T2", "tau1", "tau2", "tau3"), "Nm"),
+        )
+        log.channel(f"/arm{k}/force", ("Fx", "Fy"), {"Fx": "N", "Fy": "N"})
+        if has_act:
+            log.channel(f"/arm{k}/activation", ("e1", "f1", "e2", "f2", "e3", "f3"), None)
+
+    def monitor(context):
+        t = context.get_time()
+        x = diagram.GetOutputPort("state").Eval(context).reshape(n, 4)
+        X = diagram.GetOutputPort("end_effector_position").Eval(context).reshape(n, 2)
+        T = diagram.GetOutputPort("joint_torque").Eval(context).reshape(n, 2)
+        tau = diagram.GetOutputPort("actuator_torque").Eval(context).reshape(n, 3)
+        act = (
+            diagram.GetOutputPort("muscle_activation").Eval(context).reshape(n, 6)
+            if has_act
+            else None
+        )
+        for name, v in (
+            ("state", x),
+            ("end_effector_position", X),
+            ("joint_torque", T),
+            ("actuator_torque", tau),
+        ):
+            if not np.all(np.isfinite(v)):
+                return EventStatus.Failed(None, f"signal {name} is not finite at t = {t:.6g} s")
+        F = end_effector_force(T, x[:, :2], params.lengths)
+        for k in range(n):
+            log.write(f"/arm{k}/joint", t, x[k])
+            err = float(np.hypot(*(X_des[k] - X[k])))
+            log.write(f"/arm{k}/end_effector", t, [*X[k], *X_des[k], err])
+            log.write(f"/arm{k}/torque", t, [*T[k], *tau[k]])
+            log.write(f"/arm{k}/force", t, F[k])
+            if has_act:
+                log.write(f"/arm{k}/activation", t, act[k])
+        return EventStatus.Succeeded()
+
+    return monitor
+
+
+def simulate_arms(
+    diagram: Diagram,
+    q0,
+    X_des,
+    t_final: float,
+    accuracy: float = 1e-8,
+    params: TwoLinkArmParameters | None = None,
+    log=None,
+) -> ArmRun:
     """Simulate from rest at configurations ``q0`` (rad, ``(N, 2)`` or ``(2,)``) towards ``X_des``.
 
     Uses Drake's error-controlled RK3 with dense output (Hermite interpolation between steps).
+    With ``log`` (an open :class:`~powerassist.logs.McapLog`) every step's q, qdot, X, X_des,
+    err, T, tau, activations and F of every arm are logged as the run goes, so a run that fails
+    keeps what it logged.
+
+    Raises
+    ------
+    ValueError
+        If a target lies outside the workspace (farther than l1 + l2 or nearer than |l1 - l2|).
+    RuntimeError
+        If the simulation fails, e.g. a non-finite signal or a singular configuration on the
+        way, naming the signal or configuration and the time.
     """
     p = params or TwoLinkArmParameters()
     plant = diagram.GetSubsystemByName("plant")
@@ -118,6 +207,15 @@ def simulate_arms(diagram: Diagram, q0, X_des, t_final: float, accuracy: float =
     q0 = np.broadcast_to(np.asarray(q0, dtype=float), (n, 2))
     X_des = np.broadcast_to(np.asarray(X_des, dtype=float), (n, 2))
     x0 = np.column_stack([q0, np.zeros((n, 2))])
+    r = np.hypot(X_des[:, 0], X_des[:, 1])
+    l1, l2 = p.lengths
+    bad = (r > l1 + l2) | (r < abs(l1 - l2))
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise ValueError(
+            f"simulate_arms: target {k} at ({X_des[k, 0]:.4g}, {X_des[k, 1]:.4g}) m is outside the workspace "
+            f"({abs(l1 - l2):g} <= |X| <= {l1 + l2:g} m)"
+        )
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
     pctx = plant.GetMyMutableContextFromRoot(ctx)
@@ -128,13 +226,17 @@ def simulate_arms(diagram: Diagram, q0, X_des, t_final: float, accuracy: float =
     diagram.GetInputPort("desired_position").FixValue(ctx, X_des.ravel())
     integ = sim.get_mutable_integrator()
     integ.set_target_accuracy(accuracy)
+    if log is not None:
+        sim.set_monitor(_arm_logger(diagram, log, p, np.asarray(X_des)))
     sim.Initialize()
     integ.StartDenseIntegration()
     try:
         sim.AdvanceTo(t_final)
     except (RuntimeError, ValueError) as err:
         integ.StopDenseIntegration()
-        raise RuntimeError(f"{diagram.get_name()}: simulation failed at t = {ctx.get_time():.4f} s: {err}") from err
+        raise RuntimeError(
+            f"{diagram.get_name()}: simulation failed at t = {ctx.get_time():.4f} s: {err}"
+        ) from err
     traj = integ.StopDenseIntegration()
     return ArmRun(diagram, traj, np.array(X_des), x0, t_final, p)
 

@@ -30,14 +30,37 @@ def _cmd_studies(args) -> int:
     return 0
 
 
-def run_study(name: str, out: Path, quick: bool = False) -> dict[str, str]:
-    """Run one study, write its results and figures under ``out/NAME``; return the verdicts."""
+def run_study(
+    name: str,
+    out: Path,
+    quick: bool = False,
+    executor: str | None = None,
+    resume: bool = False,
+    log: bool = False,
+) -> dict[str, str]:
+    """Run one study, write its results and figures under ``out/NAME``; return the verdicts.
+
+    Studies that sweep take ``executor``, ``resume`` and a ``work_dir`` for their sweep store;
+    studies that log take ``log`` (an open McapLog on ``out/NAME/runs.mcap``).
+    """
+    import inspect
+
+    from powerassist.logs import McapLog
     from powerassist.studies import get_study
 
     mod = get_study(name)
     t0 = time.perf_counter()
-    results = mod.run(quick=quick)
     study_dir = Path(out) / name
+    params = inspect.signature(mod.run).parameters
+    kwargs = {}
+    if "executor" in params:
+        kwargs.update(executor=executor, resume=resume, work_dir=study_dir)
+    if log and "log" in params:
+        with McapLog(study_dir / "runs.mcap") as mlog:
+            results = mod.run(quick=quick, log=mlog, **kwargs)
+        print(f"{name}: {mlog.count} log messages -> {study_dir}/runs.mcap")
+    else:
+        results = mod.run(quick=quick, **kwargs)
     results.save(study_dir)  # results first: a failing plot loses no numbers
     results.figures = mod.plot(results, study_dir)
     results.save(study_dir)
@@ -70,7 +93,14 @@ def _cmd_run(args) -> int:
         return 2
     failed = False
     for name in names:
-        verdicts = run_study(name, args.out, quick=args.quick)
+        verdicts = run_study(
+            name,
+            args.out,
+            quick=args.quick,
+            executor=args.executor,
+            resume=args.resume,
+            log=args.log,
+        )
         failed |= any(v == "fail" for v in verdicts.values())
     if args.study == "all":
         md, html = write_report(args.out)
@@ -141,6 +171,22 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=Path, default=Path("out"), help="output folder (default: out/)")
     r.add_argument(
         "--strict", action="store_true", help="exit with status 1 if any document check fails"
+    )
+    r.add_argument(
+        "--executor",
+        default="local",
+        help="where sweep cases run: local (a process pool over all cores, default), dask-local "
+        "(a dask LocalCluster), or dask://HOST:PORT (needs powerassist[cluster])",
+    )
+    r.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted sweep from out/STUDY/sweep.jsonl",
+    )
+    r.add_argument(
+        "--log",
+        action="store_true",
+        help="write the single runs' signals to out/STUDY/runs.mcap (Foxglove)",
     )
     r.set_defaults(func=_cmd_run)
 

@@ -17,6 +17,7 @@ STUDY_MODULES = {
     "fspac_door": "powerassist.studies.fspac_door",
     "fspac_stability": "powerassist.studies.fspac_stability",
     "infnorm_dynamic": "powerassist.studies.infnorm_dynamic",
+    "nlpdc_dynamic": "powerassist.studies.nlpdc_dynamic",
 }
 
 

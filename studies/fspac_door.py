@@ -24,14 +24,12 @@ Run it with ``powerassist run fspac_door [--quick] [--out DIR]``.
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from powerassist.systems.door_apparatus import door_apparatus
 from powerassist.systems.velocity_dependent_triangular_gain import vdtg_crossings, vdtg_gain
-from tqdm import tqdm
 
 from powerassist.results import Check, Results
 
@@ -70,12 +68,20 @@ class FspacDoorConfig:
 
 def _simulate_case(args):
     app_name, gain, user, duration, start_deg = args
+    return _to_lists(_simulate(app_name, gain, user, duration, start_deg))
+
+
+def _to_lists(log):
+    return {k: np.asarray(v).tolist() for k, v in log.items()}
+
+
+def _simulate(app_name, gain, user, duration, start_deg):
     from powerassist.diagrams.fspac_door import make_fspac_door_diagram, simulate_fspac
 
     app = door_apparatus(app_name)
     d = make_fspac_door_diagram(app, gain, user)
     th0 = np.radians(app.release_angle_deg if user == "weight" else start_deg)
-    return (app_name, gain, user), simulate_fspac(d, duration, th0)
+    return simulate_fspac(d, duration, th0)
 
 
 def _sign_changes(x, deadband):
@@ -85,27 +91,40 @@ def _sign_changes(x, deadband):
     return int(np.count_nonzero(np.diff(s)))
 
 
-def run(config: FspacDoorConfig | None = None, quick: bool = False) -> Results:
-    """Simulate the 8 cases (2 apparatus x 2 gains x 2 inputs) and compute the metrics."""
+def run(
+    config: FspacDoorConfig | None = None,
+    quick: bool = False,
+    *,
+    executor=None,
+    resume: bool = False,
+    work_dir=None,
+) -> Results:
+    """Simulate the 8 cases (2 apparatus x 2 gains x 2 inputs) and compute the metrics.
+
+    The cases run through :func:`powerassist.sweep.run_sweep` (``executor``, ``resume``,
+    ``work_dir/sweep.jsonl``).
+    """
+    from powerassist.sweep import run_sweep
+
     cfg = config or (FspacDoorConfig.quick() if quick else FspacDoorConfig())
-    cases = [
-        (
-            a,
-            g,
-            u,
-            cfg.weight_duration if u == "weight" else cfg.durations()[a],
-            cfg.hand_start_angle_deg,
-        )
-        for a in APPARATUS
-        for u in INPUTS
-        for g in GAINS
-    ]
-    logs = {}
-    with ProcessPoolExecutor() as pool:
-        for key, log in tqdm(
-            pool.map(_simulate_case, cases), total=len(cases), desc="FSPAC door cases", unit="run"
-        ):
-            logs[key] = log
+    cases = {}
+    for a in APPARATUS:
+        for u in INPUTS:
+            for g in GAINS:
+                d = cfg.weight_duration if u == "weight" else cfg.durations()[a]
+                cases[f"{a}/{g}/{u}/{d}s"] = (a, g, u, d, cfg.hand_start_angle_deg)
+    store = Path(work_dir) / "sweep.jsonl" if work_dir is not None else None
+    res = run_sweep(
+        _simulate_case,
+        cases,
+        store=store,
+        executor=executor,
+        resume=resume,
+        desc="FSPAC door cases",
+    )
+    logs = {
+        args[:3]: {k: np.asarray(v) for k, v in res[key].items()} for key, args in cases.items()
+    }
 
     metrics: dict = {}
     checks: dict = {}

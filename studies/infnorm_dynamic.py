@@ -22,14 +22,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
-
 from powerassist.diagrams.arm_closed_loop import make_arm_diagram, simulate_arms
-from powerassist.results import Check, Results
 from powerassist.systems.arm_control import operational_space_pd, resolve_with_limit
 from powerassist.systems.arm_controllers import PAPER_GAINS, desired_positions
-from powerassist.systems.arm_dynamics import TwoLinkArmParameters, forward_dynamics, forward_kinematics, jacobian_dot_qdot
+from powerassist.systems.arm_dynamics import (
+    TwoLinkArmParameters,
+    forward_dynamics,
+    forward_kinematics,
+    jacobian_dot_qdot,
+)
 from powerassist.systems.arm_kinematics import TRANSMISSION, jacobian
+from tqdm import tqdm
+
+from powerassist.results import Check, Results
 
 NAME = "infnorm_dynamic"
 TITLE = "Infinity norm vs 2-norm in closed loop: actuator torque and end-effector acceleration"
@@ -63,9 +68,13 @@ def _signals(run, method, tau_max, mode, p, dt):
     taus, accs, Xs = [], [], []
     for t in ts:
         x = run.states(t)
-        tau = resolve_with_limit(operational_space_pd(x, run.desired_position, p, *PAPER_GAINS), method, tau_max, mode)
+        tau = resolve_with_limit(
+            operational_space_pd(x, run.desired_position, p, *PAPER_GAINS), method, tau_max, mode
+        )
         qdd = forward_dynamics(x[:, :2], x[:, 2:], tau @ TRANSMISSION.T, p)
-        acc = np.einsum("nij,nj->ni", jacobian(x[:, :2], p.lengths), qdd) + jacobian_dot_qdot(x[:, :2], x[:, 2:], p.lengths)
+        acc = np.einsum("nij,nj->ni", jacobian(x[:, :2], p.lengths), qdd) + jacobian_dot_qdot(
+            x[:, :2], x[:, 2:], p.lengths
+        )
         taus.append(tau)
         accs.append(np.hypot(acc[:, 0], acc[:, 1]))
         Xs.append(forward_kinematics(x[:, :2], p.lengths))
@@ -106,12 +115,22 @@ def run(config: InfnormConfig | None = None, quick: bool = False) -> Results:
     peak = {}
     for mode, lim in (("none", 1), ("loop", 2), ("exact", 2)):
         for m in ("two_norm", "infinity_norm"):
-            r = simulate_arms(make_arm_diagram(m, 1, limit_mode=mode, tau_max=cfg.tau_limit), q0, Xd, cfg.response_time)
+            r = simulate_arms(
+                make_arm_diagram(m, 1, limit_mode=mode, tau_max=cfg.tau_limit),
+                q0,
+                Xd,
+                cfg.response_time,
+            )
             ts, tau, acc, X = _signals(r, m, cfg.tau_limit, mode, p, cfg.dt)
             peak[(m, mode)] = (float(np.max(np.abs(tau))), float(np.max(acc)))
             series[f"response_lim{lim}_{mode}_{m}"] = {
-                "time_s": ts, "x_m": X[0, :, 0], "y_m": X[0, :, 1],
-                "tau1_Nm": tau[0, :, 0], "tau2_Nm": tau[0, :, 1], "tau3_Nm": tau[0, :, 2], "acc_m_s2": acc[0],
+                "time_s": ts,
+                "x_m": X[0, :, 0],
+                "y_m": X[0, :, 1],
+                "tau1_Nm": tau[0, :, 0],
+                "tau2_Nm": tau[0, :, 1],
+                "tau3_Nm": tau[0, :, 2],
+                "acc_m_s2": acc[0],
             }
     metrics["tau_max_2norm"] = peak[("two_norm", "none")][0]
     metrics["tau_max_infnorm"] = peak[("infinity_norm", "none")][0]
@@ -122,19 +141,30 @@ def run(config: InfnormConfig | None = None, quick: bool = False) -> Results:
     metrics["acc_max_2norm_limited_exact"] = peak[("two_norm", "exact")][1]
     metrics["acc_max_infnorm_limited_exact"] = peak[("infinity_norm", "exact")][1]
     src5, src6 = "infinity-norm paper Fig. 5, Sec. VI.A", "infinity-norm paper Fig. 6, Sec. VI.A"
-    checks["tau_max_2norm"] = Check(0.7681, "abs", src5, 5e-5, "Nm; needs I = 5/3 kg m^2 exactly (ERRATA)")
+    checks["tau_max_2norm"] = Check(
+        0.7681, "abs", src5, 5e-5, "Nm; needs I = 5/3 kg m^2 exactly (ERRATA)"
+    )
     checks["tau_max_infnorm"] = Check(0.5760, "abs", src5, 5e-5, "Nm")
     checks["tau_ratio"] = Check(0.75, "abs", src5, 5e-3)
     checks["acc_max_2norm_limited"] = Check(
-        0.2964, "abs", src6, 2e-4,
+        0.2964,
+        "abs",
+        src6,
+        2e-4,
         "m/s^2; the paper's loop scales T by 0.1 % steps, so its result may sit up to 0.1 % (3e-4) "
         "below the exact scaling's; the exact variant gives 0.29641",
     )
     checks["acc_max_infnorm_limited"] = Check(
-        0.3941, "report", src6, None, "m/s^2; reproduced 0.3946 with the paper's loop: a 0.13 % gap nobody has explained (ERRATA)",
+        0.3941,
+        "report",
+        src6,
+        None,
+        "m/s^2; reproduced 0.3946 with the paper's loop: a 0.13 % gap nobody has explained (ERRATA)",
     )
     checks["acc_ratio"] = Check(1.33, "abs", src6, 5e-3)
-    checks["acc_max_2norm_limited_exact"] = Check(0.2964, "abs", src6 + " (exact scaling variant)", 5e-5, "m/s^2")
+    checks["acc_max_2norm_limited_exact"] = Check(
+        0.2964, "abs", src6 + " (exact scaling variant)", 5e-5, "m/s^2"
+    )
 
     # Fig. 7: the sweeps
     ratios = {}
@@ -154,7 +184,13 @@ def run(config: InfnormConfig | None = None, quick: bool = False) -> Results:
         # actuator_lim = 2 with the limit at each direction's infinity-norm peak (Fig. 6's rule)
         amax = {}
         for m in ("two_norm", "infinity_norm"):
-            r = simulate_arms(make_arm_diagram(m, n, limit_mode="exact", tau_max=tmax["infinity_norm"]), qa, Xd_n, cfg.sweep_time, accuracy=1e-6)
+            r = simulate_arms(
+                make_arm_diagram(m, n, limit_mode="exact", tau_max=tmax["infinity_norm"]),
+                qa,
+                Xd_n,
+                cfg.sweep_time,
+                accuracy=1e-6,
+            )
             _, _, acc, _ = _signals(r, m, tmax["infinity_norm"], "exact", p, cfg.dt)
             amax[m] = np.max(acc, axis=1)
         tr = tmax["infinity_norm"] / tmax["two_norm"]
@@ -167,15 +203,26 @@ def run(config: InfnormConfig | None = None, quick: bool = False) -> Results:
         metrics[f"tau_ratio_times_acc_ratio_max_dev_{key}"] = float(np.max(np.abs(tr * ar - 1)))
         metrics[f"tau_ratio_at_A_to_F_{key}"] = tr[n_grid : n_grid + 6]
         metrics[f"tau_ratio_at_a_to_f_{key}"] = tr[n_grid + 6 :]
-        series[f"sweep_{key}"] = {"theta_des_deg": np.degrees(th[:n_grid]), "tau_ratio": tr[:n_grid], "acc_ratio": ar[:n_grid]}
+        series[f"sweep_{key}"] = {
+            "theta_des_deg": np.degrees(th[:n_grid]),
+            "tau_ratio": tr[:n_grid],
+            "acc_ratio": ar[:n_grid],
+        }
         src7 = "infinity-norm paper Fig. 7, Sec. VII"
         extremes = f"over the {n_grid} directions of the {cfg.sweep_step_deg} deg grid and the 12 of Tab. II, where the extremes are"
         checks[f"tau_ratio_min_{key}"] = Check(0.75, "abs", src7, 1e-9, extremes)
         checks[f"tau_ratio_max_{key}"] = Check(1.0, "abs", src7, 1e-9, extremes)
-        checks[f"tau_ratio_at_A_to_F_{key}"] = Check([0.75] * 6, "abs", "infinity-norm paper Tab. II, points A-F", 1e-9)
-        checks[f"tau_ratio_at_a_to_f_{key}"] = Check([1.0] * 6, "abs", "infinity-norm paper Tab. II and eq. (19), points a-f", 1e-9)
+        checks[f"tau_ratio_at_A_to_F_{key}"] = Check(
+            [0.75] * 6, "abs", "infinity-norm paper Tab. II, points A-F", 1e-9
+        )
+        checks[f"tau_ratio_at_a_to_f_{key}"] = Check(
+            [1.0] * 6, "abs", "infinity-norm paper Tab. II and eq. (19), points a-f", 1e-9
+        )
         checks[f"tau_ratio_times_acc_ratio_max_dev_{key}"] = Check(
-            0.01, "lt", "infinity-norm paper Sec. VII: tau_ratio = 1/acc_ratio", None,
+            0.01,
+            "lt",
+            "infinity-norm paper Sec. VII: tau_ratio = 1/acc_ratio",
+            None,
             "exact at the step; the small deviation is the acceleration peak moving off t = 0 under the limit",
         )
     notes = [
@@ -184,7 +231,9 @@ def run(config: InfnormConfig | None = None, quick: bool = False) -> Results:
         "In the sweeps the actuator limit of each direction is its own infinity-norm peak (the rule "
         "of Fig. 6), applied with the exact scaling.",
     ]
-    return Results(NAME, TITLE, metrics, checks, {"config": cfg.__dict__, "units": "SI"}, series, notes=notes)
+    return Results(
+        NAME, TITLE, metrics, checks, {"config": cfg.__dict__, "units": "SI"}, series, notes=notes
+    )
 
 
 def plot(results: Results, out_dir: Path) -> list[str]:
@@ -213,7 +262,9 @@ def plot(results: Results, out_dir: Path) -> list[str]:
             a.legend(fontsize=7)
         ax[1].set_xlim(0, 1)
         ax[2].set_xlim(0, 0.5)
-        fig.suptitle(f"Infinity-norm paper Fig. {fig_no}: θ = (0°, 90°), θ_des = 0°, actuator_lim = {lim}")
+        fig.suptitle(
+            f"Infinity-norm paper Fig. {fig_no}: θ = (0°, 90°), θ_des = 0°, actuator_lim = {lim}"
+        )
         fig.tight_layout()
         name = f"fig{fig_no}_response_lim{lim}.png"
         fig.savefig(out_dir / name, dpi=100)

@@ -10,19 +10,32 @@ of ERRATA.
 from __future__ import annotations
 
 import numpy as np
-
 from powerassist.systems import redundancy as rr
-from powerassist.systems.arm_dynamics import TwoLinkArmParameters, forward_kinematics, jacobian_dot_qdot, mass_matrix
+from powerassist.systems.arm_dynamics import (
+    TwoLinkArmParameters,
+    forward_kinematics,
+    jacobian_dot_qdot,
+    mass_matrix,
+)
 from powerassist.systems.arm_kinematics import check_nonsingular, jacobian
 
 #: Step of the papers' scaling loop: T_inp (1 - 0.001 j), j = 0, 1, ...
 SCALING_STEP = 1e-3
 
+#: The closed-loop controllers stop (ValueError) when |sin theta2| falls below this: within
+#: 0.06 deg of a singular configuration the commanded torques grow without bound, and an
+#: integrator would only fail later with a less clear message.
+SINGULAR_MARGIN = 1e-3
+
 
 def _solve2(A, b):
     det = A[..., 0, 0] * A[..., 1, 1] - A[..., 0, 1] * A[..., 1, 0]
     return np.stack(
-        [(A[..., 1, 1] * b[..., 0] - A[..., 0, 1] * b[..., 1]) / det, (-A[..., 1, 0] * b[..., 0] + A[..., 0, 0] * b[..., 1]) / det], -1
+        [
+            (A[..., 1, 1] * b[..., 0] - A[..., 0, 1] * b[..., 1]) / det,
+            (-A[..., 1, 0] * b[..., 0] + A[..., 0, 0] * b[..., 1]) / det,
+        ],
+        -1,
     )
 
 
@@ -44,7 +57,7 @@ def operational_space_pd(x, X_des, p: TwoLinkArmParameters, P: float, D: float) 
         At a singular configuration (theta2 = 0 or 180 deg), naming it.
     """
     q, qd, X, Xd, J = end_effector_state(x, p)
-    check_nonsingular(q, p.lengths, where="operational-space controller")
+    check_nonsingular(q, p.lengths, where="operational-space controller", tol=SINGULAR_MARGIN)
     a = P * (X_des - X) - D * Xd - jacobian_dot_qdot(q, qd, p.lengths)
     return np.einsum("...ij,...j->...i", mass_matrix(q, p), _solve2(J, a))
 
@@ -76,14 +89,22 @@ def resolve_with_limit(T, method: str, tau_max: float, mode: str) -> np.ndarray:
         s = np.minimum(1.0, tau_max / np.maximum(peak, 1e-300))
     elif mode == "loop":
         # smallest j with peak (1 - 0.001 j) <= tau_max (the loop tests the resolved torques)
-        j = np.where(peak > tau_max, np.ceil((1.0 - tau_max / np.maximum(peak, 1e-300)) / SCALING_STEP - 1e-9), 0.0)
+        j = np.where(
+            peak > tau_max,
+            np.ceil((1.0 - tau_max / np.maximum(peak, 1e-300)) / SCALING_STEP - 1e-9),
+            0.0,
+        )
         s = np.maximum(1.0 - SCALING_STEP * j, 0.0)
     else:
-        raise ValueError(f"resolve_with_limit: mode must be 'none', 'loop' or 'exact'; got {mode!r}")
+        raise ValueError(
+            f"resolve_with_limit: mode must be 'none', 'loop' or 'exact'; got {mode!r}"
+        )
     return tau * s[..., None]
 
 
-def max_force_activations(x, X_des, p: TwoLinkArmParameters, P: float, D: float, method: str, limits: rr.MuscleLimits):
+def max_force_activations(
+    x, X_des, p: TwoLinkArmParameters, P: float, D: float, method: str, limits: rr.MuscleLimits
+):
     """NLPDC paper controller: muscle activations (N) for PDC or NLPDC, eqs. (19)-(20).
 
     ``F^v = P (X_des - X) - D Xdot`` (19); the equivalent end-effector force that also carries the
@@ -96,14 +117,18 @@ def max_force_activations(x, X_des, p: TwoLinkArmParameters, P: float, D: float,
     F_eq : numpy.ndarray, shape (..., 2)
     """
     q, qd, X, Xd, J = end_effector_state(x, p)
-    check_nonsingular(q, p.lengths, where=f"{method} arm controller")
+    check_nonsingular(q, p.lengths, where=f"{method} arm controller", tol=SINGULAR_MARGIN)
     Fv = P * (X_des - X) - D * Xd
-    T = np.einsum("...ij,...j->...i", mass_matrix(q, p), _solve2(J, Fv - jacobian_dot_qdot(q, qd, p.lengths)))
+    T = np.einsum(
+        "...ij,...j->...i", mass_matrix(q, p), _solve2(J, Fv - jacobian_dot_qdot(q, qd, p.lengths))
+    )
     F_eq = _solve2(np.swapaxes(J, -1, -2), T)
     mag = np.hypot(F_eq[..., 0], F_eq[..., 1])
     theta = np.arctan2(F_eq[..., 1], F_eq[..., 0])
     fn = rr.pdc_activations if method == "pdc" else rr.nlpdc_activations
     act_max = fn(theta, q, limits, p.lengths)
-    F_max = rr.end_effector_force(rr.activations_to_torques(act_max, limits.moment_arm) @ rr.TRANSMISSION.T, q, p.lengths)
+    F_max = rr.end_effector_force(
+        rr.activations_to_torques(act_max, limits.moment_arm) @ rr.TRANSMISSION.T, q, p.lengths
+    )
     scale = mag / np.maximum(np.hypot(F_max[..., 0], F_max[..., 1]), 1e-300)
     return act_max * scale[..., None], F_eq

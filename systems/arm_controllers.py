@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
-
 from powerassist.systems._ports import errors_named, eval_input
-from powerassist.systems.arm_control import max_force_activations, operational_space_pd, resolve_with_limit
+from powerassist.systems.arm_control import (
+    max_force_activations,
+    operational_space_pd,
+    resolve_with_limit,
+)
 from powerassist.systems.arm_dynamics import TwoLinkArmParameters
 from powerassist.systems.redundancy import MuscleLimits
+from pydrake.systems.framework import LeafSystem
 
 #: P and D gains of both papers (Tab. I/II; zeta = D / (2 sqrt(P)) = 0.708, ERRATA 1).
 PAPER_GAINS = (39.5, 8.9)
@@ -42,9 +45,13 @@ class OperationalSpacePdController(LeafSystem):
     ):
         super().__init__()
         if method not in ("two_norm", "infinity_norm"):
-            raise ValueError(f"OperationalSpacePdController: method must be 'two_norm' or 'infinity_norm'; got {method!r}")
+            raise ValueError(
+                f"OperationalSpacePdController: method must be 'two_norm' or 'infinity_norm'; got {method!r}"
+            )
         if limit_mode not in ("none", "loop", "exact"):
-            raise ValueError(f"OperationalSpacePdController: limit_mode must be 'none', 'loop' or 'exact'; got {limit_mode!r}")
+            raise ValueError(
+                f"OperationalSpacePdController: limit_mode must be 'none', 'loop' or 'exact'; got {limit_mode!r}"
+            )
         self._method, self._mode = method, limit_mode
         self._tau_max = np.broadcast_to(np.asarray(tau_max, dtype=float), (int(num_arms),)).copy()
         self._p = params or TwoLinkArmParameters()
@@ -93,7 +100,9 @@ class MaxForceArmController(LeafSystem):
     ):
         super().__init__()
         if method not in ("pdc", "nlpdc"):
-            raise ValueError(f"MaxForceArmController: method must be 'pdc' or 'nlpdc'; got {method!r}")
+            raise ValueError(
+                f"MaxForceArmController: method must be 'pdc' or 'nlpdc'; got {method!r}"
+            )
         self._method = method
         self._p = params or TwoLinkArmParameters()
         self._limits = limits or MuscleLimits.symmetric()
@@ -101,17 +110,27 @@ class MaxForceArmController(LeafSystem):
         self._n = int(num_arms)
         self._x = self.DeclareVectorInputPort("state", 4 * self._n)
         self._xd = self.DeclareVectorInputPort("desired_position", 2 * self._n)
-        self.DeclareVectorOutputPort("muscle_activation", 6 * self._n, lambda c, o: o.SetFromVector(self._solve(c)[0].ravel()))
-        self.DeclareVectorOutputPort("equivalent_force", 2 * self._n, lambda c, o: o.SetFromVector(self._solve(c)[1].ravel()))
+        self.DeclareVectorOutputPort(
+            "muscle_activation",
+            6 * self._n,
+            lambda c, o: o.SetFromVector(self._solve(c)[0].ravel()),
+        )
+        self.DeclareVectorOutputPort(
+            "equivalent_force", 2 * self._n, lambda c, o: o.SetFromVector(self._solve(c)[1].ravel())
+        )
 
     def _solve(self, context):
         x = eval_input(self, self._x, context).reshape(self._n, 4)
         Xd = eval_input(self, self._xd, context).reshape(self._n, 2)
         with errors_named(self, context, f"computing the {self._method} activations"):
-            return max_force_activations(x, Xd, self._p, self._P, self._D, self._method, self._limits)
+            return max_force_activations(
+                x, Xd, self._p, self._P, self._D, self._method, self._limits
+            )
 
 
-def desired_positions(q0, theta_des, dist: float, params: TwoLinkArmParameters | None = None) -> np.ndarray:
+def desired_positions(
+    q0, theta_des, dist: float, params: TwoLinkArmParameters | None = None
+) -> np.ndarray:
     """``X_des = X_ini + dist (cos theta_des, sin theta_des)`` (papers' eq. (14)/(18)), per arm."""
     from powerassist.systems.arm_dynamics import forward_kinematics
 

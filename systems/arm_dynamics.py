@@ -34,7 +34,11 @@ class TwoLinkArmParameters:
         positive(self.lengths, "TwoLinkArmParameters.lengths [m]", 2)
         positive(self.masses, "TwoLinkArmParameters.masses [kg]", 2)
         positive(self.com, "TwoLinkArmParameters.com [m]", 2)
-        positive(self.inertias, "TwoLinkArmParameters.inertias [kg m^2] (a negative inertia is not physical)", 2)
+        positive(
+            self.inertias,
+            "TwoLinkArmParameters.inertias [kg m^2] (a negative inertia is not physical)",
+            2,
+        )
 
 
 def mass_matrix(q, p: TwoLinkArmParameters) -> np.ndarray:
@@ -71,7 +75,9 @@ def forward_kinematics(q, lengths) -> np.ndarray:
     q = as_array(q, "joint_position [rad]", last_dim=2)
     l1, l2 = lengths
     t12 = q[..., 0] + q[..., 1]
-    return np.stack([l1 * np.cos(q[..., 0]) + l2 * np.cos(t12), l1 * np.sin(q[..., 0]) + l2 * np.sin(t12)], -1)
+    return np.stack(
+        [l1 * np.cos(q[..., 0]) + l2 * np.cos(t12), l1 * np.sin(q[..., 0]) + l2 * np.sin(t12)], -1
+    )
 
 
 def jacobian_dot_qdot(q, qd, lengths) -> np.ndarray:
@@ -80,6 +86,9 @@ def jacobian_dot_qdot(q, qd, lengths) -> np.ndarray:
     t12 = q[..., 0] + q[..., 1]
     w1, w12 = qd[..., 0], qd[..., 0] + qd[..., 1]
     return np.stack(
-        [-l1 * np.cos(q[..., 0]) * w1**2 - l2 * np.cos(t12) * w12**2, -l1 * np.sin(q[..., 0]) * w1**2 - l2 * np.sin(t12) * w12**2],
+        [
+            -l1 * np.cos(q[..., 0]) * w1**2 - l2 * np.cos(t12) * w12**2,
+            -l1 * np.sin(q[..., 0]) * w1**2 - l2 * np.sin(t12) * w12**2,
+        ],
         -1,
     )

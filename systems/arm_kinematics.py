@@ -31,7 +31,9 @@ def check_lengths(lengths) -> np.ndarray:
     return positive(lengths, "link lengths (l1, l2) [m]", size=2)
 
 
-def check_nonsingular(q, lengths=(1.0, 1.0), where: str = "") -> np.ndarray:
+def check_nonsingular(
+    q, lengths=(1.0, 1.0), where: str = "", tol: float = SINGULAR_SIN_TOL
+) -> np.ndarray:
     """Raise ``ValueError`` if any configuration ``q`` is singular (theta2 = 0 or 180 deg).
 
     Parameters
@@ -42,6 +44,8 @@ def check_nonsingular(q, lengths=(1.0, 1.0), where: str = "") -> np.ndarray:
         Link lengths (l1, l2) in m.
     where : str
         Context for the error message (e.g. ``"PDC resolver"``).
+    tol : float
+        Threshold on ``|sin theta2|`` (default :data:`SINGULAR_SIN_TOL`).
 
     Returns
     -------
@@ -51,14 +55,14 @@ def check_nonsingular(q, lengths=(1.0, 1.0), where: str = "") -> np.ndarray:
     q = as_array(q, "joint_position (theta1, theta2) [rad]", last_dim=2)
     check_lengths(lengths)
     s2 = np.sin(values_of(q)[..., 1])
-    bad = np.abs(s2) < SINGULAR_SIN_TOL
+    bad = np.abs(s2) < tol
     if bad.any():
         qv = values_of(q).reshape(-1, 2)[int(np.argmax(bad.ravel()))]
         prefix = f"{where}: " if where else ""
         raise ValueError(
             f"{prefix}singular arm configuration theta = ({np.degrees(qv[0]):.6g}, "
             f"{np.degrees(qv[1]):.6g}) deg: theta2 = 0 or 180 deg makes the Jacobian singular "
-            f"(|sin theta2| = {abs(np.sin(qv[1])):.3g} < {SINGULAR_SIN_TOL}), so the "
+            f"(|sin theta2| = {abs(np.sin(qv[1])):.3g} < {tol:.3g}), so the "
             "end-effector force is not determined by the joint torques"
         )
     return q

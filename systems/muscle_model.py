@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
-
 from powerassist.systems._ports import eval_input
 from powerassist.systems.redundancy import MuscleLimits, activations_to_torques
+from pydrake.systems.framework import LeafSystem
 
 
 class MuscleModel(LeafSystem):
@@ -37,4 +36,6 @@ class MuscleModel(LeafSystem):
 
     def _calc_sat(self, context, output):
         a = self._activations(context)
-        output.SetFromVector(np.any((a < 0) | (a > self._upper * (1 + 1e-12)), axis=1).astype(float))
+        output.SetFromVector(
+            np.any((a < 0) | (a > self._upper * (1 + 1e-12)), axis=1).astype(float)
+        )

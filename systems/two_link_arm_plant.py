@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
-
 from powerassist.systems._ports import eval_input
-from powerassist.systems.arm_dynamics import TwoLinkArmParameters, forward_dynamics, forward_kinematics
+from powerassist.systems.arm_dynamics import (
+    TwoLinkArmParameters,
+    forward_dynamics,
+    forward_kinematics,
+)
 from powerassist.systems.arm_kinematics import jacobian
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 
 class TwoLinkArmPlant(LeafSystem):
@@ -40,12 +43,18 @@ class TwoLinkArmPlant(LeafSystem):
             raise ValueError(f"TwoLinkArmPlant: num_arms must be >= 1; got {num_arms}")
         self._n = int(num_arms)
         n = self._n
-        self._state = self.DeclareContinuousState(BasicVector(np.tile([0.0, np.pi / 2, 0.0, 0.0], n)), 2 * n, 2 * n, 0)
+        self._state = self.DeclareContinuousState(
+            BasicVector(np.tile([0.0, np.pi / 2, 0.0, 0.0], n)), 2 * n, 2 * n, 0
+        )
         self._torque = self.DeclareVectorInputPort("joint_torque", 2 * n)
         self.DeclareStateOutputPort("state", self._state)
         ticket = {self.all_state_ticket()}
-        self.DeclareVectorOutputPort("end_effector_position", 2 * n, self._calc_position, prerequisites_of_calc=ticket)
-        self.DeclareVectorOutputPort("end_effector_velocity", 2 * n, self._calc_velocity, prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort(
+            "end_effector_position", 2 * n, self._calc_position, prerequisites_of_calc=ticket
+        )
+        self.DeclareVectorOutputPort(
+            "end_effector_velocity", 2 * n, self._calc_velocity, prerequisites_of_calc=ticket
+        )
 
     @property
     def params(self) -> TwoLinkArmParameters:
@@ -80,6 +89,8 @@ class TwoLinkArmPlant(LeafSystem):
         T = eval_input(self, self._torque, context).reshape(self._n, 2)
         if not np.all(np.isfinite(x)):
             k = int(np.argmax(~np.all(np.isfinite(x), axis=1)))
-            raise ValueError(f"TwoLinkArmPlant: state of arm {k} is not finite at t = {context.get_time():.6g} s: {x[k]}")
+            raise ValueError(
+                f"TwoLinkArmPlant: state of arm {k} is not finite at t = {context.get_time():.6g} s: {x[k]}"
+            )
         acc = forward_dynamics(x[:, :2], x[:, 2:], T, self._p)
         derivatives.get_mutable_vector().SetFromVector(np.column_stack([x[:, 2:], acc]).ravel())

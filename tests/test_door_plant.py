@@ -57,7 +57,9 @@ def test_bad_plant_parameters_raise(field, value, match):
 
 
 def test_static_friction_below_coulomb_raises():
-    with pytest.raises(ValueError, match=r"static friction 1\.0 N must be >= Coulomb friction 4\.0 N"):
+    with pytest.raises(
+        ValueError, match=r"static friction 1\.0 N must be >= Coulomb friction 4\.0 N"
+    ):
         FrictionParameters(20.0, 4.0, 1.0, 5e-4, 5e-5)
 
 

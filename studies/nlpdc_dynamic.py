@@ -1,0 +1,282 @@
+"""PDC vs NLPDC in closed loop (NLPDC paper, Figs. 7-9).
+
+========================  ==================  ======  ==========  ===============================
+Artefact                  Metric              Paper   Reproduced  Note
+========================  ==================  ======  ==========  ===============================
+Fig. 7, Sec. VI           pdc_st_90           1.22    1.2234 s
+Fig. 7                    pdc_errtot_90       0.0045  0.00453 m s
+Fig. 7                    nlpdc_st_90         0.95    0.9483 s
+Fig. 7                    nlpdc_errtot_90     0.0025  0.00254 m s
+Fig. 8                    pdc_st_max_15       1.81    1.800 s     ERRATA
+Fig. 8                    pdc_errconf_15      0.0030  0.00300
+Fig. 8                    nlpdc_st_max_15     0.98    0.949 s     not reproduced (ERRATA)
+Fig. 8                    nlpdc_errconf_15    0.0025  0.00254
+Fig. 9                    per-theta2 lists    plots   simulated   theta2 = 15..165 deg x 360
+========================  ==================  ======  ==========  ===============================
+
+Each theta2 is one simulation holding all 360 directions as an ensemble of arms; settling times
+come from the integrator's dense output (1 ms evaluation, interpolated). The grid is spread over
+the CPU cores with a process pool. ``powerassist run nlpdc_dynamic [--quick]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from powerassist.results import Check, Results
+
+NAME = "nlpdc_dynamic"
+TITLE = "NLPDC vs PDC in closed loop: settling time and position error"
+ARTEFACTS = (
+    "NLPDC paper Fig. 7 (step at theta = (0, 15 deg), theta_des = 90 deg: st, errtot; ERRATA 9)",
+    "NLPDC paper Fig. 8 (theta_des = 0..359 deg at theta2 = 15 deg: st_max, errconf)",
+    "NLPDC paper Fig. 9 (theta2 = 15..165 deg x theta_des = 0..359 deg, 11,160 runs per method)",
+)
+
+
+@dataclass(frozen=True)
+class NlpdcConfig:
+    dist: float = 0.01  # m, paper Sec. V
+    theta2_deg: tuple = tuple(range(15, 166, 5))  # paper Sec. V
+    theta_des_step_deg: float = 1.0  # paper Sec. V
+    duration: float = 3.0  # s
+    accuracy: float = 1e-6
+
+    @classmethod
+    def quick(cls):
+        return cls(theta2_deg=(15, 75, 135), theta_des_step_deg=10.0)
+
+
+def _sweep(args):
+    method, theta2_deg, step_deg, dist, duration, accuracy = args
+    from powerassist.diagrams.arm_closed_loop import make_arm_diagram, settling, simulate_arms
+    from powerassist.systems.arm_controllers import desired_positions
+
+    th = np.radians(np.arange(0.0, 360.0, step_deg))
+    q0 = np.tile(np.radians([0.0, theta2_deg]), (len(th), 1))
+    run = simulate_arms(
+        make_arm_diagram(method, len(th)), q0, desired_positions(q0, th, dist), duration, accuracy
+    )
+    st, et = settling(run, dist)
+    return {"st": st.tolist(), "errtot": et.tolist()}
+
+
+def _single(method, dist, duration, log=None):
+    from powerassist.diagrams.arm_closed_loop import make_arm_diagram, simulate_arms
+    from powerassist.systems.arm_controllers import desired_positions
+    from powerassist.systems.arm_dynamics import forward_kinematics
+
+    q0 = np.radians([0.0, 15.0])
+    Xd = desired_positions(q0, np.radians(90.0), dist)
+    run = simulate_arms(make_arm_diagram(method, 1), q0, Xd, duration, 1e-8, log=log)
+    ts = np.arange(0.0, duration + 5e-4, 1e-3)
+    X = np.array([forward_kinematics(run.states(t)[:, :2], run.params.lengths)[0] for t in ts])
+    return run, ts, X, Xd[0]
+
+
+def run(
+    config: NlpdcConfig | None = None,
+    quick: bool = False,
+    *,
+    executor=None,
+    resume: bool = False,
+    work_dir=None,
+    log=None,
+) -> Results:
+    """The step runs, the theta2 = 15 deg sweep and the full grid.
+
+    ``executor``, ``resume`` and ``work_dir`` go to :func:`powerassist.sweep.run_sweep` (the grid
+    is stored in ``work_dir/sweep.jsonl``); ``log`` (an open McapLog) records the two step runs.
+    """
+    from powerassist.diagrams.arm_closed_loop import settling
+
+    from powerassist.sweep import run_sweep
+
+    cfg = config or (NlpdcConfig.quick() if quick else NlpdcConfig())
+    metrics, checks, series = {}, {}, {}
+    src7 = "NLPDC paper Fig. 7, Sec. VI (ERRATA 9: the case is theta_des = 90 deg)"
+    for m, st_doc, et_doc in (("pdc", 1.22, 0.0045), ("nlpdc", 0.95, 0.0025)):
+        r, ts, X, Xd = _single(m, cfg.dist, cfg.duration, log)
+        st, et = settling(r, cfg.dist)
+        metrics[f"{m}_st_90"] = float(st[0])
+        metrics[f"{m}_errtot_90"] = float(et[0])
+        checks[f"{m}_st_90"] = Check(st_doc, "abs", src7, 5e-3, "s; the paper gives two decimals")
+        checks[f"{m}_errtot_90"] = Check(
+            et_doc, "abs", src7, 5e-5, "m s; the paper gives two significant digits"
+        )
+        series[f"step_{m}"] = {
+            "time_s": ts,
+            "x_m": X[:, 0],
+            "y_m": X[:, 1],
+            "err_m": np.hypot(Xd[0] - X[:, 0], Xd[1] - X[:, 1]),
+        }
+
+    cases = {
+        f"{m}/theta2={t2}/step={cfg.theta_des_step_deg}": (
+            m,
+            t2,
+            cfg.theta_des_step_deg,
+            cfg.dist,
+            cfg.duration,
+            cfg.accuracy,
+        )
+        for t2 in cfg.theta2_deg
+        for m in ("pdc", "nlpdc")
+    }
+    store = Path(work_dir) / "sweep.jsonl" if work_dir is not None else None
+    res = run_sweep(_sweep, cases, store=store, executor=executor, resume=resume, desc="NLPDC grid")
+    got = {
+        (a[0], a[1]): (
+            np.asarray(res[k]["st"], dtype=float),
+            np.asarray(res[k]["errtot"], dtype=float),
+        )
+        for k, a in cases.items()
+    }
+    th2 = list(cfg.theta2_deg)
+    for m in ("pdc", "nlpdc"):
+        stmax = [float(np.nanmax(got[(m, t)][0])) for t in th2]
+        errc = [float(np.nanmean(got[(m, t)][1])) for t in th2]
+        metrics[f"st_max_{m}"] = stmax
+        metrics[f"errconf_{m}"] = errc
+        metrics[f"unsettled_runs_{m}"] = int(sum(np.isnan(got[(m, t)][0]).sum() for t in th2))
+        checks[f"unsettled_runs_{m}"] = Check(
+            0, "equal", "every run settles within the simulated 3 s", None, ""
+        )
+        if 15 in th2:
+            st15, et15 = got[(m, 15)]
+            metrics[f"{m}_st_max_15"] = float(np.nanmax(st15))
+            metrics[f"{m}_errconf_15"] = float(np.nanmean(et15))
+            series[f"theta2_15_{m}"] = {
+                "theta_des_deg": np.arange(0.0, 360.0, cfg.theta_des_step_deg),
+                "st_s": st15,
+                "errtot_m_s": et15,
+            }
+    metrics["theta2_deg"] = th2
+    src8 = "NLPDC paper Fig. 8, Sec. VI"
+    if "pdc_st_max_15" in metrics:
+        checks["pdc_st_max_15"] = Check(
+            1.81, "report", src8, None, "s; re-derived 1.800 (ERRATA), checked below"
+        )
+        metrics["pdc_st_max_15_vs_errata"] = metrics["pdc_st_max_15"]
+        checks["pdc_st_max_15_vs_errata"] = Check(
+            1.800,
+            "abs",
+            "ERRATA (re-derived; the paper's 1.81)",
+            2e-3 if cfg.theta_des_step_deg <= 1 else 0.05,
+            "s",
+        )
+        checks["pdc_errconf_15"] = Check(0.0030, "abs", src8, 5e-5, "m s")
+        checks["nlpdc_st_max_15"] = Check(
+            0.98,
+            "report",
+            src8,
+            None,
+            "s; not reproduced by any reading (ERRATA): NLPDC is exactly inertia-compensated PD, "
+            "whose settling time is 0.949 s in every configuration",
+        )
+        metrics["nlpdc_st_max_15_vs_pd"] = metrics["nlpdc_st_max_15"]
+        checks["nlpdc_st_max_15_vs_pd"] = Check(
+            0.9483, "abs", "ERRATA: ideal PD with P = 39.5, D = 8.9 settles at 0.9483 s", 2e-3, "s"
+        )
+        checks["nlpdc_errconf_15"] = Check(0.0025, "abs", src8, 5e-5, "m s")
+    metrics["nlpdc_st_max_all_configurations_spread"] = float(np.ptp(metrics["st_max_nlpdc"]))
+    checks["nlpdc_st_max_all_configurations_spread"] = Check(
+        0.01,
+        "lt",
+        "NLPDC paper Fig. 9: NLPDC's settling time is the same in every configuration",
+        None,
+        "s",
+    )
+    metrics["pdc_slower_than_nlpdc_everywhere"] = bool(
+        np.all(np.array(metrics["st_max_pdc"]) >= np.array(metrics["st_max_nlpdc"]))
+    )
+    checks["pdc_slower_than_nlpdc_everywhere"] = Check(
+        True, "equal", "NLPDC paper Fig. 9 and conclusions", None, ""
+    )
+    notes = [
+        "F^v of eq. (19) meets the inertia compensation of Fig. 6 through the equivalent force "
+        "F_eq = J^-T I J^-1 (F^v - Jdot qdot), whose direction is resolved and scaled by eq. (20) "
+        "(ERRATA); resolving F^v itself does not reproduce Fig. 7.",
+        "Muscle maxima are set far above what the 0.01 m steps need (the paper: 'big enough not to saturate').",
+    ]
+    return Results(
+        NAME,
+        TITLE,
+        metrics,
+        checks,
+        {"config": cfg.__dict__, "units": "s, m, m s"},
+        series,
+        notes=notes,
+    )
+
+
+def plot(results: Results, out_dir: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    files = []
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    for m, col in (("pdc", "tab:orange"), ("nlpdc", "tab:green")):
+        s = results.series[f"step_{m}"]
+        ax[0].plot(s["x_m"], s["y_m"], color=col, label=m.upper())
+        ax[1].plot(
+            s["time_s"],
+            s["err_m"],
+            color=col,
+            label=f"{m.upper()}: st = {results.metrics[f'{m}_st_90']:.3f} s",
+        )
+    ax[1].axhline(0.02 * 0.01, color="k", lw=0.6, ls="--", label="2 % band")
+    ax[0].set_xlabel("x [m]")
+    ax[0].set_ylabel("y [m]")
+    ax[0].set_aspect("equal", adjustable="datalim")
+    ax[1].set_xlabel("time [s]")
+    ax[1].set_ylabel("err [m]")
+    ax[1].set_yscale("log")
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    fig.suptitle("NLPDC paper Fig. 7: step at θ = (0°, 15°), θ_des = 90°")
+    fig.tight_layout()
+    fig.savefig(out_dir / "fig7_step.png", dpi=100)
+    plt.close(fig)
+    files.append("fig7_step.png")
+    if "theta2_15_pdc" in results.series:
+        fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+        for m, col in (("pdc", "tab:orange"), ("nlpdc", "tab:green")):
+            s = results.series[f"theta2_15_{m}"]
+            ax[0].plot(s["theta_des_deg"], s["st_s"], color=col, label=m.upper())
+            ax[1].plot(s["theta_des_deg"], s["errtot_m_s"], color=col, label=m.upper())
+        ax[0].set_ylabel("settling time [s]")
+        ax[1].set_ylabel("errtot [m s]")
+        for a in ax:
+            a.set_xlabel("θ_des [deg]")
+            a.grid(alpha=0.3)
+            a.legend()
+        fig.suptitle("NLPDC paper Fig. 8: θ2 = 15°")
+        fig.tight_layout()
+        fig.savefig(out_dir / "fig8_theta2_15.png", dpi=100)
+        plt.close(fig)
+        files.append("fig8_theta2_15.png")
+    th2 = results.metrics["theta2_deg"]
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    for m, col in (("pdc", "tab:orange"), ("nlpdc", "tab:green")):
+        ax[0].plot(th2, results.metrics[f"st_max_{m}"], "o-", color=col, label=m.upper())
+        ax[1].plot(th2, results.metrics[f"errconf_{m}"], "o-", color=col, label=m.upper())
+    ax[0].set_ylabel("max settling time [s]")
+    ax[1].set_ylabel("errconf (23) [m s]")
+    for a in ax:
+        a.set_xlabel("θ2 [deg]")
+        a.grid(alpha=0.3)
+        a.legend()
+    fig.suptitle("NLPDC paper Fig. 9: every configuration, 360 directions each")
+    fig.tight_layout()
+    fig.savefig(out_dir / "fig9_configurations.png", dpi=100)
+    plt.close(fig)
+    files.append("fig9_configurations.png")
+    return files
