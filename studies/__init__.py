@@ -18,6 +18,7 @@ STUDY_MODULES = {
     "fspac_stability": "powerassist.studies.fspac_stability",
     "infnorm_dynamic": "powerassist.studies.infnorm_dynamic",
     "nlpdc_dynamic": "powerassist.studies.nlpdc_dynamic",
+    "nonredundant": "powerassist.studies.nonredundant",
 }
 
 

@@ -29,6 +29,10 @@ class TwoLinkArmParameters:
     masses: tuple[float, float] = (5.0, 5.0)  # kg
     com: tuple[float, float] = (0.5, 0.5)  # m from the proximal joint
     inertias: tuple[float, float] = (5.0 / 3.0, 5.0 / 3.0)  # kg m^2 about the COM
+    joint_damping: tuple[float, float] = (
+        0.0,
+        0.0,
+    )  # N m s/rad; the papers have none (thesis Tab. E.1: 0.01)
 
     def __post_init__(self):
         positive(self.lengths, "TwoLinkArmParameters.lengths [m]", 2)
@@ -63,7 +67,11 @@ def bias_torque(q, qd, p: TwoLinkArmParameters) -> np.ndarray:
 def forward_dynamics(q, qd, T, p: TwoLinkArmParameters) -> np.ndarray:
     """Joint accelerations ``M^-1 (T - C qd)`` (rad/s^2), shape ``(..., 2)``."""
     M = mass_matrix(q, p)
-    rhs = as_array(T, "joint_torque [Nm]", last_dim=2) - bias_torque(q, qd, p)
+    rhs = (
+        as_array(T, "joint_torque [Nm]", last_dim=2)
+        - bias_torque(q, qd, p)
+        - np.asarray(p.joint_damping) * qd
+    )
     det = M[..., 0, 0] * M[..., 1, 1] - M[..., 0, 1] ** 2
     a1 = (M[..., 1, 1] * rhs[..., 0] - M[..., 0, 1] * rhs[..., 1]) / det
     a2 = (-M[..., 0, 1] * rhs[..., 0] + M[..., 0, 0] * rhs[..., 1]) / det

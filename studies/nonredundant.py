@@ -1,0 +1,262 @@
+"""Non-redundant arms with a bi-articular actuator: mono-mono vs mono-bi (thesis appendix E).
+
+- Statics (Fig. E.3): maximum end-effector force of BiWi (l = 0.112 m, limits 1.5 Nm) in the
+  three postures, every 10 deg, for T = (tau1, tau2) (E.1)-(E.2) and T = (tau1 + tau3, tau3)
+  (E.3)-(E.4). The thesis: the same force perpendicular to the ground, more force horizontally
+  with mono-bi.
+- Dynamics (Figs. E.4-E.6): the cubic path (E.13) from x = 1 to 1.8 m in 5 s, a 3.5 N vertical
+  disturbance for 0.5 s at t = 3 s, joint PID and the saturation algorithms (E.11)/(E.12),
+  Tab. E.1 parameters. The PID gains are not given; the ones used are documented in
+  :class:`NonredundantConfig`.
+
+``powerassist run nonredundant [--quick]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from powerassist.systems.arm_kinematics import joint_torque_direction
+
+from powerassist.results import Check, Results
+
+NAME = "nonredundant"
+TITLE = "Non-redundant arms: mono-mono vs mono-bi, statics and tracking with a disturbance"
+ARTEFACTS = (
+    "thesis appendix E, Fig. E.3 (maximum force, three postures)",
+    "thesis appendix E, Figs. E.4-E.6 (cubic path, saturation (E.11)/(E.12), 3.5 N disturbance)",
+)
+
+
+@dataclass(frozen=True)
+class NonredundantConfig:
+    postures_deg: tuple = ((-135.0, 90.0), (-120.0, 60.0), (-104.5, 29.0))  # thesis App. E
+    biwi_lengths: tuple = (0.112, 0.112)  # m, thesis Tab. 6.1
+    static_limit: float = 1.5  # Nm, thesis App. E
+    static_step_deg: float = 10.0  # thesis App. E
+    dynamic_limit: float = 1.0  # Nm, thesis Tab. E.1
+    inertia: float = 2.25  # kg m^2, thesis Tab. E.1
+    damping: float = 0.01  # N m s/rad, thesis Tab. E.1
+    pid: tuple = (
+        30.0,
+        3.0,
+        30.0,
+    )  # kp [N m/rad], ki [N m/(rad s)], kd [N m s/rad]: chosen, see notes
+    duration: float = 20.0  # s
+    disturbance_N: float = 3.5  # thesis App. E
+    disturbance_window: tuple = (3.0, 3.5)  # s
+
+    @classmethod
+    def quick(cls):
+        return cls(duration=8.0)
+
+
+def static_max_force(theta_f, q, lengths, limit: float, configuration: str):
+    """Largest force (N) in direction ``theta_f`` (rad) with two actuators of ``limit`` Nm."""
+    b = joint_torque_direction(theta_f, q, lengths)
+    with np.errstate(divide="ignore"):
+        if configuration == "mono-mono":  # |T1| <= tau1^m, |T2| <= tau2^m  (E.7)-(E.8)
+            return np.minimum(limit / np.abs(b[..., 0]), limit / np.abs(b[..., 1]))
+        # |T2| <= tau3^m, |T1 - T2| <= tau1^m  (E.9)-(E.10)
+        return np.minimum(limit / np.abs(b[..., 1]), limit / np.abs(b[..., 0] - b[..., 1]))
+
+
+def simulate_tracking(configuration: str, cfg: NonredundantConfig):
+    """The Fig. E.6 run: time (s), desired and actual joint angles (rad), joint torques (Nm)."""
+    from powerassist.systems.arm_dynamics import TwoLinkArmParameters
+    from powerassist.systems.nonredundant_arm import (
+        CartesianCubicPathSource,
+        NonRedundantSaturation,
+        TipForceDisturbance,
+        inverse_kinematics,
+    )
+    from powerassist.systems.two_link_arm_plant import TwoLinkArmPlant
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.controllers import PidController
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import Adder, LogVectorOutput
+
+    p = TwoLinkArmParameters(inertias=(cfg.inertia,) * 2, joint_damping=(cfg.damping,) * 2)
+    kp, ki, kd = cfg.pid
+    b = DiagramBuilder()
+    pl = b.AddNamedSystem("plant", TwoLinkArmPlant(p))
+    src = b.AddNamedSystem("path", CartesianCubicPathSource(1.0, 1.8, 5.0, p.lengths))
+    pid = b.AddNamedSystem("pid", PidController(np.full(2, kp), np.full(2, ki), np.full(2, kd)))
+    sat = b.AddNamedSystem(
+        "saturation", NonRedundantSaturation(configuration, (cfg.dynamic_limit,) * 2)
+    )
+    dist = b.AddNamedSystem(
+        "disturbance",
+        TipForceDisturbance([0.0, cfg.disturbance_N], *cfg.disturbance_window, p.lengths),
+    )
+    add = b.AddSystem(Adder(2, 2))
+    b.Connect(pl.GetOutputPort("state"), pid.get_input_port_estimated_state())
+    b.Connect(src.get_output_port(0), pid.get_input_port_desired_state())
+    b.Connect(pid.get_output_port_control(), sat.GetInputPort("desired_joint_torque"))
+    b.Connect(sat.GetOutputPort("joint_torque"), add.get_input_port(0))
+    b.Connect(pl.GetOutputPort("state"), dist.GetInputPort("state"))
+    b.Connect(dist.get_output_port(0), add.get_input_port(1))
+    b.Connect(add.get_output_port(0), pl.GetInputPort("joint_torque"))
+    logs = {
+        "x": LogVectorOutput(pl.GetOutputPort("state"), b, 0.01),
+        "xd": LogVectorOutput(src.get_output_port(0), b, 0.01),
+        "Td": LogVectorOutput(pid.get_output_port_control(), b, 0.01),
+        "T": LogVectorOutput(sat.GetOutputPort("joint_torque"), b, 0.01),
+    }
+    d = b.Build()
+    sim = Simulator(d)
+    ctx = sim.get_mutable_context()
+    q0 = inverse_kinematics(np.array([1.0, 0.0]), p.lengths)
+    pl.set_arm_states(pl.GetMyMutableContextFromRoot(ctx), np.r_[q0, 0.0, 0.0])
+    sim.AdvanceTo(cfg.duration)
+    out = {k: lg.FindLog(ctx).data() for k, lg in logs.items()}
+    out["t"] = logs["x"].FindLog(ctx).sample_times()
+    return out
+
+
+def run(config: NonredundantConfig | None = None, quick: bool = False) -> Results:
+    cfg = config or (NonredundantConfig.quick() if quick else NonredundantConfig())
+    metrics, checks, series = {}, {}, {}
+    th = np.radians(np.arange(0.0, 360.0, cfg.static_step_deg))
+    for k, qdeg in enumerate(cfg.postures_deg, start=1):
+        q = np.radians(qdeg)
+        Fmm = static_max_force(th, q, cfg.biwi_lengths, cfg.static_limit, "mono-mono")
+        Fmb = static_max_force(th, q, cfg.biwi_lengths, cfg.static_limit, "mono-bi")
+        series[f"static_posture{k}"] = {
+            "theta_f_deg": np.degrees(th),
+            "F_mono_mono_N": Fmm,
+            "F_mono_bi_N": Fmb,
+        }
+        i0, i90 = 0, int(round(90 / cfg.static_step_deg))
+        metrics[f"vertical_force_ratio_posture{k}"] = float(Fmb[i90] / Fmm[i90])
+        metrics[f"horizontal_force_ratio_posture{k}"] = float(Fmb[i0] / Fmm[i0])
+        checks[f"vertical_force_ratio_posture{k}"] = Check(
+            1.0,
+            "abs",
+            "thesis App. E, Fig. E.3: the same force perpendicular to the ground",
+            1e-9,
+            "mono-bi / mono-mono at theta_f = 90 deg",
+        )
+        checks[f"horizontal_force_ratio_posture{k}"] = Check(
+            1.0,
+            "ge",
+            "thesis App. E, Fig. E.3: bigger horizontally with mono-bi",
+            None,
+            "mono-bi / mono-mono at theta_f = 0 deg",
+        )
+    final = {}
+    for c in ("mono-mono", "mono-bi"):
+        r = simulate_tracking(c, cfg)
+        err = r["xd"][:2] - r["x"][:2]
+        key = c.replace("-", "_")
+        final[c] = np.abs(err[:, -1])
+        metrics[f"final_error_deg_{key}"] = np.degrees(final[c]).tolist()
+        metrics[f"max_error_deg_{key}"] = np.degrees(np.max(np.abs(err), axis=1)).tolist()
+        metrics[f"saturated_fraction_{key}"] = float(
+            np.mean(np.any(np.abs(r["Td"] - r["T"]) > 1e-9, axis=0))
+        )
+        series[f"tracking_{key}"] = {
+            "time_s": r["t"],
+            "theta1_des_rad": r["xd"][0],
+            "theta2_des_rad": r["xd"][1],
+            "theta1_rad": r["x"][0],
+            "theta2_rad": r["x"][1],
+            "T1_des_Nm": r["Td"][0],
+            "T2_des_Nm": r["Td"][1],
+            "T1_Nm": r["T"][0],
+            "T2_Nm": r["T"][1],
+        }
+    metrics["theta1_final_error_smaller_mono_bi"] = bool(
+        final["mono-bi"][0] < final["mono-mono"][0]
+    )
+    checks["theta1_final_error_smaller_mono_bi"] = Check(
+        True,
+        "equal",
+        "thesis App. E, Fig. E.6 (weaker form, see notes): theta1_err is the one that does not converge with mono-mono",
+        None,
+        "|theta1 error| at the end of the run",
+    )
+    from powerassist.systems.arm_kinematics import jacobian
+    from powerassist.systems.nonredundant_arm import cubic_path, inverse_kinematics
+
+    x3 = cubic_path(cfg.disturbance_window[0], 1.0, 1.8, 5.0)[0]
+    q3 = inverse_kinematics(np.array([x3, 0.0]), (1.0, 1.0))
+    metrics["disturbance_joint_torque_demand_Nm"] = (
+        jacobian(q3, (1.0, 1.0)).T @ [0.0, cfg.disturbance_N]
+    ).tolist()
+    checks["disturbance_joint_torque_demand_Nm"] = Check(
+        None,
+        "report",
+        "J^T F on the path at the disturbance's onset",
+        None,
+        "Nm; limits 1 Nm (mono-mono T1 <= 1, mono-bi T1 <= 2)",
+    )
+    notes = [
+        "Fig. E.6 is not reproduced in its strong form (mono-mono never converges, mono-bi does): "
+        "with Tab. E.1 (5 kg links, I = 2.25 kg m^2, 1 Nm limits) following the path needs up to "
+        "1.1 Nm at joint 1, and the 3.5 N disturbance asks 5.3 and 2.7 Nm, so both configurations "
+        "saturate long and both recover slowly; mono-bi, with up to 2 Nm at joint 1, tracks better. "
+        "The PID gains (30, 3, 30) are chosen (the thesis gives none); gains tried from (10, 1, 15) "
+        "to (200, 50, 60) change the errors, not this conclusion.",
+    ]
+    return Results(
+        NAME,
+        TITLE,
+        metrics,
+        checks,
+        {"config": cfg.__dict__, "units": "SI; angles in deg where named"},
+        series,
+        notes=notes,
+    )
+
+
+def plot(results: Results, out_dir: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    files = []
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4.5), subplot_kw={"projection": "polar"})
+    for k in range(3):
+        s = results.series[f"static_posture{k + 1}"]
+        th = np.radians(np.r_[s["theta_f_deg"], s["theta_f_deg"][:1]])
+        ax[k].plot(th, np.r_[s["F_mono_mono_N"], s["F_mono_mono_N"][:1]], label="mono-mono")
+        ax[k].plot(th, np.r_[s["F_mono_bi_N"], s["F_mono_bi_N"][:1]], label="mono-bi")
+        q = results.parameters["config"]["postures_deg"][k]
+        ax[k].set_title(f"θ = ({q[0]:g}°, {q[1]:g}°), max force [N]", fontsize=9)
+    ax[0].legend(fontsize=8)
+    fig.suptitle("Thesis Fig. E.3 (calculated): maximum end-effector force, BiWi, 1.5 Nm limits")
+    fig.tight_layout()
+    fig.savefig(out_dir / "figE3_static_force.png", dpi=100)
+    plt.close(fig)
+    files.append("figE3_static_force.png")
+    fig, ax = plt.subplots(2, 2, figsize=(12, 7), sharex=True)
+    for j, key in enumerate(("mono_mono", "mono_bi")):
+        s = results.series[f"tracking_{key}"]
+        t = s["time_s"]
+        for i, col in ((1, "tab:blue"), (2, "tab:orange")):
+            ax[0, j].plot(t, np.degrees(s[f"theta{i}_des_rad"]), "--", color=col, label=f"θ{i}*")
+            ax[0, j].plot(t, np.degrees(s[f"theta{i}_rad"]), color=col, label=f"θ{i}")
+            ax[1, j].plot(t, s[f"T{i}_des_Nm"], "--", color=col, lw=0.8, label=f"T{i}*")
+            ax[1, j].plot(t, s[f"T{i}_Nm"], color=col, label=f"T{i}")
+        ax[0, j].set_title(key.replace("_", "-"))
+        ax[0, j].set_ylabel("joint angle [deg]")
+        ax[1, j].set_ylabel("joint torque [Nm]")
+        ax[1, j].set_xlabel("time [s]")
+        ax[1, j].set_ylim(-3, 3)
+        for a in ax[:, j]:
+            a.axvspan(3.0, 3.5, color="tab:red", alpha=0.1)
+            a.grid(alpha=0.3)
+            a.legend(fontsize=7)
+    fig.suptitle(
+        "Thesis Figs. E.4-E.6 (simulated): cubic path, 3.5 N disturbance at 3-3.5 s (shaded)"
+    )
+    fig.tight_layout()
+    fig.savefig(out_dir / "figE6_tracking.png", dpi=100)
+    plt.close(fig)
+    files.append("figE6_tracking.png")
+    return files
