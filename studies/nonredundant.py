@@ -129,7 +129,7 @@ def run(config: NonredundantConfig | None = None, quick: bool = False) -> Result
             "F_mono_mono_N": Fmm,
             "F_mono_bi_N": Fmb,
         }
-        i0, i90 = 0, int(round(90 / cfg.static_step_deg))
+        i0, i90 = 0, round(90 / cfg.static_step_deg)
         metrics[f"vertical_force_ratio_posture{k}"] = float(Fmb[i90] / Fmm[i90])
         metrics[f"horizontal_force_ratio_posture{k}"] = float(Fmb[i0] / Fmm[i0])
         checks[f"vertical_force_ratio_posture{k}"] = Check(
