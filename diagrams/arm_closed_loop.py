@@ -10,6 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
 from powerassist.systems.arm_controllers import (
     PAPER_GAINS,
     MaxForceArmController,
@@ -20,8 +23,6 @@ from powerassist.systems.biarticular_transmission import BiarticularTransmission
 from powerassist.systems.muscle_model import MuscleModel
 from powerassist.systems.redundancy import MuscleLimits
 from powerassist.systems.two_link_arm_plant import TwoLinkArmPlant
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Diagram, DiagramBuilder
 
 CONTROLLERS = ("two_norm", "infinity_norm", "pdc", "nlpdc")
 
@@ -119,8 +120,9 @@ class ArmRun:
 
 def _arm_logger(diagram: Diagram, log, params: TwoLinkArmParameters, X_des: np.ndarray):
     """A Simulator monitor writing every step's signals of every arm to ``log`` (an McapLog)."""
-    from powerassist.systems.arm_kinematics import end_effector_force
     from pydrake.systems.framework import EventStatus
+
+    from powerassist.systems.arm_kinematics import end_effector_force
 
     n = X_des.shape[0]
     has_act = diagram.HasOutputPort("muscle_activation")

@@ -15,6 +15,14 @@ With ``T0 = T1`` one observer gives both the disturbance and the force to assist
 from __future__ import annotations
 
 import numpy as np
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import (
+    Demultiplexer,
+    DiscreteTimeDelay,
+    MatrixGain,
+    Multiplexer,
+)
+
 from powerassist.systems.disturbance_observer import DisturbanceObserver
 from powerassist.systems.door_apparatus import DoorApparatus
 from powerassist.systems.door_drive import DoorDrive
@@ -32,13 +40,6 @@ from powerassist.systems.velocity_dependent_triangular_gain import (
     VelocityDependentTriangularGain,
 )
 from powerassist.systems.velocity_estimator import VelocityEstimator
-from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import (
-    Demultiplexer,
-    DiscreteTimeDelay,
-    MatrixGain,
-    Multiplexer,
-)
 
 GAINS = ("constant", "vdtg")
 INPUTS = ("weight", "hand", "none")

@@ -23,11 +23,6 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
-from powerassist.diagrams.fspac_door import make_fspac_controller
-from powerassist.systems.door_apparatus import DoorApparatus
-from powerassist.systems.door_encoder import DoorEncoder
-from powerassist.systems.door_plant import DoorPlant, friction_force
-from powerassist.systems.velocity_dependent_triangular_gain import vdtg_gain
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
     ConstantVectorSource,
@@ -36,8 +31,13 @@ from pydrake.systems.primitives import (
     Multiplexer,
 )
 
+from powerassist.diagrams.fspac_door import make_fspac_controller
 from powerassist.linearization import discrete_taylor_approximation
 from powerassist.stability import remove_fixed_modes
+from powerassist.systems.door_apparatus import DoorApparatus
+from powerassist.systems.door_encoder import DoorEncoder
+from powerassist.systems.door_plant import DoorPlant, friction_force
+from powerassist.systems.velocity_dependent_triangular_gain import vdtg_gain
 
 
 @dataclass(frozen=True)

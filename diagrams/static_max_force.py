@@ -6,12 +6,13 @@ as a second input. The resolver is a swappable part: any of the five methods.
 
 from __future__ import annotations
 
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
 from powerassist.systems.end_effector_statics import EndEffectorStatics
 from powerassist.systems.lp_resolver import LinearProgrammingResolver
 from powerassist.systems.nlpdc_resolver import NlpdcResolver
 from powerassist.systems.pdc_resolver import PdcResolver
 from powerassist.systems.redundancy import METHODS, MuscleLimits
-from pydrake.systems.framework import Diagram, DiagramBuilder
 
 _MAX_FORCE_RESOLVERS = {
     "pdc": PdcResolver,

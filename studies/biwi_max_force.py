@@ -36,11 +36,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
-from powerassist.systems import redundancy as rr
-from powerassist.systems.arm_kinematics import direction_vector
 from tqdm import tqdm
 
 from powerassist.results import Check, Results
+from powerassist.systems import redundancy as rr
+from powerassist.systems.arm_kinematics import direction_vector
 
 NAME = "biwi_max_force"
 TITLE = "BiWi static maximum force: PDC, 2-norm, LP, infinity norm, NLPDC"

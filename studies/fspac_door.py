@@ -28,10 +28,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from powerassist.systems.door_apparatus import door_apparatus
-from powerassist.systems.velocity_dependent_triangular_gain import vdtg_crossings, vdtg_gain
 
 from powerassist.results import Check, Results
+from powerassist.systems.door_apparatus import door_apparatus
+from powerassist.systems.velocity_dependent_triangular_gain import vdtg_crossings, vdtg_gain
 
 NAME = "fspac_door"
 TITLE = "FSPAC door: constant impedance vs VD-TG on the low- and high-friction apparatus"

@@ -34,11 +34,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from powerassist.systems.door_apparatus import door_apparatus
-from powerassist.systems.velocity_dependent_triangular_gain import vdtg_gain
 
 from powerassist import stability as st
 from powerassist.results import Check, Results
+from powerassist.systems.door_apparatus import door_apparatus
+from powerassist.systems.velocity_dependent_triangular_gain import vdtg_gain
 
 NAME = "fspac_stability"
 TITLE = "FSPAC with VD-TG: margins, K_max(v), circle criterion, describing function, validated by simulation"

@@ -22,7 +22,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
+
 from powerassist.diagrams.arm_closed_loop import make_arm_diagram, simulate_arms
+from powerassist.results import Check, Results
 from powerassist.systems.arm_control import operational_space_pd, resolve_with_limit
 from powerassist.systems.arm_controllers import PAPER_GAINS, desired_positions
 from powerassist.systems.arm_dynamics import (
@@ -32,9 +35,6 @@ from powerassist.systems.arm_dynamics import (
     jacobian_dot_qdot,
 )
 from powerassist.systems.arm_kinematics import TRANSMISSION, jacobian
-from tqdm import tqdm
-
-from powerassist.results import Check, Results
 
 NAME = "infnorm_dynamic"
 TITLE = "Infinity norm vs 2-norm in closed loop: actuator torque and end-effector acceleration"

@@ -92,7 +92,6 @@ def run(
     is stored in ``work_dir/sweep.jsonl``); ``log`` (an open McapLog) records the two step runs.
     """
     from powerassist.diagrams.arm_closed_loop import settling
-
     from powerassist.sweep import run_sweep
 
     cfg = config or (NlpdcConfig.quick() if quick else NlpdcConfig())

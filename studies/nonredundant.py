@@ -18,9 +18,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from powerassist.systems.arm_kinematics import joint_torque_direction
 
 from powerassist.results import Check, Results
+from powerassist.systems.arm_kinematics import joint_torque_direction
 
 NAME = "nonredundant"
 TITLE = "Non-redundant arms: mono-mono vs mono-bi, statics and tracking with a disturbance"
@@ -65,6 +65,11 @@ def static_max_force(theta_f, q, lengths, limit: float, configuration: str):
 
 def simulate_tracking(configuration: str, cfg: NonredundantConfig):
     """The Fig. E.6 run: time (s), desired and actual joint angles (rad), joint torques (Nm)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.controllers import PidController
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import Adder, LogVectorOutput
+
     from powerassist.systems.arm_dynamics import TwoLinkArmParameters
     from powerassist.systems.nonredundant_arm import (
         CartesianCubicPathSource,
@@ -73,10 +78,6 @@ def simulate_tracking(configuration: str, cfg: NonredundantConfig):
         inverse_kinematics,
     )
     from powerassist.systems.two_link_arm_plant import TwoLinkArmPlant
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.controllers import PidController
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import Adder, LogVectorOutput
 
     p = TwoLinkArmParameters(inertias=(cfg.inertia,) * 2, joint_damping=(cfg.damping,) * 2)
     kp, ki, kd = cfg.pid

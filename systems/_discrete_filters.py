@@ -8,11 +8,11 @@ and state, so a chain of them at one period has no hidden extra delay.
 from __future__ import annotations
 
 import numpy as np
-from powerassist.systems._ports import eval_input
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, EventStatus, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from powerassist.systems._ports import eval_input
 from powerassist.validation import positive
 
 SCALARS = [float, AutoDiffXd]

@@ -16,13 +16,13 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from powerassist.systems._ports import errors_named, eval_input
-from powerassist.systems.arm_kinematics import check_lengths
-from powerassist.systems.redundancy import MuscleLimits, activations_to_torques
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from powerassist.systems._ports import errors_named, eval_input
+from powerassist.systems.arm_kinematics import check_lengths
+from powerassist.systems.redundancy import MuscleLimits, activations_to_torques
 from powerassist.validation import positive
 
 #: Scalar types of the templates. Symbolic Expression is left out on purpose: the math branches

@@ -10,6 +10,7 @@ of ERRATA.
 from __future__ import annotations
 
 import numpy as np
+
 from powerassist.systems import redundancy as rr
 from powerassist.systems.arm_dynamics import (
     TwoLinkArmParameters,

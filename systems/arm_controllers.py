@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.systems.framework import LeafSystem
+
 from powerassist.systems._ports import errors_named, eval_input
 from powerassist.systems.arm_control import (
     max_force_activations,
@@ -11,7 +13,6 @@ from powerassist.systems.arm_control import (
 )
 from powerassist.systems.arm_dynamics import TwoLinkArmParameters
 from powerassist.systems.redundancy import MuscleLimits
-from pydrake.systems.framework import LeafSystem
 
 #: P and D gains of both papers (Tab. I/II; zeta = D / (2 sqrt(P)) = 0.708, ERRATA 1).
 PAPER_GAINS = (39.5, 8.9)

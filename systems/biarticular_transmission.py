@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from pydrake.systems.framework import LeafSystem
+
 from powerassist.systems._ports import eval_input
 from powerassist.systems.arm_kinematics import TRANSMISSION
-from pydrake.systems.framework import LeafSystem
 
 
 class BiarticularTransmission(LeafSystem):

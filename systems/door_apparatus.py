@@ -20,9 +20,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from powerassist.systems.door_linkage import LinkageGeometry
 from powerassist.systems.velocity_dependent_triangular_gain import VdtgParameters
-
 from powerassist.validation import as_array, positive
 
 

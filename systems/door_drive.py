@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
-from powerassist.systems._ports import errors_named, eval_input
-from powerassist.systems.door_apparatus import DoorPlantParameters
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from powerassist.systems._ports import errors_named, eval_input
+from powerassist.systems.door_apparatus import DoorPlantParameters
 from powerassist.validation import values_of
 
 

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
 from powerassist.systems._ports import errors_named, eval_input
 from powerassist.systems._resolver_templates import SCALARS
 from powerassist.systems.arm_kinematics import (
@@ -10,8 +13,6 @@ from powerassist.systems.arm_kinematics import (
     end_effector_force,
     joint_torque_from_actuators,
 )
-from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 
 @TemplateSystem.define("EndEffectorStatics_", T_list=list(SCALARS))

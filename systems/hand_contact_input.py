@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from powerassist.systems._ports import eval_input
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
+from powerassist.systems._ports import eval_input
 from powerassist.validation import positive
 
 

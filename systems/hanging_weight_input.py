@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-from powerassist.systems._ports import eval_input
 from pydrake.systems.framework import LeafSystem
 
+from powerassist.systems._ports import eval_input
 from powerassist.validation import positive, values_of
 
 GRAVITY = 9.80665  # m/s^2

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
-from powerassist.systems._discrete_filters import SCALARS
-from powerassist.systems._ports import eval_input
 from pydrake.systems.framework import BasicVector_, EventStatus, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from powerassist.systems._discrete_filters import SCALARS
+from powerassist.systems._ports import eval_input
 from powerassist.validation import positive
 
 

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.systems.framework import LeafSystem
+
 from powerassist.systems._ports import eval_input
 from powerassist.systems.redundancy import MuscleLimits, activations_to_torques
-from pydrake.systems.framework import LeafSystem
 
 
 class MuscleModel(LeafSystem):

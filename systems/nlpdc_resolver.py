@@ -1,9 +1,9 @@
 """Non-Linear Phase Different Control (NLPDC) as a Drake system."""
 
 import numpy as np
+
 from powerassist.systems._resolver_templates import max_force_resolver
 from powerassist.systems.redundancy import nlpdc_activations, nlpdc_sigma_range
-
 from powerassist.validation import values_of
 
 

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.systems.framework import LeafSystem
+
 from powerassist.systems._ports import eval_input
 from powerassist.systems.arm_kinematics import jacobian
-from pydrake.systems.framework import LeafSystem
 
 CONFIGURATIONS = ("mono-mono", "mono-bi")
 

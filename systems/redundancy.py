@@ -29,6 +29,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import linprog
+
 from powerassist.systems.arm_kinematics import (
     TRANSMISSION,
     check_nonsingular,
@@ -37,8 +39,6 @@ from powerassist.systems.arm_kinematics import (
     jacobian,
     joint_torque_direction,
 )
-from scipy.optimize import linprog
-
 from powerassist.validation import as_array, positive, values_of
 
 #: The five methods, in the column order of thesis Tab. 6.3.

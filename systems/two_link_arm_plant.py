@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
 from powerassist.systems._ports import eval_input
 from powerassist.systems.arm_dynamics import (
     TwoLinkArmParameters,
@@ -10,7 +12,6 @@ from powerassist.systems.arm_dynamics import (
     forward_kinematics,
 )
 from powerassist.systems.arm_kinematics import jacobian
-from pydrake.systems.framework import BasicVector, LeafSystem
 
 
 class TwoLinkArmPlant(LeafSystem):

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from powerassist.systems._discrete_filters import SCALARS, lowpass_pole
-from powerassist.systems._ports import eval_input
 from pydrake.systems.framework import BasicVector_, EventStatus, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
+
+from powerassist.systems._discrete_filters import SCALARS, lowpass_pole
+from powerassist.systems._ports import eval_input
 
 
 @TemplateSystem.define("VelocityEstimator_", T_list=SCALARS)

@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import Simulator
+
 from powerassist.diagrams.arm_closed_loop import make_arm_diagram, settling, simulate_arms
 from powerassist.systems.arm_control import operational_space_pd, resolve_with_limit
 from powerassist.systems.arm_controllers import desired_positions
@@ -16,7 +18,6 @@ from powerassist.systems.multibody_arm_plant import MODEL_FILE, MultibodyArmPlan
 from powerassist.systems.muscle_model import MuscleModel
 from powerassist.systems.redundancy import MuscleLimits, two_norm_torques
 from powerassist.systems.two_link_arm_plant import TwoLinkArmPlant
-from pydrake.systems.analysis import Simulator
 
 P = TwoLinkArmParameters()
 STATES = [
@@ -143,9 +144,10 @@ def test_ensemble_equals_single_runs():
 
 def test_settling_time_against_fine_fixed_step_reference():
     # dense output + interpolation vs a fixed-step RK4 at 0.1 ms with 0.1 ms evaluation
+    from scipy.integrate import solve_ivp
+
     from powerassist.systems.arm_control import max_force_activations
     from powerassist.systems.redundancy import TRANSMISSION, activations_to_torques
-    from scipy.integrate import solve_ivp
 
     q0 = np.radians([0.0, 60.0])
     Xd = desired_positions(q0, np.radians(200.0), 0.01)
@@ -178,9 +180,8 @@ def test_target_outside_workspace_raises():
 
 
 def test_path_through_singularity_stops_clearly(tmp_path):
-    from powerassist.systems.arm_dynamics import forward_kinematics
-
     from powerassist.logs import McapLog, read_mcap
+    from powerassist.systems.arm_dynamics import forward_kinematics
 
     q0 = np.radians([0.0, 20.0])
     X0 = forward_kinematics(q0, P.lengths)

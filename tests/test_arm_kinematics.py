@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from powerassist.systems.arm_kinematics import (
     check_nonsingular,
     end_effector_force,

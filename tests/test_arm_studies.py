@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from powerassist.studies import infnorm_dynamic, nlpdc_dynamic, nonredundant
 from powerassist.systems.nonredundant_arm import cubic_path, inverse_kinematics, saturate
 

@@ -4,9 +4,9 @@ import json
 
 import numpy as np
 import pytest
-from powerassist.studies import biwi_max_force as study
 
 from powerassist.results import Results
+from powerassist.studies import biwi_max_force as study
 
 
 @pytest.fixture(scope="module")

@@ -4,6 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+
 from powerassist.systems.door_apparatus import (
     HIGH_FRICTION,
     LOW_FRICTION,

@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import Simulator
+
 from powerassist.diagrams.fspac_door import (
     SIGNALS,
     make_fspac_controller,
@@ -14,7 +16,6 @@ from powerassist.systems.door_plant import DoorPlant
 from powerassist.systems.force_observer import ForceObserver
 from powerassist.systems.model_impedance import ModelImpedance
 from powerassist.systems.velocity_estimator import VelocityEstimator
-from pydrake.systems.analysis import Simulator
 
 TS = 1e-3
 

@@ -4,9 +4,9 @@ import json
 
 import numpy as np
 import pytest
-from powerassist.studies import fspac_door, fspac_stability
 
 from powerassist.cli import main
+from powerassist.studies import fspac_door, fspac_stability
 
 
 @pytest.fixture(scope="module")

@@ -5,6 +5,7 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+
 from powerassist.systems import redundancy as rr
 from powerassist.systems.arm_kinematics import TRANSMISSION, jacobian
 

@@ -2,6 +2,9 @@
 
 import numpy as np
 import pytest
+from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
+from pydrake.systems.primitives import Linearize
+
 from powerassist.diagrams.static_max_force import make_static_max_force_diagram
 from powerassist.systems import redundancy as rr
 from powerassist.systems.end_effector_statics import EndEffectorStatics
@@ -10,8 +13,6 @@ from powerassist.systems.lp_resolver import LinearProgrammingResolver
 from powerassist.systems.nlpdc_resolver import NlpdcResolver
 from powerassist.systems.pdc_resolver import PdcResolver
 from powerassist.systems.two_norm_resolver import TwoNormResolver
-from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
-from pydrake.systems.primitives import Linearize
 
 Q = np.radians([-45.0, 90.0])
 THETA = np.radians(33.75)

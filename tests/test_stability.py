@@ -3,12 +3,12 @@
 import control
 import numpy as np
 import pytest
+
+from powerassist import stability as st
 from powerassist.diagrams.fspac_linearization import fspac_loop, operating_point
 from powerassist.studies.fspac_stability import validate_by_simulation
 from powerassist.systems.door_apparatus import HIGH_FRICTION, LOW_FRICTION
 from powerassist.systems.door_plant import door_acceleration
-
-from powerassist import stability as st
 
 DT = 1e-3
 

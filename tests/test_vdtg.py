@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from pydrake.autodiffutils import AutoDiffXd
+
 from powerassist.systems.door_apparatus import HIGH_FRICTION, LOW_FRICTION
 from powerassist.systems.velocity_dependent_triangular_gain import (
     ConstantFeedbackGain,
@@ -10,7 +12,6 @@ from powerassist.systems.velocity_dependent_triangular_gain import (
     vdtg_crossings,
     vdtg_gain,
 )
-from pydrake.autodiffutils import AutoDiffXd
 
 LOW = LOW_FRICTION.controller.vdtg  # Tab. 4.4: 0.85, 0.005, 0.05, 1.2
 HIGH = HIGH_FRICTION.controller.vdtg  # Tab. 4.6: 4.1, 0.01, 0.08, 0.7
