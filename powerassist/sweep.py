@@ -127,18 +127,28 @@ def run_sweep(
 def _drive(ex: Executor, fn, todo, fh, desc, total, initial):
     out = {}
     futures = {ex.submit(fn, args): key for key, args in todo.items()}
+
+    def record(fut):
+        key = futures[fut]
+        out[key] = fut.result()
+        if fh is not None:
+            fh.write(json.dumps({"key": key, "result": out[key]}) + "\n")
+            fh.flush()
+
     try:
         with tqdm(total=total, initial=initial, desc=desc, unit="case") as bar:
             for fut in as_completed(futures):
-                key = futures[fut]
-                res = fut.result()
-                out[key] = res
-                if fh is not None:
-                    fh.write(json.dumps({"key": key, "result": res}) + "\n")
-                    fh.flush()
+                record(fut)
                 bar.update(1)
     except BaseException:
+        # A failure or an interrupt: cancel what has not started, keep what still finishes.
         for f in futures:
             f.cancel()
+        for f in futures:
+            if not f.cancelled() and futures[f] not in out:
+                try:
+                    record(f)
+                except BaseException:  # the first error is the one re-raised
+                    pass
         raise
     return out

@@ -19,10 +19,8 @@ def flaky(x):
     return x * x
 
 
-def only_three(x):
-    if x != 3:
-        raise AssertionError(f"case {x} was already done and must not run again")
-    return x * x
+def never(x):
+    raise AssertionError(f"case {x} was already done and must not run again")
 
 
 def test_local_sweep_in_order(tmp_path):
@@ -40,9 +38,21 @@ def test_interrupted_sweep_keeps_what_finished_and_resumes(tmp_path):
     assert "c3" not in kept and all(v == int(k[1:]) ** 2 for k, v in kept.items())
     with store.open("a") as fh:
         fh.write('{"key": "c9", "res')  # a crash mid-line is tolerated
-    out = run_sweep(only_three, cases, store=store, resume=True)  # runs c3 only
+    out = run_sweep(square, cases, store=store, resume=True)
     assert out == {f"c{i}": i * i for i in range(6)}
     assert load_store(store) == out
+    # each case is stored exactly once: the resumed sweep ran only what was missing
+    keys = [
+        json.loads(line)["key"] for line in store.read_text().splitlines() if line.endswith("}")
+    ]
+    assert sorted(keys) == sorted(cases)
+
+
+def test_resume_runs_nothing_when_complete(tmp_path):
+    store = tmp_path / "s.jsonl"
+    cases = {"c0": 0, "c1": 1}
+    run_sweep(square, cases, store=store)
+    assert run_sweep(never, cases, store=store, resume=True) == {"c0": 0, "c1": 1}
 
 
 def test_dask_local_cluster():
