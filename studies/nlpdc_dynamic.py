@@ -44,6 +44,9 @@ class NlpdcConfig:
     theta_des_step_deg: float = 1.0  # paper Sec. V
     duration: float = 3.0  # s
     accuracy: float = 1e-6
+    plant: str = (
+        "native"  # of the single (Fig. 7) runs: "native" or "multibody" (MultibodyPlant from URDF)
+    )
 
     @classmethod
     def quick(cls):
@@ -64,14 +67,27 @@ def _sweep(args):
     return {"st": st.tolist(), "errtot": et.tolist()}
 
 
-def _single(method, dist, duration, log=None):
+def _plant(name: str):
+    """``None`` (the native ``TwoLinkArmPlant``) or the MultibodyPlant version, for one arm."""
+    if name == "native":
+        return None
+    if name == "multibody":
+        from powerassist.systems.multibody_arm_plant import MultibodyArmPlant
+
+        return MultibodyArmPlant()
+    raise ValueError(f"plant must be 'native' or 'multibody'; got {name!r}")
+
+
+def _single(method, dist, duration, log=None, plant="native"):
     from powerassist.diagrams.arm_closed_loop import make_arm_diagram, simulate_arms
     from powerassist.systems.arm_controllers import desired_positions
     from powerassist.systems.arm_dynamics import forward_kinematics
 
     q0 = np.radians([0.0, 15.0])
     Xd = desired_positions(q0, np.radians(90.0), dist)
-    run = simulate_arms(make_arm_diagram(method, 1), q0, Xd, duration, 1e-8, log=log)
+    run = simulate_arms(
+        make_arm_diagram(method, 1, plant=_plant(plant)), q0, Xd, duration, 1e-8, log=log
+    )
     ts = np.arange(0.0, duration + 5e-4, 1e-3)
     X = np.array([forward_kinematics(run.states(t)[:, :2], run.params.lengths)[0] for t in ts])
     return run, ts, X, Xd[0]
@@ -98,7 +114,7 @@ def run(
     metrics, checks, series = {}, {}, {}
     src7 = "NLPDC paper Fig. 7, Sec. VI (ERRATA 9: the case is theta_des = 90 deg)"
     for m, st_doc, et_doc in (("pdc", 1.22, 0.0045), ("nlpdc", 0.95, 0.0025)):
-        r, ts, X, Xd = _single(m, cfg.dist, cfg.duration, log)
+        r, ts, X, Xd = _single(m, cfg.dist, cfg.duration, log, cfg.plant)
         st, et = settling(r, cfg.dist)
         metrics[f"{m}_st_90"] = float(st[0])
         metrics[f"{m}_errtot_90"] = float(et[0])

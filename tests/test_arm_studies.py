@@ -110,3 +110,13 @@ def test_cubic_path_and_inverse_kinematics():
     )
     with pytest.raises(ValueError, match="outside the workspace"):
         inverse_kinematics(np.array([2.5, 0.0]), (1.0, 1.0))
+
+
+def test_nlpdc_single_runs_with_the_multibody_plant():
+    # the MultibodyPlant stays selectable as the plant of a single run
+    from powerassist.studies.nlpdc_dynamic import NlpdcConfig, _single
+
+    cfg = NlpdcConfig(plant="multibody")
+    a = _single("pdc", cfg.dist, 2.0, plant="native")[2]
+    b = _single("pdc", cfg.dist, 2.0, plant=cfg.plant)[2]
+    np.testing.assert_allclose(a, b, atol=1e-9)
