@@ -314,6 +314,7 @@ def plot(results: Results, out_dir: Path) -> list[str]:
                 ax2 = ax[2, j]
                 ax2.plot(t, s["feedback_gain_Nms_rad"], color="tab:purple", label="gain")
                 ax2.set_ylabel("gain [N m s/rad]")
+                ax2.set_ylim(bottom=0.0, top=1.15 * max(float(np.max(s["feedback_gain_Nms_rad"])), 1e-9))
                 if u == "hand":
                     ax2b = ax2.twinx()
                     ax2b.fill_between(
