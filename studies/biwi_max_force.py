@@ -405,10 +405,9 @@ _LABELS = {
 
 def plot(results: Results, out_dir: Path) -> list[str]:
     """Write the study's PNG figures into ``out_dir``; return their file names."""
-    import matplotlib
+    from powerassist.plotting import pyplot, save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -450,7 +449,7 @@ def plot(results: Results, out_dir: Path) -> list[str]:
         a.set_xticks(range(0, 361, 90))
     fig.suptitle("Thesis Figs. 6.15-6.16 (calculated): 2-norm vs ∞-norm at BiWi, τ^m = 1 Nm")
     fig.tight_layout()
-    files.append(_save(fig, out_dir, "fig6_15_16_twonorm_vs_infnorm.png"))
+    files.append(save(fig, out_dir, "fig6_15_16_twonorm_vs_infnorm.png", dpi=110))
 
     # Fig. 6.17: PDC and NLPDC torque patterns.
     fig, ax = plt.subplots(2, len(cfgs), figsize=(4 * len(cfgs), 6), sharex=True, squeeze=False)
@@ -468,7 +467,7 @@ def plot(results: Results, out_dir: Path) -> list[str]:
     ax[0, 0].legend(fontsize=8)
     fig.suptitle("Thesis Fig. 6.17: actuator torque patterns, PDC (Tab. 5.2) and NLPDC (Tab. 5.3)")
     fig.tight_layout()
-    files.append(_save(fig, out_dir, "fig6_17_pdc_nlpdc_torques.png"))
+    files.append(save(fig, out_dir, "fig6_17_pdc_nlpdc_torques.png", dpi=110))
 
     # Fig. 6.18: calculated maximum force polygons.
     fig, ax = plt.subplots(1, len(cfgs), figsize=(4 * len(cfgs), 4), squeeze=False)
@@ -489,7 +488,7 @@ def plot(results: Results, out_dir: Path) -> list[str]:
     ax[0, 0].legend(fontsize=8)
     fig.suptitle("Thesis Fig. 6.18: calculated maximum end-effector force, PDC vs NLPDC")
     fig.tight_layout()
-    files.append(_save(fig, out_dir, "fig6_18_max_force_pdc_nlpdc.png"))
+    files.append(save(fig, out_dir, "fig6_18_max_force_pdc_nlpdc.png", dpi=110))
 
     # Fig. 6.20: f_cal_err.
     fig, ax = plt.subplots(1, len(cfgs), figsize=(4 * len(cfgs), 3.5), sharey=True, squeeze=False)
@@ -517,13 +516,15 @@ def plot(results: Results, out_dir: Path) -> list[str]:
     ax[0, 0].legend(fontsize=8)
     fig.suptitle("Thesis Fig. 6.20 (calculated part): relative force error of PDC and NLPDC")
     fig.tight_layout()
-    files.append(_save(fig, out_dir, "fig6_20_fcal_err.png"))
+    files.append(save(fig, out_dir, "fig6_20_fcal_err.png", dpi=110))
 
     files.append(_plot_example(results, out_dir, plt))
     return files
 
 
 def _plot_example(results: Results, out_dir: Path, plt) -> str:
+    from powerassist.plotting import save
+
     p = results.parameters
     q = np.radians(p["example_q_deg"])
     th = np.radians(p["example_theta_f_deg"])
@@ -577,12 +578,4 @@ def _plot_example(results: Results, out_dir: Path, plt) -> str:
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.15))
     ax.set_title("Thesis Figs. 5.4(b)/5.6(b): l = 1 m, θ = (-45°, 90°), 1 Nm limits", fontsize=9)
     fig.tight_layout()
-    return _save(fig, out_dir, "fig5_4_5_6_worked_example.png")
-
-
-def _save(fig, out_dir: Path, name: str) -> str:
-    import matplotlib.pyplot as plt
-
-    fig.savefig(out_dir / name, dpi=110)
-    plt.close(fig)
-    return name
+    return save(fig, out_dir, "fig5_4_5_6_worked_example.png", dpi=110)

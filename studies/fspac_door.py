@@ -283,10 +283,9 @@ def run(
 
 def plot(results: Results, out_dir: Path) -> list[str]:
     """Figures like thesis Figs. 4.7-4.12 (time plots) and 4.13 (gains)."""
-    import matplotlib
+    from powerassist.plotting import pyplot, save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     out_dir = Path(out_dir)
     files = []
@@ -314,7 +313,9 @@ def plot(results: Results, out_dir: Path) -> list[str]:
                 ax2 = ax[2, j]
                 ax2.plot(t, s["feedback_gain_Nms_rad"], color="tab:purple", label="gain")
                 ax2.set_ylabel("gain [N m s/rad]")
-                ax2.set_ylim(bottom=0.0, top=1.15 * max(float(np.max(s["feedback_gain_Nms_rad"])), 1e-9))
+                ax2.set_ylim(
+                    bottom=0.0, top=1.15 * max(float(np.max(s["feedback_gain_Nms_rad"])), 1e-9)
+                )
                 if u == "hand":
                     ax2b = ax2.twinx()
                     ax2b.fill_between(
@@ -340,9 +341,7 @@ def plot(results: Results, out_dir: Path) -> list[str]:
             fig.suptitle(f"Thesis Fig. {figno[(a, u)].replace('_', '.')} (simulated)")
             fig.tight_layout()
             name = f"fig{figno[(a, u)]}_{a}_{u}.png"
-            fig.savefig(out_dir / name, dpi=100)
-            plt.close(fig)
-            files.append(name)
+            files.append(save(fig, out_dir, name))
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     for j, a in enumerate(APPARATUS):
         s = results.series[f"gain_{a}"]
@@ -360,7 +359,5 @@ def plot(results: Results, out_dir: Path) -> list[str]:
         ax[j].grid(alpha=0.3)
     fig.suptitle("Thesis Figs. 4.7, 4.10, 4.13: constant gain and VD-TG")
     fig.tight_layout()
-    fig.savefig(out_dir / "fig4_13_gains.png", dpi=100)
-    plt.close(fig)
-    files.append("fig4_13_gains.png")
+    files.append(save(fig, out_dir, "fig4_13_gains.png"))
     return files

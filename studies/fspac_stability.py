@@ -273,10 +273,9 @@ def analyze(apparatus_name: str, n_velocities: int = 40, validate: bool = True) 
 
 def write_analysis(res: FspacAnalysis, out_dir: Path, suffix: str = "") -> list[str]:
     """bode.png, nyquist.png, gain_vs_margin.png and margins.json (names get ``suffix``)."""
-    import matplotlib
+    from powerassist.plotting import pyplot, save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -319,9 +318,7 @@ def write_analysis(res: FspacAnalysis, out_dir: Path, suffix: str = "") -> list[
     fig.suptitle(f"Bode of the loop broken at the gain, {title}")
     fig.tight_layout()
     name = f"bode{suffix}.png"
-    fig.savefig(out_dir / name, dpi=100)
-    plt.close(fig)
-    files.append(name)
+    files.append(save(fig, out_dir, name))
 
     fig, ax = plt.subplots(1, 2, figsize=(12, 5))
     for a, zoom in zip(ax, (False, True), strict=True):
@@ -362,9 +359,7 @@ def write_analysis(res: FspacAnalysis, out_dir: Path, suffix: str = "") -> list[
     ax[0].legend(fontsize=7, loc="lower left")
     fig.tight_layout()
     name = f"nyquist{suffix}.png"
-    fig.savefig(out_dir / name, dpi=100)
-    plt.close(fig)
-    files.append(name)
+    files.append(save(fig, out_dir, name))
 
     fig, ax = plt.subplots(figsize=(8, 5))
     vs = res.velocities
@@ -408,9 +403,7 @@ def write_analysis(res: FspacAnalysis, out_dir: Path, suffix: str = "") -> list[
     ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
     name = f"gain_vs_margin{suffix}.png"
-    fig.savefig(out_dir / name, dpi=100)
-    plt.close(fig)
-    files.append(name)
+    files.append(save(fig, out_dir, name))
 
     (out_dir / f"margins{suffix}.json").write_text(
         json.dumps(_clean(res.margins_json()), indent=2) + "\n"

@@ -237,10 +237,9 @@ def run(config: InfnormConfig | None = None, quick: bool = False) -> Results:
 
 
 def plot(results: Results, out_dir: Path) -> list[str]:
-    import matplotlib
+    from powerassist.plotting import pyplot, save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     out_dir = Path(out_dir)
     files = []
@@ -267,9 +266,7 @@ def plot(results: Results, out_dir: Path) -> list[str]:
         )
         fig.tight_layout()
         name = f"fig{fig_no}_response_lim{lim}.png"
-        fig.savefig(out_dir / name, dpi=100)
-        plt.close(fig)
-        files.append(name)
+        files.append(save(fig, out_dir, name))
     fig, ax = plt.subplots(1, 2, figsize=(12, 4))
     for key in (30, 90, 150):
         if f"sweep_{key}" not in results.series:
@@ -286,7 +283,5 @@ def plot(results: Results, out_dir: Path) -> list[str]:
         a.set_xticks(range(0, 361, 60))
     fig.suptitle("Infinity-norm paper Fig. 7 (simulated, 0.1° steps)")
     fig.tight_layout()
-    fig.savefig(out_dir / "fig7_ratios.png", dpi=100)
-    plt.close(fig)
-    files.append("fig7_ratios.png")
+    files.append(save(fig, out_dir, "fig7_ratios.png"))
     return files

@@ -229,10 +229,9 @@ def run(
 
 
 def plot(results: Results, out_dir: Path) -> list[str]:
-    import matplotlib
+    from powerassist.plotting import pyplot, save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     out_dir = Path(out_dir)
     files = []
@@ -258,9 +257,7 @@ def plot(results: Results, out_dir: Path) -> list[str]:
         a.legend(fontsize=8)
     fig.suptitle("NLPDC paper Fig. 7: step at θ = (0°, 15°), θ_des = 90°")
     fig.tight_layout()
-    fig.savefig(out_dir / "fig7_step.png", dpi=100)
-    plt.close(fig)
-    files.append("fig7_step.png")
+    files.append(save(fig, out_dir, "fig7_step.png"))
     if "theta2_15_pdc" in results.series:
         fig, ax = plt.subplots(1, 2, figsize=(11, 4))
         for m, col in (("pdc", "tab:orange"), ("nlpdc", "tab:green")):
@@ -275,9 +272,7 @@ def plot(results: Results, out_dir: Path) -> list[str]:
             a.legend()
         fig.suptitle("NLPDC paper Fig. 8: θ2 = 15°")
         fig.tight_layout()
-        fig.savefig(out_dir / "fig8_theta2_15.png", dpi=100)
-        plt.close(fig)
-        files.append("fig8_theta2_15.png")
+        files.append(save(fig, out_dir, "fig8_theta2_15.png"))
     th2 = results.metrics["theta2_deg"]
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     for m, col in (("pdc", "tab:orange"), ("nlpdc", "tab:green")):
@@ -291,7 +286,5 @@ def plot(results: Results, out_dir: Path) -> list[str]:
         a.legend()
     fig.suptitle("NLPDC paper Fig. 9: every configuration, 360 directions each")
     fig.tight_layout()
-    fig.savefig(out_dir / "fig9_configurations.png", dpi=100)
-    plt.close(fig)
-    files.append("fig9_configurations.png")
+    files.append(save(fig, out_dir, "fig9_configurations.png"))
     return files

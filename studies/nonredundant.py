@@ -214,10 +214,9 @@ def run(config: NonredundantConfig | None = None, quick: bool = False) -> Result
 
 
 def plot(results: Results, out_dir: Path) -> list[str]:
-    import matplotlib
+    from powerassist.plotting import pyplot, save
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     out_dir = Path(out_dir)
     files = []
@@ -232,9 +231,7 @@ def plot(results: Results, out_dir: Path) -> list[str]:
     ax[0].legend(fontsize=8)
     fig.suptitle("Thesis Fig. E.3 (calculated): maximum end-effector force, BiWi, 1.5 Nm limits")
     fig.tight_layout()
-    fig.savefig(out_dir / "figE3_static_force.png", dpi=100)
-    plt.close(fig)
-    files.append("figE3_static_force.png")
+    files.append(save(fig, out_dir, "figE3_static_force.png"))
     fig, ax = plt.subplots(2, 2, figsize=(12, 7), sharex=True)
     for j, key in enumerate(("mono_mono", "mono_bi")):
         s = results.series[f"tracking_{key}"]
@@ -257,7 +254,5 @@ def plot(results: Results, out_dir: Path) -> list[str]:
         "Thesis Figs. E.4-E.6 (simulated): cubic path, 3.5 N disturbance at 3-3.5 s (shaded)"
     )
     fig.tight_layout()
-    fig.savefig(out_dir / "figE6_tracking.png", dpi=100)
-    plt.close(fig)
-    files.append("figE6_tracking.png")
+    files.append(save(fig, out_dir, "figE6_tracking.png"))
     return files

@@ -1,0 +1,26 @@
+"""Small helpers shared by the studies' ``plot`` functions (headless matplotlib)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend (no display needed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save(fig, out_dir: Path, name: str, dpi: int = 100) -> str:
+    """Write ``fig`` to ``out_dir/name`` as PNG, close it, and return ``name``."""
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_dir / name, dpi=dpi)
+    plt.close(fig)
+    return name
