@@ -103,6 +103,68 @@ def resolve_with_limit(T, method: str, tau_max: float, mode: str) -> np.ndarray:
     return tau * s[..., None]
 
 
+def _ray_activations(theta, q, lengths, limits: rr.MuscleLimits, method: str):
+    """Maximum-force activations for directions ``theta`` (N,) at configurations ``q`` (N, 2).
+
+    The ensemble fast path of :func:`redundancy.pdc_activations` and
+    :func:`redundancy.nlpdc_activations` (same equations: Tab. 5.2 / Tab. 5.3 with (5.57)-(5.62)),
+    for float arrays, without per-call validation (the callers check configurations once).
+    Tested equal to the general functions. Returns activations (N, 6) and the force they give
+    (N, 2).
+    """
+    l1, l2 = lengths
+    s1, c1 = np.sin(q[:, 0]), np.cos(q[:, 0])
+    s12, c12 = np.sin(q[:, 0] + q[:, 1]), np.cos(q[:, 0] + q[:, 1])
+    a, b = -l1 * s1 - l2 * s12, -l2 * s12
+    c, d = l1 * c1 + l2 * c12, l2 * c12
+    det = a * d - b * c
+    V = rr.vertex_activations(limits)  # (6, 6)
+    Tv = rr.activations_to_torques(V, limits.moment_arm) @ rr.TRANSMISSION.T  # (6, 2), constant
+    Fx = (d[:, None] * Tv[:, 0] - c[:, None] * Tv[:, 1]) / det[:, None]
+    Fy = (-b[:, None] * Tv[:, 0] + a[:, None] * Tv[:, 1]) / det[:, None]
+    ang = np.mod(np.arctan2(Fy, Fx), 2 * np.pi)
+    sg = np.sign(np.sin(q[:, 1]))[:, None]
+    dist = np.mod(sg * (theta[:, None] - ang), 2 * np.pi)
+    span = np.mod(sg * (np.roll(ang, -1, axis=1) - ang), 2 * np.pi)
+    inside = dist < span
+    k = np.where(inside.any(axis=1), np.argmax(inside, axis=1), np.argmin(dist - span, axis=1))
+    rows = np.arange(len(k))
+    kn = (k + 1) % 6
+    if method == "pdc":
+        frac = dist[rows, k] / span[rows, k]
+        act = V[k] + (V[kn] - V[k]) * frac[:, None]
+        F = np.stack(
+            [
+                Fx[rows, k] + frac * (Fx[rows, kn] - Fx[rows, k]),
+                Fy[rows, k] + frac * (Fy[rows, kn] - Fy[rows, k]),
+            ],
+            -1,
+        )
+        return act, F
+    ct, st = np.cos(theta), np.sin(theta)
+    b1, b2 = a * ct + c * st, b * ct + d * st
+    e1, e2, e3 = limits.e
+    f1, f2, f3 = limits.f
+    value = np.select(
+        [k == 0, k == 1, k == 2, k == 3, k == 4],
+        [
+            (-f1 - e2) * b1 / np.where(k == 0, b2 - b1, 1.0) - f1,  # (5.58)
+            (f1 + f3) * b2 / np.where(k == 1, b1, 1.0) - f3,  # (5.59)
+            (f2 + f3) * b1 / np.where(k == 2, b2, 1.0) - f3,  # (5.60)
+            (e1 + f2) * b1 / np.where(k == 3, b2 - b1, 1.0) + e1,  # (5.61)
+            (-e1 - e3) * b2 / np.where(k == 4, b1, 1.0) + e3,  # (5.62)
+        ],
+        (-e2 - e3) * b1 / np.where(k == 5, b2, 1.0) + e3,  # (5.57)
+    )
+    act = V[k].copy()
+    pair = np.array([2, 1, 0, 2, 1, 0])[k]
+    act[rows, 2 * pair] = np.maximum(-value, 0.0)
+    act[rows, 2 * pair + 1] = np.maximum(value, 0.0)
+    T = rr.activations_to_torques(act, limits.moment_arm) @ rr.TRANSMISSION.T
+    F = np.stack([(d * T[:, 0] - c * T[:, 1]) / det, (-b * T[:, 0] + a * T[:, 1]) / det], -1)
+    return act, F
+
+
 def max_force_activations(
     x, X_des, p: TwoLinkArmParameters, P: float, D: float, method: str, limits: rr.MuscleLimits
 ):
@@ -112,24 +174,28 @@ def max_force_activations(
     inertia compensation of Fig. 6 is ``F_eq = J^-T I(q) J^-1 (F^v - Jdot qdot)`` (ERRATA); its
     direction selects the maximum-force activations (Tab. I), scaled by ``|F_eq| / |F^max|`` (20).
 
+    Parameters
+    ----------
+    x : array_like, shape (N, 4) or (4,)
+        Arm states.
+    X_des : array_like, shape (N, 2) or (2,)
+        Targets, m.
+
     Returns
     -------
-    activations : numpy.ndarray, shape (..., 6)
-    F_eq : numpy.ndarray, shape (..., 2)
+    activations : numpy.ndarray, shape (N, 6)
+    F_eq : numpy.ndarray, shape (N, 2)
     """
+    x = np.atleast_2d(np.asarray(x, dtype=float))
     q, qd, X, Xd, J = end_effector_state(x, p)
     check_nonsingular(q, p.lengths, where=f"{method} arm controller", tol=SINGULAR_MARGIN)
-    Fv = P * (X_des - X) - D * Xd
+    Fv = P * (np.broadcast_to(X_des, X.shape) - X) - D * Xd
     T = np.einsum(
         "...ij,...j->...i", mass_matrix(q, p), _solve2(J, Fv - jacobian_dot_qdot(q, qd, p.lengths))
     )
     F_eq = _solve2(np.swapaxes(J, -1, -2), T)
-    mag = np.hypot(F_eq[..., 0], F_eq[..., 1])
-    theta = np.arctan2(F_eq[..., 1], F_eq[..., 0])
-    fn = rr.pdc_activations if method == "pdc" else rr.nlpdc_activations
-    act_max = fn(theta, q, limits, p.lengths)
-    F_max = rr.end_effector_force(
-        rr.activations_to_torques(act_max, limits.moment_arm) @ rr.TRANSMISSION.T, q, p.lengths
-    )
-    scale = mag / np.maximum(np.hypot(F_max[..., 0], F_max[..., 1]), 1e-300)
-    return act_max * scale[..., None], F_eq
+    mag = np.hypot(F_eq[:, 0], F_eq[:, 1])
+    theta = np.arctan2(F_eq[:, 1], F_eq[:, 0])
+    act_max, F_max = _ray_activations(theta, q, p.lengths, limits, method)
+    scale = mag / np.maximum(np.hypot(F_max[:, 0], F_max[:, 1]), 1e-300)
+    return act_max * scale[:, None], F_eq

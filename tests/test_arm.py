@@ -203,3 +203,24 @@ def test_multibody_plant_selectable_for_a_single_run():
         simulate_arms(make_arm_diagram("nlpdc", 1, plant=MultibodyArmPlant(P)), q0, Xd, 3.0), 0.01
     )[0][0]
     assert a == pytest.approx(b, abs=1e-6)
+
+
+@pytest.mark.parametrize("method", ["pdc", "nlpdc"])
+def test_ensemble_fast_path_equals_the_general_resolvers(method):
+    # arm_control._ray_activations is the ensemble's fast path of Tab. 5.2 / Tab. 5.3
+    from powerassist.systems import redundancy as rr
+    from powerassist.systems.arm_control import _ray_activations
+
+    rng = np.random.default_rng(7)
+    n = 400
+    q = np.column_stack(
+        [rng.uniform(-np.pi, np.pi, n), rng.choice([-1, 1], n) * rng.uniform(0.05, np.pi - 0.05, n)]
+    )
+    th = rng.uniform(0, 2 * np.pi, n)
+    lim = rr.MuscleLimits((1.0, 2.0, 1.5), (1.2, 2.0, 0.5), 0.5)
+    act, F = _ray_activations(th, q, (1.0, 0.8), lim, method)
+    fn = rr.pdc_activations if method == "pdc" else rr.nlpdc_activations
+    ref = np.array([fn(th[i], q[i], lim, (1.0, 0.8)) for i in range(n)])
+    np.testing.assert_allclose(act, ref, atol=1e-10)
+    Fref = rr.max_force(method, th, q, lim, (1.0, 0.8)).force
+    np.testing.assert_allclose(F, Fref, rtol=1e-9, atol=1e-9)
