@@ -1,0 +1,248 @@
+"""An FMI 2.0 Model Exchange FMU as a Drake system (fmpy underneath).
+
+Work in progress towards issue #5: FMI 2.0 Model Exchange with continuous states, named input
+and output ports, parameters by name, and state events through event indicators as Drake
+witness functions with the FMU's event update. FMI 3.0, time events and Co-Simulation are not
+here yet.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import re
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.framework import (
+    BasicVector,
+    EventStatus,
+    LeafSystem,
+    UnrestrictedUpdateEvent,
+    WitnessFunctionDirection,
+)
+
+from powerassist.systems._ports import eval_input
+
+
+class FmuError(RuntimeError):
+    """An FMU failed: the message names the FMU, the call and the variable where known."""
+
+
+def _port_name(var: str) -> str:
+    return re.sub(r"[^0-9a-zA-Z_]", "_", var)
+
+
+def _open_model_description(path: Path):
+    from fmpy import read_model_description
+
+    if not path.exists():
+        raise FileNotFoundError(f"FMU {path} does not exist")
+    if not zipfile.is_zipfile(path):
+        raise FmuError(f"FMU {path.name}: not a zip archive (corrupt or not an FMU)")
+    import xml.etree.ElementTree as ET
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            version = ET.fromstring(zf.read("modelDescription.xml")).get("fmiVersion", "?")
+    except (KeyError, ET.ParseError) as err:
+        raise FmuError(f"FMU {path.name}: no readable modelDescription.xml: {err}") from err
+    if not version.startswith(("2.", "3.")):
+        raise FmuError(f"FMU {path.name}: FMI {version} is not supported (FMI 2.0 and 3.0 are)")
+    try:
+        md = read_model_description(str(path), validate=False)
+    except Exception as err:
+        raise FmuError(f"FMU {path.name}: cannot read modelDescription.xml: {err}") from err
+    return md
+
+
+class FmuModelExchangeSystem(LeafSystem):
+    """Run an FMI 2.0 Model Exchange FMU inside a Drake diagram.
+
+    Parameters
+    ----------
+    fmu_path : path-like
+        The ``.fmu`` file.
+    inputs, outputs : list of str, optional
+        Variable names to expose as input / output ports (default: every input / output). Each
+        becomes a vector port of size 1 named after the variable (non-identifier characters
+        replaced by ``_``).
+    parameters : dict, optional
+        ``{name: value}`` set before initialisation.
+
+    Notes
+    -----
+    State events: each event indicator is a witness function (crossing zero either way); when it
+    triggers, the FMU's event mode updates its states (``fmi2NewDiscreteStates``) and the new
+    continuous states are written back into the Context. Every non-OK FMI status raises
+    :class:`FmuError` naming the FMU and the call. The instance is freed when the system is
+    garbage-collected or :meth:`free` is called.
+    """
+
+    def __init__(self, fmu_path, inputs=None, outputs=None, parameters=None):
+        super().__init__()
+        from fmpy.fmi2 import FMU2Model
+
+        self._path = Path(fmu_path)
+        md = _open_model_description(self._path)
+        if md.fmiVersion != "2.0":
+            raise FmuError(
+                f"FMU {self._path.name}: FMI {md.fmiVersion} is not supported by FmuModelExchangeSystem (FMI 2.0 only)"
+            )
+        if md.modelExchange is None:
+            raise FmuError(f"FMU {self._path.name}: has no Model Exchange interface")
+        self._md = md
+        self._vars = {v.name: v for v in md.modelVariables}
+        all_in = [v.name for v in md.modelVariables if v.causality == "input"]
+        all_out = [v.name for v in md.modelVariables if v.causality == "output"]
+        self._inputs = list(all_in if inputs is None else inputs)
+        self._outputs = list(all_out if outputs is None else outputs)
+        for n in self._inputs + self._outputs + list((parameters or {}).keys()):
+            if n not in self._vars:
+                raise FmuError(
+                    f"FMU {self._path.name}: unknown variable {n!r}; known: {sorted(self._vars)}"
+                )
+        for n in self._inputs:
+            if self._vars[n].causality != "input":
+                raise FmuError(
+                    f"FMU {self._path.name}: {n!r} is not an input (causality {self._vars[n].causality})"
+                )
+        self._tmp = tempfile.mkdtemp(prefix="powerassist_fmu_")
+        try:
+            with zipfile.ZipFile(self._path) as zf:
+                zf.extractall(self._tmp)
+            self._fmu = FMU2Model(
+                guid=md.guid,
+                unzipDirectory=self._tmp,
+                modelIdentifier=md.modelExchange.modelIdentifier,
+                instanceName=self._path.stem,
+            )
+        except Exception as err:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            raise FmuError(
+                f"FMU {self._path.name}: cannot load the binary for this platform: {err}"
+            ) from err
+        self._freed = False
+        self._call("instantiate")
+        self._call("setupExperiment", startTime=0.0)
+        for name, value in (parameters or {}).items():
+            self._call("setReal", [self._vars[name].valueReference], [float(value)], variable=name)
+        self._call("enterInitializationMode")
+        self._call("exitInitializationMode")
+        self._event_iteration()
+        self._call("enterContinuousTimeMode")
+        self._nx = md.numberOfContinuousStates
+        self._nz = md.numberOfEventIndicators
+        x0 = self._get_states() if self._nx else np.zeros(0)
+        self._state = (
+            self.DeclareContinuousState(BasicVector(x0), 0, 0, self._nx) if self._nx else None
+        )
+        self._in_ports = {n: self.DeclareVectorInputPort(_port_name(n), 1) for n in self._inputs}
+        for n in self._outputs:
+            self.DeclareVectorOutputPort(
+                _port_name(n), 1, lambda c, o, n=n: o.SetAtIndex(0, self._get(c, n))
+            )
+        self._witnesses = [
+            self.MakeWitnessFunction(
+                f"{self._path.stem} event indicator {i}",
+                WitnessFunctionDirection.kCrossesZero,
+                lambda c, i=i: float(self._indicators(c)[i]),
+                UnrestrictedUpdateEvent(self._on_event),
+            )
+            for i in range(self._nz)
+        ]
+
+    # ---- FMI calls with errors that name the FMU, the call and the variable ----------------
+    def _call(self, fn: str, *args, variable: str | None = None, **kwargs):
+        try:
+            return getattr(self._fmu, fn)(*args, **kwargs)
+        except Exception as err:
+            where = f" (variable {variable!r})" if variable else ""
+            self.free()
+            raise FmuError(f"FMU {self._path.name}: {fn}{where} failed: {err}") from err
+
+    def _event_iteration(self):
+        self._call("enterEventMode")
+        while True:
+            info = self._call("newDiscreteStates")
+            if info[1]:  # terminateSimulation
+                raise FmuError(f"FMU {self._path.name}: requested termination in event mode")
+            if not info[0]:  # newDiscreteStatesNeeded
+                return info
+
+    def _get_states(self) -> np.ndarray:
+        buf = (ctypes.c_double * self._nx)()
+        self._call("getContinuousStates", buf, self._nx)
+        return np.array(buf[:], dtype=float)
+
+    def _array_call(self, fn: str, n: int) -> np.ndarray:
+        buf = (ctypes.c_double * n)()
+        self._call(fn, buf, n)
+        return np.array(buf[:], dtype=float)
+
+    def free(self) -> None:
+        """Terminate and free the FMU instance and its unzipped files (safe to call twice)."""
+        if getattr(self, "_freed", True):
+            return
+        self._freed = True
+        try:
+            self._fmu.terminate()
+        except Exception:
+            pass
+        try:
+            self._fmu.freeInstance()
+        except Exception:
+            pass
+        shutil.rmtree(self._tmp, ignore_errors=True)
+
+    def __del__(self):
+        self.free()
+
+    # ---- evaluation --------------------------------------------------------------------
+    def _sync(self, context):
+        """Push time, states and inputs of ``context`` into the FMU."""
+        self._call("setTime", float(context.get_time()))
+        if self._nx:
+            x = context.get_continuous_state_vector().CopyToVector()
+            self._call("setContinuousStates", (ctypes.c_double * self._nx)(*x), self._nx)
+        if self._inputs:
+            vrs = [self._vars[n].valueReference for n in self._inputs]
+            vals = [float(eval_input(self, self._in_ports[n], context)[0]) for n in self._inputs]
+            self._call("setReal", vrs, vals)
+
+    def _get(self, context, name):
+        self._sync(context)
+        v = self._call("getReal", [self._vars[name].valueReference], variable=name)[0]
+        if not np.isfinite(v):
+            raise FmuError(
+                f"FMU {self._path.name}: output {name!r} is not finite at t = {context.get_time():.6g} s"
+            )
+        return v
+
+    def _indicators(self, context):
+        self._sync(context)
+        return self._array_call("getEventIndicators", self._nz)
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        self._sync(context)
+        dx = self._array_call("getDerivatives", self._nx)
+        if not np.all(np.isfinite(dx)):
+            raise FmuError(
+                f"FMU {self._path.name}: getDerivatives returned non-finite values at t = {context.get_time():.6g} s"
+            )
+        derivatives.get_mutable_vector().SetFromVector(dx)
+
+    def DoGetWitnessFunctions(self, context):
+        return self._witnesses
+
+    def _on_event(self, context, event, state):
+        self._sync(context)
+        self._event_iteration()
+        self._call("enterContinuousTimeMode")
+        if self._nx:
+            state.get_mutable_continuous_state().get_mutable_vector().SetFromVector(
+                self._get_states()
+            )
+        return EventStatus.Succeeded()

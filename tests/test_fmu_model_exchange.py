@@ -1,0 +1,114 @@
+"""FMI 2.0 Model Exchange FMUs in Drake: the project's own bouncing ball, built from C sources.
+
+Work towards issue #5 (the wrapper's state events, parameters, errors); the rest of that issue
+(Co-Simulation, FMI 3.0, time events, linearisation, the door and arm FMUs) is still open.
+"""
+
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from powerassist.fmu_build import build_fmu
+from powerassist.systems.fmu_model_exchange_system import FmuError, FmuModelExchangeSystem
+
+HERE = Path(__file__).parent
+
+
+@pytest.fixture(scope="module")
+def ball(tmp_path_factory):
+    return build_fmu(
+        HERE / "fmus" / "bouncing_ball", tmp_path_factory.mktemp("fmu") / "bouncing_ball.fmu"
+    )
+
+
+def _simulate(system, port, t_end, accuracy=1e-8):
+    b = DiagramBuilder()
+    s = b.AddSystem(system)
+    lg = LogVectorOutput(s.GetOutputPort(port), b, 1e-3)
+    d = b.Build()
+    sim = Simulator(d)
+    sim.get_mutable_integrator().set_target_accuracy(accuracy)
+    sim.get_mutable_context().SetAccuracy(accuracy)  # witness functions isolate events to this
+    sim.Initialize()
+    sim.AdvanceTo(t_end)
+    log = lg.FindLog(sim.get_context())
+    return log.sample_times(), log.data()[0]
+
+
+def test_structure(ball):
+    s = FmuModelExchangeSystem(ball)
+    assert s.num_continuous_states() == 2
+    assert [s.get_output_port(i).get_name() for i in range(s.num_output_ports())] == ["h", "v"]
+    assert s.num_input_ports() == 0  # an FMU with no inputs
+    s.free()
+
+
+def test_bouncing_ball_matches_fmpy(ball):
+    t, h = _simulate(FmuModelExchangeSystem(ball, outputs=["h"]), "h", 3.0)
+    ref = fmpy.simulate_fmu(
+        str(ball),
+        fmi_type="ModelExchange",
+        stop_time=3.0,
+        output=["h"],
+        output_interval=1e-3,
+        relative_tolerance=1e-8,
+    )
+    # first bounce: t = sqrt(2 h0 / g); between bounces the two agree closely
+    assert h.min() >= -1e-6
+    k = np.searchsorted(t, np.sqrt(2 / 9.81))
+    assert h[k - 5] > 0 and abs(h[k]) < 1e-2
+    for tc in (0.3, 1.0, 1.3):
+        assert np.interp(tc, t, h) == pytest.approx(np.interp(tc, ref["time"], ref["h"]), abs=1e-6)
+
+
+def test_parameter_by_name_changes_the_bounce(ball):
+    t, h = _simulate(FmuModelExchangeSystem(ball, outputs=["h"], parameters={"e": 0.5}), "h", 1.5)
+    t2, h2 = _simulate(FmuModelExchangeSystem(ball, outputs=["h"], parameters={"e": 0.9}), "h", 1.5)
+    assert h.max() == pytest.approx(1.0) and np.max(h[t > 0.5]) < np.max(h2[t2 > 0.5])
+    # apex after the first bounce: e^2 h0
+    assert np.max(h[t > 0.5]) == pytest.approx(0.25, rel=1e-3)
+
+
+def test_unknown_variable_names_it(ball):
+    with pytest.raises(FmuError, match=r"bouncing_ball\.fmu: unknown variable 'height'"):
+        FmuModelExchangeSystem(ball, outputs=["height"])
+
+
+def test_invalid_parameter_fails_at_initialisation(ball):
+    with pytest.raises(FmuError, match=r"exitInitializationMode failed"):
+        FmuModelExchangeSystem(ball, parameters={"e": 2.0})
+
+
+def test_corrupt_zip(tmp_path):
+    bad = tmp_path / "broken.fmu"
+    bad.write_bytes(b"not a zip at all")
+    with pytest.raises(FmuError, match=r"broken\.fmu: not a zip archive"):
+        FmuModelExchangeSystem(bad)
+
+
+def test_fmi1_is_refused(tmp_path, ball):
+    with zipfile.ZipFile(ball) as zf:
+        xml = (
+            zf.read("modelDescription.xml").decode().replace('fmiVersion="2.0"', 'fmiVersion="1.0"')
+        )
+    old = tmp_path / "old.fmu"
+    with zipfile.ZipFile(old, "w") as zf:
+        zf.writestr("modelDescription.xml", xml)
+    with pytest.raises(FmuError, match=r"old\.fmu: FMI 1\.0 is not supported"):
+        FmuModelExchangeSystem(old)
+
+
+def test_missing_binary_for_this_platform(tmp_path, ball):
+    stripped = tmp_path / "nobinary.fmu"
+    with zipfile.ZipFile(ball) as src, zipfile.ZipFile(stripped, "w") as dst:
+        for item in src.infolist():
+            if not item.filename.startswith("binaries/"):
+                dst.writestr(item, src.read(item))
+    with pytest.raises(FmuError, match=r"nobinary\.fmu: cannot load the binary for this platform"):
+        FmuModelExchangeSystem(stripped)
