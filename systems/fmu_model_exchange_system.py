@@ -31,6 +31,16 @@ class FmuError(RuntimeError):
     """An FMU failed: the message names the FMU, the call and the variable where known."""
 
 
+def port_name(var: str) -> str:
+    """The Drake port name of an FMU variable (non-identifier characters become ``_``)."""
+    return _port_name(var)
+
+
+def open_model_description(path: Path):
+    """Checked model description of an FMU (FMI version read from the XML ourselves)."""
+    return _open_model_description(Path(path))
+
+
 def _port_name(var: str) -> str:
     return re.sub(r"[^0-9a-zA-Z_]", "_", var)
 

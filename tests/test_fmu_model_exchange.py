@@ -112,3 +112,35 @@ def test_missing_binary_for_this_platform(tmp_path, ball):
                 dst.writestr(item, src.read(item))
     with pytest.raises(FmuError, match=r"nobinary\.fmu: cannot load the binary for this platform"):
         FmuModelExchangeSystem(stripped)
+
+
+def test_co_simulation_matches_fmpy_and_rewinds(ball):
+    from powerassist.systems.fmu_co_simulation_system import FmuCoSimulationSystem
+
+    b = DiagramBuilder()
+    s = b.AddSystem(FmuCoSimulationSystem(ball, 0.01, outputs=["h"]))
+    lg = LogVectorOutput(s.GetOutputPort("h"), b, 0.01)
+    d = b.Build()
+    sim = Simulator(d)
+    sim.Initialize()
+    sim.AdvanceTo(1.0)
+    log = lg.FindLog(sim.get_context())
+    ref = fmpy.simulate_fmu(
+        str(ball), fmi_type="CoSimulation", stop_time=1.0, output=["h"], output_interval=0.01
+    )
+    np.testing.assert_allclose(
+        np.interp(ref["time"], log.sample_times(), log.data()[0]), ref["h"], atol=1e-12
+    )
+    # the FMU state lives in the Context: a fresh context from t = 0 reproduces the run
+    ctx = d.CreateDefaultContext()
+    sim2 = Simulator(d, ctx)
+    sim2.AdvanceTo(0.5)
+    h05 = s.GetOutputPort("h").Eval(s.GetMyContextFromRoot(ctx))[0]
+    assert h05 == pytest.approx(np.interp(0.5, ref["time"], ref["h"]), abs=1e-12)
+
+
+def test_co_simulation_bad_step(ball):
+    from powerassist.systems.fmu_co_simulation_system import FmuCoSimulationSystem
+
+    with pytest.raises(ValueError, match="step must be > 0"):
+        FmuCoSimulationSystem(ball, 0.0)

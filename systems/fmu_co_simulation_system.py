@@ -1,0 +1,192 @@
+"""An FMI 2.0 Co-Simulation FMU as a Drake system: a periodic doStep at the communication step."""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+from powerassist.systems._ports import eval_input
+from powerassist.systems.fmu_model_exchange_system import (
+    FmuError,
+    open_model_description,
+    port_name,
+)
+
+
+class FmuCoSimulationSystem(LeafSystem):
+    """Run an FMI 2.0 Co-Simulation FMU inside a Drake diagram.
+
+    Every ``step`` seconds a periodic update sets the inputs and calls ``fmi2DoStep``; the
+    outputs are held between communication points (named ports of size 1).
+
+    The FMU's own state is kept consistent with the Drake Context: where the FMU can serialise
+    its state (``canSerializeFMUstate``), the serialised state lives in the Context (abstract
+    state), is restored before each ``doStep`` and saved after it, so contexts can be cloned,
+    reset or rewound. Where it cannot, the system tracks the time the instance has reached and
+    re-instantiates the FMU if a Context asks for a step from any other time (documented guard;
+    a run that only moves forward never re-instantiates).
+
+    Parameters
+    ----------
+    fmu_path : path-like
+    step : float
+        Communication step, s.
+    inputs, outputs : list of str, optional
+        Variables exposed as ports (default: all inputs / outputs).
+    parameters : dict, optional
+        ``{name: value}`` set before initialisation.
+    """
+
+    def __init__(self, fmu_path, step: float, inputs=None, outputs=None, parameters=None):
+        super().__init__()
+        from fmpy.fmi2 import FMU2Slave
+
+        self._path = Path(fmu_path)
+        md = open_model_description(self._path)
+        if md.fmiVersion != "2.0":
+            raise FmuError(
+                f"FMU {self._path.name}: FMI {md.fmiVersion} is not supported by FmuCoSimulationSystem (FMI 2.0 only)"
+            )
+        if md.coSimulation is None:
+            raise FmuError(f"FMU {self._path.name}: has no Co-Simulation interface")
+        if not step > 0:
+            raise ValueError(f"FmuCoSimulationSystem: step must be > 0 s; got {step}")
+        self._md, self._h = md, float(step)
+        self._vars = {v.name: v for v in md.modelVariables}
+        self._inputs = list(
+            [v.name for v in md.modelVariables if v.causality == "input"]
+            if inputs is None
+            else inputs
+        )
+        self._outputs = list(
+            [v.name for v in md.modelVariables if v.causality == "output"]
+            if outputs is None
+            else outputs
+        )
+        self._params = dict(parameters or {})
+        for n in self._inputs + self._outputs + list(self._params):
+            if n not in self._vars:
+                raise FmuError(
+                    f"FMU {self._path.name}: unknown variable {n!r}; known: {sorted(self._vars)}"
+                )
+        self._serialize = bool(
+            md.coSimulation.canSerializeFMUstate and md.coSimulation.canGetAndSetFMUstate
+        )
+        self._tmp = tempfile.mkdtemp(prefix="powerassist_fmu_")
+        try:
+            with zipfile.ZipFile(self._path) as zf:
+                zf.extractall(self._tmp)
+            self._fmu = FMU2Slave(
+                guid=md.guid,
+                unzipDirectory=self._tmp,
+                modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName=self._path.stem,
+            )
+        except Exception as err:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            raise FmuError(
+                f"FMU {self._path.name}: cannot load the binary for this platform: {err}"
+            ) from err
+        self._freed = False
+        self._init_instance()
+        y0 = self._read_outputs()
+        self._y = self.DeclareDiscreteState(BasicVector(y0)) if len(y0) else None
+        self._fmu_state = self.DeclareAbstractState(AbstractValue.Make(self._save_state()))
+        self._in_ports = {n: self.DeclareVectorInputPort(port_name(n), 1) for n in self._inputs}
+        for k, n in enumerate(self._outputs):
+            self.DeclareVectorOutputPort(
+                port_name(n),
+                1,
+                lambda c, o, k=k: o.SetAtIndex(0, c.get_discrete_state(self._y).GetAtIndex(k)),
+                prerequisites_of_calc={self.all_state_ticket()},
+            )
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._h, 0.0, self._update)
+
+    def _call(self, fn, *args, variable=None, **kwargs):
+        try:
+            return getattr(self._fmu, fn)(*args, **kwargs)
+        except Exception as err:
+            where = f" (variable {variable!r})" if variable else ""
+            self.free()
+            raise FmuError(f"FMU {self._path.name}: {fn}{where} failed: {err}") from err
+
+    def _init_instance(self):
+        self._call("instantiate")
+        self._call("setupExperiment", startTime=0.0)
+        for name, value in self._params.items():
+            self._call("setReal", [self._vars[name].valueReference], [float(value)], variable=name)
+        self._call("enterInitializationMode")
+        self._call("exitInitializationMode")
+        self._time = 0.0
+
+    def _read_outputs(self) -> np.ndarray:
+        if not self._outputs:
+            return np.zeros(0)
+        y = np.array(
+            self._call("getReal", [self._vars[n].valueReference for n in self._outputs]),
+            dtype=float,
+        )
+        if not np.all(np.isfinite(y)):
+            bad = self._outputs[int(np.argmax(~np.isfinite(y)))]
+            raise FmuError(
+                f"FMU {self._path.name}: output {bad!r} is not finite at t = {self._time:.6g} s"
+            )
+        return y
+
+    def _save_state(self):
+        if not self._serialize:
+            return ("time", self._time)
+        st = self._call("getFMUstate")
+        data = bytes(self._call("serializeFMUstate", st))
+        self._call("freeFMUstate", st)
+        return ("bytes", data)
+
+    def _restore(self, saved, t: float):
+        kind, value = saved
+        if kind == "bytes":
+            st = self._call("deSerializeFMUstate", value)
+            self._call("setFMUstate", st)
+            self._call("freeFMUstate", st)
+            self._time = t
+        elif abs(t - self._time) > 1e-9 * max(1.0, abs(t)):
+            if abs(t) > 1e-12:
+                raise FmuError(
+                    f"FMU {self._path.name}: cannot get/set its state, and a Context asks for a step "
+                    f"from t = {t:.6g} s while the instance is at {self._time:.6g} s"
+                )
+            self._call("reset")  # a context restarting at 0: re-initialise the instance
+            self._init_instance()
+
+    def _update(self, context, state):
+        t = float(context.get_time())
+        self._restore(context.get_abstract_state(self._fmu_state).get_value(), t)
+        if self._inputs:
+            vals = [float(eval_input(self, self._in_ports[n], context)[0]) for n in self._inputs]
+            self._call("setReal", [self._vars[n].valueReference for n in self._inputs], vals)
+        self._call("doStep", currentCommunicationPoint=t, communicationStepSize=self._h)
+        self._time = t + self._h
+        if self._y is not None:
+            state.get_mutable_discrete_state(self._y).SetFromVector(self._read_outputs())
+        state.get_mutable_abstract_state(self._fmu_state).set_value(self._save_state())
+        return EventStatus.Succeeded()
+
+    def free(self) -> None:
+        """Terminate and free the instance and its unzipped files (safe to call twice)."""
+        if getattr(self, "_freed", True):
+            return
+        self._freed = True
+        for fn in ("terminate", "freeInstance"):
+            try:
+                getattr(self._fmu, fn)()
+            except Exception:  # freeing after an error: the first error is the one reported
+                pass
+        shutil.rmtree(self._tmp, ignore_errors=True)
+
+    def __del__(self):
+        self.free()
