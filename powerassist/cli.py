@@ -6,6 +6,8 @@
     powerassist run STUDY|all [--quick] [--out DIR]
     powerassist report [--out DIR]            REPORT.md and report.html from DIR/*/results.json
     powerassist analyze fspac --apparatus low|high [--out DIR]
+    powerassist fmu info FMU | fmu simulate FMU [--interface me|cs] [--stop-time T] [--step H]
+                                                [--start NAME=VALUE ...] [--out FILE.csv]
 """
 
 from __future__ import annotations
@@ -218,6 +220,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-validate", action="store_true", help="skip the validating non-linear simulations"
     )
     fs.set_defaults(func=_cmd_analyze_fspac)
+
+    from powerassist.fmu_cli import add_parser as add_fmu_parser
+
+    add_fmu_parser(sub)
 
     rep = sub.add_parser(
         "report", help="write DIR/REPORT.md and DIR/report.html from DIR/*/results.json"

@@ -144,3 +144,41 @@ def test_co_simulation_bad_step(ball):
 
     with pytest.raises(ValueError, match="step must be > 0"):
         FmuCoSimulationSystem(ball, 0.0)
+
+
+def test_fmu_cli_info_and_simulate(ball, tmp_path, capsys):
+    from powerassist.cli import main
+
+    assert main(["fmu", "info", str(ball)]) == 0
+    out = capsys.readouterr().out
+    assert (
+        "Model Exchange: modelIdentifier bouncing_ball" in out
+        and "e                        parameter" in out
+    )
+    csv_path = tmp_path / "bb.csv"
+    assert (
+        main(
+            [
+                "fmu",
+                "simulate",
+                str(ball),
+                "--stop-time",
+                "0.4",
+                "--step",
+                "0.01",
+                "--start",
+                "e=0.5",
+                "--out",
+                str(csv_path),
+            ]
+        )
+        == 0
+    )
+    rows = csv_path.read_text().splitlines()
+    assert rows[0] == "time,h,v" and len(rows) == 42
+    t, h = np.loadtxt(csv_path, delimiter=",", skiprows=1, usecols=(0, 1), unpack=True)
+    np.testing.assert_allclose(
+        h, 1 - 0.5 * 9.81 * t**2, atol=1e-6
+    )  # free fall before the first bounce
+    assert main(["fmu", "simulate", str(ball), "--interface", "cs", "--stop-time", "0.2"]) == 0
+    assert main(["fmu", "simulate", str(ball), "--start", "e"]) == 2

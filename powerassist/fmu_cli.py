@@ -1,0 +1,177 @@
+"""``powerassist fmu info|simulate``: inspect an FMU and run it inside a Drake diagram."""
+
+from __future__ import annotations
+
+import csv
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def fmu_info(path: Path) -> str:
+    """Interfaces, variables (causality, units), default experiment and capabilities, as text."""
+    from powerassist.systems.fmu_model_exchange_system import open_model_description
+
+    md = open_model_description(path)
+    lines = [f"{Path(path).name}: {md.modelName} (FMI {md.fmiVersion}), GUID {md.guid}"]
+    if md.description:
+        lines.append(f"  {md.description}")
+    for label, itf in (("Model Exchange", md.modelExchange), ("Co-Simulation", md.coSimulation)):
+        if itf is None:
+            continue
+        caps = [
+            c
+            for c in (
+                "canGetAndSetFMUstate",
+                "canSerializeFMUstate",
+                "providesDirectionalDerivative",
+            )
+            if getattr(itf, c, False)
+        ]
+        lines.append(
+            f"  {label}: modelIdentifier {itf.modelIdentifier}; {', '.join(caps) or 'no optional capabilities'}"
+        )
+    lines.append(
+        f"  continuous states: {md.numberOfContinuousStates}, event indicators: {md.numberOfEventIndicators}"
+    )
+    de = md.defaultExperiment
+    if de is not None:
+        lines.append(
+            f"  default experiment: start {de.startTime}, stop {de.stopTime}, tolerance {de.tolerance}, step {de.stepSize}"
+        )
+    lines.append(f"  {'variable':<24} {'causality':<12} {'variability':<12} {'unit':<8} start")
+    for v in md.modelVariables:
+        unit = v.unit or (v.declaredType.unit if v.declaredType is not None else "") or ""
+        lines.append(
+            f"  {v.name:<24} {v.causality:<12} {v.variability:<12} {unit:<8} {v.start if v.start is not None else ''}"
+        )
+    return "\n".join(lines)
+
+
+def fmu_simulate(
+    path: Path,
+    interface: str = "me",
+    stop_time: float | None = None,
+    step: float | None = None,
+    start: dict | None = None,
+    out: Path | None = None,
+):
+    """Simulate the FMU in a Drake diagram; return ``{"time": ..., output: ...}`` (and write a CSV)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LogVectorOutput
+
+    from powerassist.systems.fmu_co_simulation_system import FmuCoSimulationSystem
+    from powerassist.systems.fmu_model_exchange_system import (
+        FmuModelExchangeSystem,
+        open_model_description,
+    )
+
+    md = open_model_description(path)
+    de = md.defaultExperiment
+    stop = (
+        stop_time
+        if stop_time is not None
+        else float(de.stopTime)
+        if de is not None and de.stopTime
+        else 1.0
+    )
+    h = (
+        step
+        if step is not None
+        else (float(de.stepSize) if de is not None and de.stepSize else stop / 500)
+    )
+    b = DiagramBuilder()
+    if interface == "me":
+        s = b.AddSystem(FmuModelExchangeSystem(path, parameters=start))
+    elif interface == "cs":
+        s = b.AddSystem(FmuCoSimulationSystem(path, h, parameters=start))
+    else:
+        raise ValueError(f"interface must be 'me' or 'cs'; got {interface!r}")
+    if s.num_input_ports():
+        raise ValueError(
+            f"FMU {Path(path).name} has inputs ({s.num_input_ports()}): connect them in a diagram; the CLI runs FMUs without inputs"
+        )
+    names = [s.get_output_port(i).get_name() for i in range(s.num_output_ports())]
+    logs = {n: LogVectorOutput(s.GetOutputPort(n), b, h) for n in names}
+    d = b.Build()
+    sim = Simulator(d)
+    tol = float(de.tolerance) if de is not None and de.tolerance else 1e-6
+    sim.get_mutable_integrator().set_target_accuracy(tol)
+    sim.get_mutable_context().SetAccuracy(tol)
+    sim.Initialize()
+    sim.AdvanceTo(stop)
+    res = {"time": None}
+    for n, lg in logs.items():
+        log = lg.FindLog(sim.get_context())
+        res["time"] = log.sample_times()
+        res[n] = log.data()[0]
+    s.free()
+    if res["time"] is None:
+        res["time"] = np.array([0.0, stop])
+    if out is not None:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        with open(out, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(list(res))
+            for row in zip(*res.values(), strict=True):
+                w.writerow([repr(float(x)) for x in row])
+    return res
+
+
+def add_parser(sub) -> None:
+    """Register ``fmu info`` and ``fmu simulate`` on the CLI's subparsers."""
+    f = sub.add_parser("fmu", help="inspect an FMU or run it inside a Drake diagram (FMI 2.0)")
+    fs = f.add_subparsers(dest="fmu_command", required=True, metavar="ACTION")
+    i = fs.add_parser(
+        "info", help="interfaces, variables (causality, units), default experiment, capabilities"
+    )
+    i.add_argument("fmu", type=Path)
+    i.set_defaults(func=lambda a: (print(fmu_info(a.fmu)), 0)[1])
+    s = fs.add_parser(
+        "simulate", help="run the FMU in a Drake diagram and write time and outputs as CSV"
+    )
+    s.add_argument("fmu", type=Path)
+    s.add_argument(
+        "--interface",
+        choices=["me", "cs"],
+        default="me",
+        help="Model Exchange (default) or Co-Simulation",
+    )
+    s.add_argument(
+        "--stop-time", type=float, default=None, help="s (default: the FMU's default experiment)"
+    )
+    s.add_argument("--step", type=float, default=None, help="output and communication step, s")
+    s.add_argument(
+        "--start",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a parameter or start value, repeatable",
+    )
+    s.add_argument("--out", type=Path, default=None, help="CSV file (default: print a summary)")
+    s.set_defaults(func=_simulate_cmd)
+
+
+def _simulate_cmd(args) -> int:
+    start = {}
+    for item in args.start:
+        name, sep, value = item.partition("=")
+        if not sep:
+            print(
+                f"powerassist fmu simulate: --start expects NAME=VALUE; got {item!r}",
+                file=sys.stderr,
+            )
+            return 2
+        start[name] = float(value)
+    res = fmu_simulate(args.fmu, args.interface, args.stop_time, args.step, start or None, args.out)
+    outs = [k for k in res if k != "time"]
+    print(
+        f"{args.fmu.name}: simulated to {res['time'][-1]:g} s ({args.interface}), outputs: {', '.join(outs) or 'none'}"
+    )
+    for k in outs:
+        print(f"  {k}: final {res[k][-1]:.6g}, min {np.min(res[k]):.6g}, max {np.max(res[k]):.6g}")
+    if args.out:
+        print(f"  wrote {args.out}")
+    return 0
