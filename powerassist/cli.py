@@ -39,6 +39,7 @@ def run_study(
     executor: str | None = None,
     resume: bool = False,
     log: bool = False,
+    plant: str = "native",
 ) -> dict[str, str]:
     """Run one study, write its results and figures under ``out/NAME``; return the verdicts.
 
@@ -57,6 +58,10 @@ def run_study(
     kwargs = {}
     if "executor" in params:
         kwargs.update(executor=executor, resume=resume, work_dir=study_dir)
+    if plant != "native":
+        if "plant" not in params:
+            raise SystemExit(f"powerassist run: study {name!r} has no --plant option (only native)")
+        kwargs["plant"] = plant
     if log and "log" in params:
         with McapLog(study_dir / "runs.mcap") as mlog:
             results = mod.run(quick=quick, log=mlog, **kwargs)
@@ -94,6 +99,12 @@ def _cmd_run(args) -> int:
         )
         return 2
     failed = False
+    if args.plant != "native" and args.study == "all":
+        print(
+            "powerassist run: --plant applies to one study (fspac_door), not to all",
+            file=sys.stderr,
+        )
+        return 2
     for name in names:
         verdicts = run_study(
             name,
@@ -102,6 +113,7 @@ def _cmd_run(args) -> int:
             executor=args.executor,
             resume=args.resume,
             log=args.log,
+            plant=args.plant,
         )
         failed |= any(v == "fail" for v in verdicts.values())
     if args.study == "all":
@@ -189,6 +201,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--log",
         action="store_true",
         help="write the single runs' signals to out/STUDY/runs.mcap (Foxglove)",
+    )
+    r.add_argument(
+        "--plant",
+        choices=["native", "fmu"],
+        default="native",
+        help="fspac_door only: the native door plant or the door FMU (Model Exchange, built on first use)",
     )
     r.set_defaults(func=_cmd_run)
 

@@ -15,6 +15,29 @@ from pathlib import Path
 
 FRAMEWORK = Path(__file__).resolve().parent.parent / "fmus" / "framework" / "fmi2_framework.c"
 
+#: Where built FMUs are cached (never committed; see .gitignore).
+FMU_CACHE = Path(__file__).resolve().parent.parent / "build" / "fmus"
+
+
+def model_source(name: str) -> Path:
+    """The source folder of one of the project's FMUs (``fmus/NAME``)."""
+    here = Path(__file__).resolve().parent.parent / "fmus" / name
+    if (here / "modelDescription.xml").exists():
+        return here
+    from importlib.resources import files
+
+    return Path(str(files("powerassist.fmus") / name))
+
+
+def ensure_fmu(name: str, cache: Path | None = None) -> Path:
+    """The binary FMU of the project's model ``name``, built on first use (or when sources change)."""
+    src = model_source(name)
+    out = Path(cache or FMU_CACHE) / f"{name}.fmu"
+    newest = max(f.stat().st_mtime for f in [*src.iterdir(), _framework_source()] if f.is_file())
+    if not out.exists() or out.stat().st_mtime < newest:
+        build_fmu(src, out)
+    return out
+
 
 def _framework_source() -> Path:
     if FRAMEWORK.exists():

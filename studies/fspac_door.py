@@ -67,19 +67,31 @@ class FspacDoorConfig:
 
 
 def _simulate_case(args):
-    app_name, gain, user, duration, start_deg = args
-    return _to_lists(_simulate(app_name, gain, user, duration, start_deg))
+    app_name, gain, user, duration, start_deg, *rest = args
+    return _to_lists(
+        _simulate(app_name, gain, user, duration, start_deg, rest[0] if rest else "native")
+    )
 
 
 def _to_lists(log):
     return {k: np.asarray(v).tolist() for k, v in log.items()}
 
 
-def _simulate(app_name, gain, user, duration, start_deg):
+def _simulate(app_name, gain, user, duration, start_deg, plant="native"):
     from powerassist.diagrams.fspac_door import make_fspac_door_diagram, simulate_fspac
 
     app = door_apparatus(app_name)
-    d = make_fspac_door_diagram(app, gain, user)
+    if plant == "fmu":
+        from powerassist.fmu_build import ensure_fmu
+        from powerassist.systems.fmu_door_plant import FmuDoorPlant
+
+        d = make_fspac_door_diagram(
+            app, gain, user, plant=FmuDoorPlant(app.plant, ensure_fmu("door"))
+        )
+    elif plant == "native":
+        d = make_fspac_door_diagram(app, gain, user)
+    else:
+        raise ValueError(f"plant must be 'native' or 'fmu'; got {plant!r}")
     th0 = np.radians(app.release_angle_deg if user == "weight" else start_deg)
     return simulate_fspac(d, duration, th0)
 
@@ -98,21 +110,27 @@ def run(
     executor=None,
     resume: bool = False,
     work_dir=None,
+    plant: str = "native",
 ) -> Results:
     """Simulate the 8 cases (2 apparatus x 2 gains x 2 inputs) and compute the metrics.
 
     The cases run through :func:`powerassist.sweep.run_sweep` (``executor``, ``resume``,
-    ``work_dir/sweep.jsonl``).
+    ``work_dir/sweep.jsonl``). ``plant="fmu"`` swaps the native door for the door FMU (Model
+    Exchange, built from ``fmus/door`` on first use).
     """
     from powerassist.sweep import run_sweep
 
     cfg = config or (FspacDoorConfig.quick() if quick else FspacDoorConfig())
+    if plant == "fmu":
+        from powerassist.fmu_build import ensure_fmu
+
+        ensure_fmu("door")  # build once here, not in every worker
     cases = {}
     for a in APPARATUS:
         for u in INPUTS:
             for g in GAINS:
                 d = cfg.weight_duration if u == "weight" else cfg.durations()[a]
-                cases[f"{a}/{g}/{u}/{d}s"] = (a, g, u, d, cfg.hand_start_angle_deg)
+                cases[f"{a}/{g}/{u}/{d}s/{plant}"] = (a, g, u, d, cfg.hand_start_angle_deg, plant)
     store = Path(work_dir) / "sweep.jsonl" if work_dir is not None else None
     res = run_sweep(
         _simulate_case,
@@ -275,7 +293,7 @@ def run(
         TITLE,
         metrics,
         checks,
-        {"config": cfg.__dict__, "units": "SI; gains N m s/rad"},
+        {"config": cfg.__dict__, "plant": plant, "units": "SI; gains N m s/rad"},
         series,
         notes=notes,
     )

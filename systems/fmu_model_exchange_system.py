@@ -150,9 +150,20 @@ class FmuModelExchangeSystem(LeafSystem):
             self.DeclareContinuousState(BasicVector(x0), 0, 0, self._nx) if self._nx else None
         )
         self._in_ports = {n: self.DeclareVectorInputPort(_port_name(n), 1) for n in self._inputs}
+        deps = self._output_dependencies()
+        self._deps = {
+            n: [i for i in deps.get(n, self._inputs) if i in self._in_ports] for n in self._outputs
+        }
         for n in self._outputs:
+            tickets = {self.time_ticket(), self.all_state_ticket()}
+            for i in deps.get(n, self._inputs):  # no dependency list: every input (conservative)
+                if i in self._in_ports:
+                    tickets.add(self.input_port_ticket(self._in_ports[i].get_index()))
             self.DeclareVectorOutputPort(
-                _port_name(n), 1, lambda c, o, n=n: o.SetAtIndex(0, self._get(c, n))
+                _port_name(n),
+                1,
+                lambda c, o, n=n: o.SetAtIndex(0, self._get(c, n)),
+                prerequisites_of_calc=tickets,
             )
         self._witnesses = [
             self.MakeWitnessFunction(
@@ -181,6 +192,24 @@ class FmuModelExchangeSystem(LeafSystem):
                 raise FmuError(f"FMU {self._path.name}: requested termination in event mode")
             if not info[0]:  # newDiscreteStatesNeeded
                 return info
+
+    def _output_dependencies(self) -> dict[str, list[str]]:
+        """Inputs each output depends on, from ``<ModelStructure><Outputs>`` (where listed)."""
+        out = {}
+        for unknown in self._md.outputs or []:
+            if unknown.dependencies is None:  # not listed: depends on everything
+                continue
+            out[unknown.variable.name] = [
+                d.name for d in unknown.dependencies if d.causality == "input"
+            ]
+        return out
+
+    def set_continuous_state(self, context, x) -> None:
+        """Set the FMU's continuous states (they are this system's Drake state) in ``context``."""
+        x = np.asarray(x, dtype=float).reshape(self._nx)
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"FMU {self._path.name}: states must be finite; got {x}")
+        context.get_mutable_continuous_state_vector().SetFromVector(x)
 
     def _get_states(self) -> np.ndarray:
         buf = (ctypes.c_double * self._nx)()
@@ -211,19 +240,20 @@ class FmuModelExchangeSystem(LeafSystem):
         self.free()
 
     # ---- evaluation --------------------------------------------------------------------
-    def _sync(self, context):
-        """Push time, states and inputs of ``context`` into the FMU."""
+    def _sync(self, context, inputs=None):
+        """Push time, states and ``inputs`` (default: all) of ``context`` into the FMU."""
         self._call("setTime", float(context.get_time()))
         if self._nx:
             x = context.get_continuous_state_vector().CopyToVector()
             self._call("setContinuousStates", (ctypes.c_double * self._nx)(*x), self._nx)
-        if self._inputs:
-            vrs = [self._vars[n].valueReference for n in self._inputs]
-            vals = [float(eval_input(self, self._in_ports[n], context)[0]) for n in self._inputs]
+        names = self._inputs if inputs is None else inputs
+        if names:
+            vrs = [self._vars[n].valueReference for n in names]
+            vals = [float(eval_input(self, self._in_ports[n], context)[0]) for n in names]
             self._call("setReal", vrs, vals)
 
     def _get(self, context, name):
-        self._sync(context)
+        self._sync(context, self._deps[name])  # only the inputs this output depends on
         v = self._call("getReal", [self._vars[name].valueReference], variable=name)[0]
         if not np.isfinite(v):
             raise FmuError(

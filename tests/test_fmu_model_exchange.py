@@ -182,3 +182,45 @@ def test_fmu_cli_info_and_simulate(ball, tmp_path, capsys):
     )  # free fall before the first bounce
     assert main(["fmu", "simulate", str(ball), "--interface", "cs", "--stop-time", "0.2"]) == 0
     assert main(["fmu", "simulate", str(ball), "--start", "e"]) == 2
+
+
+@pytest.mark.parametrize("name", ["low", "high"])
+def test_door_fmu_reproduces_the_native_plant(name, tmp_path):
+    # issue #5: a Model Exchange plant reproduces the native result to 1e-6 relative
+    from powerassist.diagrams.fspac_door import make_fspac_door_diagram, simulate_fspac
+    from powerassist.fmu_build import ensure_fmu
+    from powerassist.systems.door_apparatus import door_apparatus
+    from powerassist.systems.fmu_door_plant import FmuDoorPlant
+
+    app = door_apparatus(name)
+    fmu = ensure_fmu("door", cache=tmp_path)
+    a = simulate_fspac(make_fspac_door_diagram(app, "vdtg", "weight"), 1.0, np.radians(67.0))
+    b = simulate_fspac(
+        make_fspac_door_diagram(app, "vdtg", "weight", plant=FmuDoorPlant(app.plant, fmu)),
+        1.0,
+        np.radians(67.0),
+    )
+    for k in ("door_angle", "door_velocity", "drive_torque", "estimated_disturbance"):
+        assert np.max(np.abs(a[k] - b[k])) <= 1e-6 * np.max(np.abs(a[k]))
+
+
+def test_door_fmu_checks_its_parameters(tmp_path):
+    import dataclasses
+
+    from powerassist.fmu_build import ensure_fmu
+    from powerassist.systems.door_apparatus import LOW_FRICTION
+    from powerassist.systems.fmu_door_plant import FmuDoorPlant
+
+    fmu = ensure_fmu("door", cache=tmp_path)
+    bad = dataclasses.replace(
+        LOW_FRICTION.plant, linkage=dataclasses.replace(LOW_FRICTION.plant.linkage, branch=-1)
+    )
+    with pytest.raises(ValueError, match="door FMU: the linkage must be"):
+        FmuDoorPlant(bad, fmu)
+
+
+def test_run_plant_option_is_for_one_study(capsys):
+    from powerassist.cli import main
+
+    assert main(["run", "all", "--plant", "fmu", "--out", "unused"]) == 2
+    assert "--plant applies to one study" in capsys.readouterr().err
