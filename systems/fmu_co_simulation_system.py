@@ -181,7 +181,7 @@ class FmuCoSimulationSystem(LeafSystem):
         if getattr(self, "_freed", True):
             return
         self._freed = True
-        for fn in ("terminate", "freeInstance"):
+        for fn in ("terminate", "freeInstance", "freeLibrary"):
             try:
                 getattr(self._fmu, fn)()
             except Exception:  # freeing after an error: the first error is the one reported

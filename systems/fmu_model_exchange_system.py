@@ -226,14 +226,12 @@ class FmuModelExchangeSystem(LeafSystem):
         if getattr(self, "_freed", True):
             return
         self._freed = True
-        try:
-            self._fmu.terminate()
-        except Exception:
-            pass
-        try:
-            self._fmu.freeInstance()
-        except Exception:
-            pass
+        # freeing after an error: the first error is the one reported, so later ones are ignored
+        for fn in ("terminate", "freeInstance", "freeLibrary"):  # freeLibrary unloads the .so
+            try:
+                getattr(self._fmu, fn)()
+            except Exception:
+                pass
         shutil.rmtree(self._tmp, ignore_errors=True)
 
     def __del__(self):

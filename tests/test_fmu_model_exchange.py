@@ -224,3 +224,49 @@ def test_run_plant_option_is_for_one_study(capsys):
 
     assert main(["run", "all", "--plant", "fmu", "--out", "unused"]) == 2
     assert "--plant applies to one study" in capsys.readouterr().err
+
+
+def test_no_leak_over_1000_instantiate_free_cycles(ball, tmp_path):
+    # issue #5: measured on the FMU's own lifecycle (load, instantiate, initialise, terminate,
+    # free, unload), which is what the wrappers do per system
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Model
+
+    md = read_model_description(str(ball))
+    with zipfile.ZipFile(ball) as zf:
+        zf.extractall(tmp_path)
+
+    def cycle():
+        f = FMU2Model(
+            guid=md.guid,
+            unzipDirectory=str(tmp_path),
+            modelIdentifier="bouncing_ball",
+            instanceName="leak",
+        )
+        f.instantiate()
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        f.exitInitializationMode()
+        f.terminate()
+        f.freeInstance()
+        f.freeLibrary()
+
+    def rss_mb():
+        return int(Path("/proc/self/statm").read_text().split()[1]) * 4096 / 1e6
+
+    for _ in range(50):
+        cycle()
+    before = rss_mb()
+    for _ in range(1000):
+        cycle()
+    growth = rss_mb() - before
+    assert growth < 5.0, f"{growth:.2f} MB after 1000 cycles"
+
+
+def test_wrapper_frees_its_instance_and_files(ball):
+    s = FmuModelExchangeSystem(ball)
+    tmp = Path(s._tmp)
+    assert tmp.exists()
+    s.free()
+    assert not tmp.exists()
+    s.free()  # safe twice
