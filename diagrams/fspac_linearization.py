@@ -27,12 +27,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
     ConstantVectorSource,
     Demultiplexer,
-    FirstOrderTaylorApproximation,
     Multiplexer,
 )
 
 from powerassist.diagrams.fspac_door import make_fspac_controller
-from powerassist.linearization import discrete_taylor_approximation
+from powerassist.linearization import discrete_taylor_approximation, linearize
 from powerassist.stability import remove_fixed_modes
 from powerassist.systems.door_apparatus import DoorApparatus
 from powerassist.systems.door_encoder import DoorEncoder
@@ -103,16 +102,15 @@ def linearize_plant(
     pl.set_door_state(pl.GetMyMutableContextFromRoot(ctx), op.angle, op.velocity)
     d.GetInputPort("actuator_force").FixValue(ctx, [op.actuator_force])
     d.GetInputPort("external_torque").FixValue(ctx, [op.external_torque])
-    aff = FirstOrderTaylorApproximation(
-        d,
-        ctx,
-        d.GetInputPort("actuator_force").get_index(),
-        d.GetOutputPort("measured_door_angle").get_index(),
+    # Drake's Taylor approximation when everything converts to AutoDiffXd; finite differences
+    # through an FMU plant (powerassist.linearize decides)
+    lin = linearize(
+        d, ctx, d.GetInputPort("actuator_force"), d.GetOutputPort("measured_door_angle")
     )
-    A = aff.A().copy()
+    A = np.array(lin.A, dtype=float)
     if freeze_angle:
         A[1, 0] = 0.0  # d(acceleration)/d(angle): the slow drift of h(theta), frozen
-    return control.ss(A, aff.B(), aff.C(), aff.D(), inputs=["F"], outputs=["theta"])
+    return control.ss(A, lin.B, lin.C, lin.D, inputs=["F"], outputs=["theta"])
 
 
 def set_controller_state(

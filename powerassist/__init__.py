@@ -19,4 +19,12 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0+unknown"
 
-__all__ = ["__version__"]
+__all__ = ["__version__", "linearize"]
+
+
+def __getattr__(name):  # lazy: importing powerassist does not import pydrake
+    if name == "linearize":
+        from powerassist.linearization import linearize
+
+        return linearize
+    raise AttributeError(f"module 'powerassist' has no attribute {name!r}")

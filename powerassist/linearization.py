@@ -72,3 +72,106 @@ def discrete_taylor_approximation(system, context, input_port, output_port):
     y = ad.get_output_port(output_port.get_index()).Eval(ad_ctx)
     CD = ExtractGradient(y).reshape(len(y), nx + nu)
     return AB[:, :nx], AB[:, nx:], CD[:, :nx], CD[:, nx:], period.period_sec()
+
+
+def linearize(
+    system, context, input_port=None, output_port=None, *, method: str = "auto", step: float = 1e-6
+):
+    """Linearise a continuous-time system (a Diagram may hold FMUs) into a python-control model.
+
+    ``method="auto"`` uses Drake's ``FirstOrderTaylorApproximation`` when every subsystem
+    converts to AutoDiffXd, and central finite differences otherwise (FMUs cannot convert).
+    ``"autodiff"`` or ``"finite_difference"`` force one. The operating point is the state and
+    the fixed inputs in ``context``; it need not be an equilibrium (Taylor approximation).
+
+    Parameters
+    ----------
+    system, context
+        The system and its context at the operating point (``input_port`` fixed there).
+    input_port, output_port : InputPort, OutputPort, optional
+        Default: the first of each (or none).
+    step : float
+        Relative step of the central differences.
+
+    Returns
+    -------
+    control.StateSpace
+        ``(A, B, C, D)`` of the deviations about the operating point.
+    """
+    import control
+
+    if context.num_discrete_state_groups():
+        raise ValueError(
+            f"{system.get_name()}: linearize handles continuous-time systems; use discrete_taylor_approximation"
+        )
+    u_port = (
+        input_port
+        if input_port is not None
+        else (system.get_input_port(0) if system.num_input_ports() else None)
+    )
+    y_port = (
+        output_port
+        if output_port is not None
+        else (system.get_output_port(0) if system.num_output_ports() else None)
+    )
+    if method in ("auto", "autodiff"):
+        try:
+            system.ToAutoDiffXd()
+            convertible = True
+        except RuntimeError:
+            convertible = False
+        if method == "autodiff" and not convertible:
+            raise ValueError(
+                f"{system.get_name()}: not every subsystem converts to AutoDiffXd (an FMU?); use finite differences"
+            )
+        if convertible:
+            from pydrake.systems.primitives import FirstOrderTaylorApproximation
+
+            aff = FirstOrderTaylorApproximation(
+                system,
+                context,
+                u_port.get_index() if u_port is not None else -1,
+                y_port.get_index() if y_port is not None else -1,
+            )
+            return control.ss(aff.A(), aff.B(), aff.C(), aff.D())
+    elif method != "finite_difference":
+        raise ValueError(
+            f"linearize: method must be 'auto', 'autodiff' or 'finite_difference'; got {method!r}"
+        )
+    return _finite_difference(system, context, u_port, y_port, step)
+
+
+def _finite_difference(system, context, u_port, y_port, step):
+    import control
+
+    ctx = context.Clone()
+    x0 = ctx.get_continuous_state_vector().CopyToVector()
+    u0 = u_port.Eval(ctx).copy() if u_port is not None else np.zeros(0)
+    nx, nu = len(x0), len(u0)
+    deriv = system.AllocateTimeDerivatives()
+
+    def evaluate(x, u):
+        ctx.get_mutable_continuous_state_vector().SetFromVector(x)
+        if u_port is not None:
+            u_port.FixValue(ctx, u)
+        system.CalcTimeDerivatives(ctx, deriv)
+        y = y_port.Eval(ctx).copy() if y_port is not None else np.zeros(0)
+        return deriv.CopyToVector(), y
+
+    ny = len(evaluate(x0, u0)[1])
+    A, B = np.zeros((nx, nx)), np.zeros((nx, nu))
+    C, D = np.zeros((ny, nx)), np.zeros((ny, nu))
+    for j in range(nx + nu):
+        z = np.concatenate([x0, u0])
+        h = step * max(1.0, abs(z[j]))
+        zp, zm = z.copy(), z.copy()
+        zp[j] += h
+        zm[j] -= h
+        fp, yp = evaluate(zp[:nx], zp[nx:])
+        fm, ym = evaluate(zm[:nx], zm[nx:])
+        col_f, col_y = (fp - fm) / (2 * h), (yp - ym) / (2 * h)
+        if j < nx:
+            A[:, j], C[:, j] = col_f, col_y
+        else:
+            B[:, j - nx], D[:, j - nx] = col_f, col_y
+    return control.ss(A, B, C, D)

@@ -270,3 +270,39 @@ def test_wrapper_frees_its_instance_and_files(ball):
     s.free()
     assert not tmp.exists()
     s.free()  # safe twice
+
+
+def test_linearize_through_an_fmu_plant(tmp_path):
+    # issue #5 sec. 2: Drake's Taylor approximation where AutoDiff converts, finite differences
+    # through an FMU; the FSPAC analysis works with the FMU plant
+    import powerassist
+    from powerassist import stability as st
+    from powerassist.diagrams.fspac_linearization import fspac_loop
+    from powerassist.fmu_build import ensure_fmu
+    from powerassist.systems.door_apparatus import HIGH_FRICTION as app
+    from powerassist.systems.door_plant import DoorPlant
+    from powerassist.systems.fmu_door_plant import FmuDoorPlant
+
+    fmu = ensure_fmu("door", cache=tmp_path)
+    models = []
+    for pl in (DoorPlant(app.plant), FmuDoorPlant(app.plant, fmu)):
+        ctx = pl.CreateDefaultContext()
+        pl.set_door_state(ctx, np.radians(60.0), 0.1)
+        pl.GetInputPort("actuator_force").FixValue(ctx, [20.0])
+        pl.GetInputPort("external_torque").FixValue(ctx, [1.0])
+        models.append(
+            powerassist.linearize(
+                pl, ctx, pl.GetInputPort("actuator_force"), pl.GetOutputPort("drive_torque")
+            )
+        )
+    for m in ("A", "B", "C", "D"):
+        np.testing.assert_allclose(
+            getattr(models[1], m), getattr(models[0], m), rtol=1e-6, atol=1e-8
+        )
+    with pytest.raises(ValueError, match="not every subsystem converts to AutoDiffXd"):
+        powerassist.linearize(pl, ctx, method="autodiff")
+    k_native = st.stable_gain_limit(fspac_loop(app, 0.08, with_vdtg=False).L)[0]
+    k_fmu = st.stable_gain_limit(
+        fspac_loop(app, 0.08, with_vdtg=False, plant=FmuDoorPlant(app.plant, fmu)).L
+    )[0]
+    assert k_fmu == pytest.approx(k_native, rel=1e-3)
