@@ -1,7 +1,8 @@
 # The two commands of the README:
 #   make reproduce   runs every study and analysis, writes out/ (results, figures, REPORT.md)
 #   make test        runs the test suite
-# Each creates or reuses .venv, installs the package with its dependencies, and builds the FMUs.
+# Each creates or reuses .venv, installs the package with its dependencies, and builds the
+# project's FMUs from their C sources into build/fmus (cmake and gcc).
 
 PYTHON ?= python3
 VENV   ?= .venv
@@ -17,6 +18,7 @@ $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test,cluster]'
+	$(PY) -m powerassist.fmu_build > $(VENV)/fmu-build.log 2>&1 || (cat $(VENV)/fmu-build.log; exit 1)
 	@touch $@
 
 reproduce: $(STAMP)

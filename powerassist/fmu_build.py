@@ -81,3 +81,19 @@ def build_fmu(model_dir: Path, out_path: Path) -> Path:
                 if f.is_file():
                     zf.write(f, f.relative_to(root).as_posix())
     return out_path
+
+
+#: The project's own FMU models (folders of ``fmus/``).
+PROJECT_FMUS = ("door",)
+
+
+def main(argv=None) -> int:
+    """``python -m powerassist.fmu_build``: build every project FMU into ``build/fmus``."""
+    for name in PROJECT_FMUS:
+        path = ensure_fmu(name)
+        print(f"built {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -16,6 +16,7 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (
     BasicVector,
     EventStatus,
@@ -141,14 +142,17 @@ class FmuModelExchangeSystem(LeafSystem):
             self._call("setReal", [self._vars[name].valueReference], [float(value)], variable=name)
         self._call("enterInitializationMode")
         self._call("exitInitializationMode")
-        self._event_iteration()
+        info = self._event_iteration()
         self._call("enterContinuousTimeMode")
+        t_next = float(info[5]) if info[4] else float("inf")
         self._nx = md.numberOfContinuousStates
         self._nz = md.numberOfEventIndicators
         x0 = self._get_states() if self._nx else np.zeros(0)
         self._state = (
             self.DeclareContinuousState(BasicVector(x0), 0, 0, self._nx) if self._nx else None
         )
+        # the next time event (s; inf if none), kept in the Context
+        self._t_next = self.DeclareAbstractState(AbstractValue.Make(t_next))
         self._in_ports = {n: self.DeclareVectorInputPort(_port_name(n), 1) for n in self._inputs}
         deps = self._output_dependencies()
         self._deps = {
@@ -174,6 +178,16 @@ class FmuModelExchangeSystem(LeafSystem):
             )
             for i in range(self._nz)
         ]
+        self._witnesses.append(
+            self.MakeWitnessFunction(
+                f"{self._path.stem} time event",
+                WitnessFunctionDirection.kPositiveThenNonPositive,
+                lambda c: min(c.get_abstract_state(self._t_next).get_value() - c.get_time(), 1e30),
+                UnrestrictedUpdateEvent(self._on_event),
+            )
+        )
+        # fmi2CompletedIntegratorStep after every step; it may ask for an event iteration
+        self.DeclarePerStepUnrestrictedUpdateEvent(self._on_step)
 
     # ---- FMI calls with errors that name the FMU, the call and the variable ----------------
     def _call(self, fn: str, *args, variable: str | None = None, **kwargs):
@@ -277,10 +291,26 @@ class FmuModelExchangeSystem(LeafSystem):
 
     def _on_event(self, context, event, state):
         self._sync(context)
-        self._event_iteration()
+        info = self._event_iteration()
         self._call("enterContinuousTimeMode")
         if self._nx:
             state.get_mutable_continuous_state().get_mutable_vector().SetFromVector(
                 self._get_states()
             )
+        state.get_mutable_abstract_state(self._t_next).set_value(
+            float(info[5]) if info[4] else float("inf")
+        )
         return EventStatus.Succeeded()
+
+    def _on_step(self, context, state):
+        if context.get_time() <= 0.0:
+            return EventStatus.DidNothing()
+        self._sync(context)
+        enter, terminate = self._call("completedIntegratorStep")
+        if terminate:
+            raise FmuError(
+                f"FMU {self._path.name}: requested termination at t = {context.get_time():.6g} s"
+            )
+        if enter:
+            return self._on_event(context, None, state)
+        return EventStatus.DidNothing()

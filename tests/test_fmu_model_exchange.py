@@ -306,3 +306,25 @@ def test_linearize_through_an_fmu_plant(tmp_path):
         fspac_loop(app, 0.08, with_vdtg=False, plant=FmuDoorPlant(app.plant, fmu)).L
     )[0]
     assert k_fmu == pytest.approx(k_native, rel=1e-3)
+
+
+def test_time_events(tmp_path):
+    # x' = -k x with a time event resetting x to x0 every period
+    fmu = build_fmu(HERE / "fmus" / "reset_decay", tmp_path / "reset_decay.fmu")
+    t, x = _simulate(FmuModelExchangeSystem(fmu), "x", 2.5)
+    for tc, expected in (
+        (0.99, np.exp(-2 * 0.99)),
+        (1.005, np.exp(-2 * 0.005)),
+        (1.5, np.exp(-1.0)),
+        (2.25, np.exp(-0.5)),
+    ):
+        assert np.interp(tc, t, x) == pytest.approx(expected, rel=1e-5)
+    ref = fmpy.simulate_fmu(
+        str(fmu),
+        fmi_type="ModelExchange",
+        stop_time=2.5,
+        output=["x"],
+        output_interval=1e-3,
+        relative_tolerance=1e-8,
+    )
+    assert np.interp(1.7, t, x) == pytest.approx(np.interp(1.7, ref["time"], ref["x"]), rel=1e-5)

@@ -10,6 +10,8 @@
  *   void model_indicators(double t, const double *r, double *z);   event indicators (NZ)
  *   int  model_event(double t, double *r);          state event update; 1 if states changed
  *   int  model_check(const double *r, const char **what);   0 if parameters are valid
+ * With HAS_TIME_EVENTS defined in model.h, also:
+ *   double model_next_time_event(double t, const double *r);  next time event after t, or -1
  */
 #include <math.h>
 #include <stdarg.h>
@@ -188,6 +190,12 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *e) {
     e->valuesOfContinuousStatesChanged = changed ? fmi2True : fmi2False;
     e->nextEventTimeDefined = fmi2False;
     e->nextEventTime = 0;
+#ifdef HAS_TIME_EVENTS
+    {
+        double tn = model_next_time_event(i->time, i->r);
+        if (tn >= 0) { e->nextEventTimeDefined = fmi2True; e->nextEventTime = tn; }
+    }
+#endif
     return fmi2OK;
 }
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { (void)c; return fmi2OK; }
@@ -263,6 +271,12 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t0, fmi2Real h, fmi2Boolean noSe
         }
         i->time = t + dt;
         model_evaluate(i->time, i->r);
+#ifdef HAS_TIME_EVENTS
+        {
+            double tn = model_next_time_event(t, i->r);
+            if (tn >= 0 && tn <= i->time + 1e-12) { model_event(i->time, i->r); model_evaluate(i->time, i->r); }
+        }
+#endif
         if (NZ > 0) {
             double z[NZ > 0 ? NZ : 1];
             int crossed = 0;
