@@ -9,6 +9,7 @@ here yet.
 from __future__ import annotations
 
 import ctypes
+import math
 import re
 import shutil
 import tempfile
@@ -30,6 +31,20 @@ from powerassist.systems._ports import eval_input
 
 class FmuError(RuntimeError):
     """An FMU failed: the message names the FMU, the call and the variable where known."""
+
+
+def interface_attributes(path: Path, interface: str) -> dict[str, str]:
+    """Attributes of ``<ModelExchange>`` or ``<CoSimulation>`` read from the XML ourselves.
+
+    fmpy does not parse every capability flag (e.g. ``completedIntegratorStepNotNeeded``) and
+    misreads FMI 3's ``providesDirectionalDerivatives``.
+    """
+    import xml.etree.ElementTree as ET
+
+    with zipfile.ZipFile(path) as zf:
+        root = ET.fromstring(zf.read("modelDescription.xml"))
+    node = root.find(interface)
+    return dict(node.attrib) if node is not None else {}
 
 
 def port_name(var: str) -> str:
@@ -186,8 +201,14 @@ class FmuModelExchangeSystem(LeafSystem):
                 UnrestrictedUpdateEvent(self._on_event),
             )
         )
-        # fmi2CompletedIntegratorStep after every step; it may ask for an event iteration
-        self.DeclarePerStepUnrestrictedUpdateEvent(self._on_step)
+        # fmi2CompletedIntegratorStep after every step (it may ask for an event iteration),
+        # unless the FMU declares completedIntegratorStepNotNeeded
+        flags = interface_attributes(self._path, "ModelExchange")
+        if flags.get("completedIntegratorStepNotNeeded", "false").lower() != "true":
+            self.DeclarePerStepUnrestrictedUpdateEvent(self._on_step)
+        self._xbuf = (ctypes.c_double * max(self._nx, 1))()
+        self._dxbuf = (ctypes.c_double * max(self._nx, 1))()
+        self._in_vrs = {n: self._vars[n].valueReference for n in self._inputs}
 
     # ---- FMI calls with errors that name the FMU, the call and the variable ----------------
     def _call(self, fn: str, *args, variable: str | None = None, **kwargs):
@@ -257,11 +278,23 @@ class FmuModelExchangeSystem(LeafSystem):
         self._call("setTime", float(context.get_time()))
         if self._nx:
             x = context.get_continuous_state_vector().CopyToVector()
-            self._call("setContinuousStates", (ctypes.c_double * self._nx)(*x), self._nx)
+            self._xbuf[: self._nx] = x.tolist()
+            self._call("setContinuousStates", self._xbuf, self._nx)
         names = self._inputs if inputs is None else inputs
         if names:
-            vrs = [self._vars[n].valueReference for n in names]
-            vals = [float(eval_input(self, self._in_ports[n], context)[0]) for n in names]
+            vrs = [self._in_vrs[n] for n in names]
+            vals = []
+            for n in names:
+                port = self._in_ports[n]
+                try:
+                    v = float(port.Eval(context)[0])
+                except RuntimeError:  # unconnected: let eval_input say so clearly
+                    v = float(eval_input(self, port, context)[0])
+                if not math.isfinite(v):
+                    raise ValueError(
+                        f"FMU {self._path.name}: input {n!r} is not finite at t = {context.get_time():.6g} s: {v}"
+                    )
+                vals.append(v)
             self._call("setReal", vrs, vals)
 
     def _get(self, context, name):
@@ -279,7 +312,8 @@ class FmuModelExchangeSystem(LeafSystem):
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         self._sync(context)
-        dx = self._array_call("getDerivatives", self._nx)
+        self._call("getDerivatives", self._dxbuf, self._nx)
+        dx = np.array(self._dxbuf[: self._nx], dtype=float)
         if not np.all(np.isfinite(dx)):
             raise FmuError(
                 f"FMU {self._path.name}: getDerivatives returned non-finite values at t = {context.get_time():.6g} s"

@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="FspacDoor" guid="{5b0c7f44-1d7e-4f57-9d1b-0a6f2f3c1d00}"
   description="FSPAC door apparatus (thesis ch. 4): door, rail-and-link drive, friction. rail_offset &lt; 0: linear motor (x rail); &gt;= 0: ballscrew (y rail)" generationTool="powerassist" numberOfEventIndicators="0">
-  <ModelExchange modelIdentifier="door" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="true">
+  <ModelExchange completedIntegratorStepNotNeeded="true" modelIdentifier="door" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="true">
     <SourceFiles><File name="model.c"/><File name="fmi2_framework.c"/></SourceFiles>
   </ModelExchange>
   <CoSimulation modelIdentifier="door" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="true">

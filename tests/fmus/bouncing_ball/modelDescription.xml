@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="BouncingBall" guid="{8c4e810f-3df3-4a00-8276-176fa3c9f000}"
   description="A bouncing ball (powerassist test FMU)" generationTool="powerassist" numberOfEventIndicators="1">
-  <ModelExchange modelIdentifier="bouncing_ball" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="true">
+  <ModelExchange completedIntegratorStepNotNeeded="true" modelIdentifier="bouncing_ball" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="true">
     <SourceFiles><File name="model.c"/><File name="fmi2_framework.c"/></SourceFiles>
   </ModelExchange>
   <CoSimulation modelIdentifier="bouncing_ball" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="true">

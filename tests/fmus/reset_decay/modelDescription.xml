@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="ResetDecay" guid="{0d3b9a2e-6c1f-4b8e-9a57-3e2c1b0f7a11}"
   description="x' = -k x with a time event resetting x every period (powerassist test FMU)" generationTool="powerassist" numberOfEventIndicators="0">
-  <ModelExchange modelIdentifier="reset_decay" canGetAndSetFMUstate="true" canSerializeFMUstate="true">
+  <ModelExchange completedIntegratorStepNotNeeded="true" modelIdentifier="reset_decay" canGetAndSetFMUstate="true" canSerializeFMUstate="true">
     <SourceFiles><File name="model.c"/><File name="fmi2_framework.c"/></SourceFiles>
   </ModelExchange>
   <CoSimulation modelIdentifier="reset_decay" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true">
