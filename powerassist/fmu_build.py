@@ -84,7 +84,7 @@ def build_fmu(model_dir: Path, out_path: Path) -> Path:
 
 
 #: The project's own FMU models (folders of ``fmus/``).
-PROJECT_FMUS = ("door",)
+PROJECT_FMUS = ("door", "two_link_arm")
 
 
 def main(argv=None) -> int:

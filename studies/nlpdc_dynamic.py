@@ -75,7 +75,12 @@ def _plant(name: str):
         from powerassist.systems.multibody_arm_plant import MultibodyArmPlant
 
         return MultibodyArmPlant()
-    raise ValueError(f"plant must be 'native' or 'multibody'; got {name!r}")
+    if name == "fmu":
+        from powerassist.fmu_build import ensure_fmu
+        from powerassist.systems.fmu_arm_plant import FmuArmPlant
+
+        return FmuArmPlant(None, ensure_fmu("two_link_arm"))
+    raise ValueError(f"plant must be 'native', 'multibody' or 'fmu'; got {name!r}")
 
 
 def _single(method, dist, duration, log=None, plant="native"):
@@ -101,6 +106,7 @@ def run(
     resume: bool = False,
     work_dir=None,
     log=None,
+    plant: str | None = None,
 ) -> Results:
     """The step runs, the theta2 = 15 deg sweep and the full grid.
 
@@ -111,6 +117,10 @@ def run(
     from powerassist.sweep import run_sweep
 
     cfg = config or (NlpdcConfig.quick() if quick else NlpdcConfig())
+    if plant is not None:
+        import dataclasses
+
+        cfg = dataclasses.replace(cfg, plant=plant)
     metrics, checks, series = {}, {}, {}
     src7 = "NLPDC paper Fig. 7, Sec. VI (ERRATA 9: the case is theta_des = 90 deg)"
     for m, st_doc, et_doc in (("pdc", 1.22, 0.0045), ("nlpdc", 0.95, 0.0025)):

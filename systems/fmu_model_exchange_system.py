@@ -105,6 +105,11 @@ class FmuModelExchangeSystem(LeafSystem):
     continuous states are written back into the Context. Every non-OK FMI status raises
     :class:`FmuError` naming the FMU and the call. The instance is freed when the system is
     garbage-collected or :meth:`free` is called.
+
+    Time events (``nextEventTime`` from the event iteration) trigger a witness on the next
+    event time; an FMU that announces none at initialisation is treated as having none.
+    Witness functions need the context's accuracy: ``context.SetAccuracy(...)``. The output
+    ``fmu_state`` gives the continuous states in the FMU's order.
     """
 
     def __init__(self, fmu_path, inputs=None, outputs=None, parameters=None):
@@ -193,14 +198,21 @@ class FmuModelExchangeSystem(LeafSystem):
             )
             for i in range(self._nz)
         ]
-        self._witnesses.append(
-            self.MakeWitnessFunction(
-                f"{self._path.stem} time event",
-                WitnessFunctionDirection.kPositiveThenNonPositive,
-                lambda c: min(c.get_abstract_state(self._t_next).get_value() - c.get_time(), 1e30),
-                UnrestrictedUpdateEvent(self._on_event),
+        if np.isfinite(t_next):
+            # time events: a witness on the next event time kept in the Context (an FMU that
+            # announces no time event at initialisation gets none; see Notes)
+            self._witnesses.append(
+                self.MakeWitnessFunction(
+                    f"{self._path.stem} time event",
+                    WitnessFunctionDirection.kPositiveThenNonPositive,
+                    lambda c: min(
+                        c.get_abstract_state(self._t_next).get_value() - c.get_time(), 1e30
+                    ),
+                    UnrestrictedUpdateEvent(self._on_event),
+                )
             )
-        )
+        if self._nx:
+            self.DeclareStateOutputPort("fmu_state", self._state)
         # fmi2CompletedIntegratorStep after every step (it may ask for an event iteration),
         # unless the FMU declares completedIntegratorStepNotNeeded
         flags = interface_attributes(self._path, "ModelExchange")

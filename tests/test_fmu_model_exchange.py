@@ -328,3 +328,33 @@ def test_time_events(tmp_path):
         relative_tolerance=1e-8,
     )
     assert np.interp(1.7, t, x) == pytest.approx(np.interp(1.7, ref["time"], ref["x"]), rel=1e-5)
+
+
+@pytest.mark.parametrize("method", ["pdc", "nlpdc"])
+def test_arm_fmu_reproduces_the_native_plant(method, tmp_path):
+    # issue #5 sec. 4: a Model Exchange plant reproduces the native result to 1e-6 relative
+    from powerassist.diagrams.arm_closed_loop import make_arm_diagram, settling, simulate_arms
+    from powerassist.fmu_build import ensure_fmu
+    from powerassist.systems.arm_controllers import desired_positions
+    from powerassist.systems.fmu_arm_plant import FmuArmPlant
+
+    fmu = ensure_fmu("two_link_arm", cache=tmp_path)
+    q0 = np.radians([0.0, 15.0])
+    Xd = desired_positions(q0, np.radians(90.0), 0.01)
+    a = simulate_arms(make_arm_diagram(method, 1), q0, Xd, 3.0)
+    b = simulate_arms(make_arm_diagram(method, 1, plant=FmuArmPlant(None, fmu)), q0, Xd, 3.0)
+    ts = np.linspace(0.0, 3.0, 61)
+    xa = np.array([a.states(t)[0] for t in ts])
+    xb = np.array([b.states(t)[0] for t in ts])
+    assert np.max(np.abs(xa - xb)) <= 1e-6 * np.max(np.abs(xa))
+    assert settling(b, 0.01)[0][0] == pytest.approx(settling(a, 0.01)[0][0], abs=1e-6)
+
+
+def test_nlpdc_single_runs_with_the_arm_fmu():
+    from powerassist.studies import nlpdc_dynamic
+
+    cfg = nlpdc_dynamic.NlpdcConfig(theta2_deg=(15,), theta_des_step_deg=90.0)
+    a = nlpdc_dynamic.run(cfg)
+    b = nlpdc_dynamic.run(cfg, plant="fmu")
+    for k in ("pdc_st_90", "pdc_errtot_90", "nlpdc_st_90", "nlpdc_errtot_90"):
+        assert b.metrics[k] == pytest.approx(a.metrics[k], rel=1e-6)
