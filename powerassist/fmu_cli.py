@@ -93,7 +93,11 @@ def fmu_simulate(
         raise ValueError(
             f"FMU {Path(path).name} has inputs ({s.num_input_ports()}): connect them in a diagram; the CLI runs FMUs without inputs"
         )
-    names = [s.get_output_port(i).get_name() for i in range(s.num_output_ports())]
+    names = [
+        s.get_output_port(i).get_name()
+        for i in range(s.num_output_ports())
+        if s.get_output_port(i).size() == 1
+    ]
     logs = {n: LogVectorOutput(s.GetOutputPort(n), b, h) for n in names}
     d = b.Build()
     sim = Simulator(d)

@@ -44,7 +44,12 @@ def _simulate(system, port, t_end, accuracy=1e-8):
 def test_structure(ball):
     s = FmuModelExchangeSystem(ball)
     assert s.num_continuous_states() == 2
-    assert [s.get_output_port(i).get_name() for i in range(s.num_output_ports())] == ["h", "v"]
+    assert [s.get_output_port(i).get_name() for i in range(s.num_output_ports())] == [
+        "h",
+        "v",
+        "fmu_state",
+    ]
+    assert s.GetOutputPort("fmu_state").size() == 2
     assert s.num_input_ports() == 0  # an FMU with no inputs
     s.free()
 
