@@ -101,7 +101,7 @@ def _cmd_run(args) -> int:
     failed = False
     if args.plant != "native" and args.study == "all":
         print(
-            "powerassist run: --plant applies to one study (fspac_door or nlpdc_dynamic), not to all",
+            "powerassist run: --plant applies to one study (fspac_door, infnorm_dynamic or nlpdc_dynamic), not to all",
             file=sys.stderr,
         )
         return 2
@@ -206,8 +206,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--plant",
         choices=["native", "fmu", "multibody"],
         default="native",
-        help="the plant of fspac_door (native or the door FMU) or of nlpdc_dynamic's single runs "
-        "(native, the arm FMU, or the MultibodyPlant from URDF); FMUs are built on first use",
+        help="the plant of fspac_door (native or the door FMU) or of the single runs of "
+        "infnorm_dynamic and nlpdc_dynamic (native, the arm FMU, or the MultibodyPlant from URDF); "
+        "FMUs are built on first use",
     )
     r.set_defaults(func=_cmd_run)
 

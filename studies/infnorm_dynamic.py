@@ -56,6 +56,7 @@ class InfnormConfig:
     response_time: float = 2.0  # s
     sweep_time: float = 0.3  # s: the peaks are at the step (t = 0) or within 0.05 s
     dt: float = 1e-3  # s, evaluation grid of the dense output
+    plant: str = "native"  # of the single (Figs. 5-6) runs: "native", "multibody" (URDF) or "fmu"
 
     @classmethod
     def quick(cls):
@@ -106,8 +107,17 @@ def special_directions(q0, p: TwoLinkArmParameters, dist: float) -> tuple[np.nda
     return dirs([(1, 1), (0, 1), (1, 0)]), dirs([(1, -1), (2, 1), (1, 2)])
 
 
-def run(config: InfnormConfig | None = None, quick: bool = False) -> Results:
+def run(
+    config: InfnormConfig | None = None, quick: bool = False, *, plant: str | None = None
+) -> Results:
+    """Time responses (single runs, on ``plant``) and the Fig. 7 sweeps (native ensembles)."""
+    from powerassist.studies.nlpdc_dynamic import _plant
+
     cfg = config or (InfnormConfig.quick() if quick else InfnormConfig())
+    if plant is not None:
+        import dataclasses
+
+        cfg = dataclasses.replace(cfg, plant=plant)
     p = TwoLinkArmParameters()
     metrics, checks, series = {}, {}, {}
     q0 = np.radians(cfg.q0_deg)
@@ -116,7 +126,9 @@ def run(config: InfnormConfig | None = None, quick: bool = False) -> Results:
     for mode, lim in (("none", 1), ("loop", 2), ("exact", 2)):
         for m in ("two_norm", "infinity_norm"):
             r = simulate_arms(
-                make_arm_diagram(m, 1, limit_mode=mode, tau_max=cfg.tau_limit),
+                make_arm_diagram(
+                    m, 1, limit_mode=mode, tau_max=cfg.tau_limit, plant=_plant(cfg.plant)
+                ),
                 q0,
                 Xd,
                 cfg.response_time,

@@ -363,3 +363,18 @@ def test_nlpdc_single_runs_with_the_arm_fmu():
     b = nlpdc_dynamic.run(cfg, plant="fmu")
     for k in ("pdc_st_90", "pdc_errtot_90", "nlpdc_st_90", "nlpdc_errtot_90"):
         assert b.metrics[k] == pytest.approx(a.metrics[k], rel=1e-6)
+
+
+def test_infnorm_time_responses_with_the_arm_fmu():
+    from powerassist.studies import infnorm_dynamic
+
+    cfg = infnorm_dynamic.InfnormConfig(sweep_configs_deg=(), response_time=0.5)
+    a = infnorm_dynamic.run(cfg)
+    b = infnorm_dynamic.run(cfg, plant="fmu")
+    for k in (
+        "tau_max_2norm",
+        "tau_max_infnorm",
+        "acc_max_2norm_limited",
+        "acc_max_infnorm_limited",
+    ):
+        assert b.metrics[k] == pytest.approx(a.metrics[k], rel=1e-6)
