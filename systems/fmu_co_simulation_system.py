@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
-import tempfile
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +11,10 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from powerassist.systems._ports import eval_input
 from powerassist.systems.fmu_model_exchange_system import (
     FmuError,
+    load_fmu,
     open_model_description,
     port_name,
+    release_fmu,
 )
 
 
@@ -78,21 +77,7 @@ class FmuCoSimulationSystem(LeafSystem):
         self._serialize = bool(
             md.coSimulation.canSerializeFMUstate and md.coSimulation.canGetAndSetFMUstate
         )
-        self._tmp = tempfile.mkdtemp(prefix="powerassist_fmu_")
-        try:
-            with zipfile.ZipFile(self._path) as zf:
-                zf.extractall(self._tmp)
-            self._fmu = FMU2Slave(
-                guid=md.guid,
-                unzipDirectory=self._tmp,
-                modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName=self._path.stem,
-            )
-        except Exception as err:
-            shutil.rmtree(self._tmp, ignore_errors=True)
-            raise FmuError(
-                f"FMU {self._path.name}: cannot load the binary for this platform: {err}"
-            ) from err
+        self._fmu, self._tmp = load_fmu(self._path, md, FMU2Slave, md.coSimulation.modelIdentifier)
         self._freed = False
         self._init_instance()
         y0 = self._read_outputs()
@@ -181,12 +166,7 @@ class FmuCoSimulationSystem(LeafSystem):
         if getattr(self, "_freed", True):
             return
         self._freed = True
-        for fn in ("terminate", "freeInstance", "freeLibrary"):
-            try:
-                getattr(self._fmu, fn)()
-            except Exception:  # freeing after an error: the first error is the one reported
-                pass
-        shutil.rmtree(self._tmp, ignore_errors=True)
+        release_fmu(self._fmu, self._tmp)
 
     def __del__(self):
         self.free()

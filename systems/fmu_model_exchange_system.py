@@ -57,6 +57,41 @@ def open_model_description(path: Path):
     return _open_model_description(Path(path))
 
 
+def load_fmu(path: Path, md, fmu_class, model_identifier: str):
+    """Unzip ``path`` into a temporary folder and load its binary with ``fmu_class`` (fmpy).
+
+    Returns ``(fmu, folder)``; on failure the folder is removed and :class:`FmuError` names
+    the FMU.
+    """
+    tmp = tempfile.mkdtemp(prefix="powerassist_fmu_")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            zf.extractall(tmp)
+        fmu = fmu_class(
+            guid=md.guid,
+            unzipDirectory=tmp,
+            modelIdentifier=model_identifier,
+            instanceName=path.stem,
+        )
+    except Exception as err:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise FmuError(f"FMU {path.name}: cannot load the binary for this platform: {err}") from err
+    return fmu, tmp
+
+
+def release_fmu(fmu, folder: str) -> None:
+    """Terminate, free and unload an fmpy FMU and remove its folder, ignoring further errors.
+
+    Used after an error too, where the first error is the one reported.
+    """
+    for fn in ("terminate", "freeInstance", "freeLibrary"):  # freeLibrary unloads the .so
+        try:
+            getattr(fmu, fn)()
+        except Exception:
+            pass
+    shutil.rmtree(folder, ignore_errors=True)
+
+
 def _port_name(var: str) -> str:
     return re.sub(r"[^0-9a-zA-Z_]", "_", var)
 
@@ -140,21 +175,7 @@ class FmuModelExchangeSystem(LeafSystem):
                 raise FmuError(
                     f"FMU {self._path.name}: {n!r} is not an input (causality {self._vars[n].causality})"
                 )
-        self._tmp = tempfile.mkdtemp(prefix="powerassist_fmu_")
-        try:
-            with zipfile.ZipFile(self._path) as zf:
-                zf.extractall(self._tmp)
-            self._fmu = FMU2Model(
-                guid=md.guid,
-                unzipDirectory=self._tmp,
-                modelIdentifier=md.modelExchange.modelIdentifier,
-                instanceName=self._path.stem,
-            )
-        except Exception as err:
-            shutil.rmtree(self._tmp, ignore_errors=True)
-            raise FmuError(
-                f"FMU {self._path.name}: cannot load the binary for this platform: {err}"
-            ) from err
+        self._fmu, self._tmp = load_fmu(self._path, md, FMU2Model, md.modelExchange.modelIdentifier)
         self._freed = False
         self._call("instantiate")
         self._call("setupExperiment", startTime=0.0)
@@ -273,13 +294,7 @@ class FmuModelExchangeSystem(LeafSystem):
         if getattr(self, "_freed", True):
             return
         self._freed = True
-        # freeing after an error: the first error is the one reported, so later ones are ignored
-        for fn in ("terminate", "freeInstance", "freeLibrary"):  # freeLibrary unloads the .so
-            try:
-                getattr(self._fmu, fn)()
-            except Exception:
-                pass
-        shutil.rmtree(self._tmp, ignore_errors=True)
+        release_fmu(self._fmu, self._tmp)
 
     def __del__(self):
         self.free()
