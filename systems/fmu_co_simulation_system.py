@@ -93,6 +93,18 @@ class FmuCoSimulationSystem(LeafSystem):
             )
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._h, 0.0, self._update)
 
+    def reinitialize(self, context, start: dict) -> None:
+        """Re-initialise the instance with extra start values (e.g. states) and store it in ``context``."""
+        self._params.update({k: float(v) for k, v in start.items()})
+        for n in start:
+            if n not in self._vars:
+                raise FmuError(f"FMU {self._path.name}: unknown variable {n!r}")
+        self._call("reset")
+        self._init_instance()
+        if self._y is not None:
+            context.get_mutable_discrete_state(self._y).SetFromVector(self._read_outputs())
+        context.get_mutable_abstract_state(self._fmu_state).set_value(self._save_state())
+
     def _call(self, fn, *args, variable=None, **kwargs):
         try:
             return getattr(self._fmu, fn)(*args, **kwargs)

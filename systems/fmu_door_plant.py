@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from powerassist.systems.door_apparatus import DoorPlantParameters
+from powerassist.systems.fmu_co_simulation_system import FmuCoSimulationSystem
 from powerassist.systems.fmu_model_exchange_system import FmuModelExchangeSystem
 
 
@@ -65,3 +66,34 @@ class FmuDoorPlant(FmuModelExchangeSystem):
                 f"FmuDoorPlant.set_door_state: door angle {np.degrees(angle):.4g} deg is outside {self._params.angle_range_deg} deg"
             )
         self.set_continuous_state(context, [angle, velocity])
+
+
+class FmuDoorPlantCoSimulation(FmuCoSimulationSystem):
+    """The door FMU as Co-Simulation: ``doStep`` every ``step`` s, outputs held in between.
+
+    Same ports as :class:`FmuDoorPlant`. Inputs are sampled at the communication points, so
+    the result differs from the native plant by an error that shrinks with ``step`` (tested).
+    """
+
+    def __init__(self, params: DoorPlantParameters, fmu_path: Path, step: float):
+        self._door_params = params
+        super().__init__(
+            fmu_path,
+            step,
+            inputs=["actuator_force", "external_torque"],
+            outputs=["door_angle", "door_velocity", "slider_position", "drive_torque"],
+            parameters=door_fmu_parameters(params),
+        )
+
+    @property
+    def params(self) -> DoorPlantParameters:
+        return self._door_params
+
+    def set_door_state(self, context, angle: float, velocity: float = 0.0) -> None:
+        """Restart the FMU at the door angle (rad) and velocity (rad/s)."""
+        lo, hi = np.radians(self._door_params.angle_range_deg)
+        if not lo <= float(angle) <= hi:
+            raise ValueError(
+                f"FmuDoorPlantCoSimulation.set_door_state: door angle {np.degrees(angle):.4g} deg is outside {self._door_params.angle_range_deg} deg"
+            )
+        self.reinitialize(context, {"theta": angle, "omega": velocity})

@@ -378,3 +378,28 @@ def test_infnorm_time_responses_with_the_arm_fmu():
         "acc_max_infnorm_limited",
     ):
         assert b.metrics[k] == pytest.approx(a.metrics[k], rel=1e-6)
+
+
+def test_door_co_simulation_error_is_first_order_in_the_step(tmp_path):
+    # issue #5 sec. 4: a Co-Simulation plant agrees within a tolerance that depends on the step:
+    # inputs are held over a communication step, so the error is O(h); stated tolerance:
+    # max |angle error| <= 0.3 h/s of the angle's range (measured ~0.17 h/s)
+    from powerassist.diagrams.fspac_door import make_fspac_door_diagram, simulate_fspac
+    from powerassist.fmu_build import ensure_fmu
+    from powerassist.systems.door_apparatus import HIGH_FRICTION as app
+    from powerassist.systems.fmu_door_plant import FmuDoorPlantCoSimulation
+
+    fmu = ensure_fmu("door", cache=tmp_path)
+    a = simulate_fspac(make_fspac_door_diagram(app, "vdtg", "weight"), 1.0, np.radians(67.0))
+    errs = {}
+    for h in (1e-3, 2.5e-4):
+        b = simulate_fspac(
+            make_fspac_door_diagram(
+                app, "vdtg", "weight", plant=FmuDoorPlantCoSimulation(app.plant, fmu, h)
+            ),
+            1.0,
+            np.radians(67.0),
+        )
+        errs[h] = np.max(np.abs(a["door_angle"] - b["door_angle"])) / np.ptp(a["door_angle"])
+        assert errs[h] <= 0.3 * h
+    assert 3.0 < errs[1e-3] / errs[2.5e-4] < 5.0  # first order: 4x smaller for a 4x smaller step
