@@ -261,6 +261,40 @@ class FmuModelExchangeSystem(LeafSystem):
             if not info[0]:  # newDiscreteStatesNeeded
                 return info
 
+    @property
+    def provides_directional_derivative(self) -> bool:
+        """``providesDirectionalDerivative`` of the ME interface, read from the XML ourselves."""
+        flags = interface_attributes(self._path, "ModelExchange")
+        return (
+            flags.get(
+                "providesDirectionalDerivative",
+                flags.get("providesDirectionalDerivatives", "false"),
+            ).lower()
+            == "true"
+        )
+
+    def directional_derivative(self, context, unknowns, knowns, seed) -> np.ndarray:
+        """``d(unknowns)/d(knowns) . seed`` from ``fmi2GetDirectionalDerivative`` at ``context``.
+
+        Variables by name (e.g. ``["der(v)"]`` with respect to ``["v"]``).
+
+        Raises
+        ------
+        FmuError
+            If the FMU does not provide directional derivatives, or a name is unknown.
+        """
+        if not self.provides_directional_derivative:
+            raise FmuError(f"FMU {self._path.name}: does not provide directional derivatives")
+        for n in [*unknowns, *knowns]:
+            if n not in self._vars:
+                raise FmuError(f"FMU {self._path.name}: unknown variable {n!r}")
+        self._sync(context)
+        vu = [self._vars[n].valueReference for n in unknowns]
+        vk = [self._vars[n].valueReference for n in knowns]
+        return np.array(
+            self._call("getDirectionalDerivative", vu, vk, [float(v) for v in seed]), dtype=float
+        )
+
     def _output_dependencies(self) -> dict[str, list[str]]:
         """Inputs each output depends on, from ``<ModelStructure><Outputs>`` (where listed)."""
         out = {}

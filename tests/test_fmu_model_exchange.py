@@ -403,3 +403,32 @@ def test_door_co_simulation_error_is_first_order_in_the_step(tmp_path):
         errs[h] = np.max(np.abs(a["door_angle"] - b["door_angle"])) / np.ptp(a["door_angle"])
         assert errs[h] <= 0.3 * h
     assert 3.0 < errs[1e-3] / errs[2.5e-4] < 5.0  # first order: 4x smaller for a 4x smaller step
+
+
+def test_directional_derivatives_of_the_door_fmu(tmp_path):
+    from powerassist.fmu_build import ensure_fmu
+    from powerassist.systems.door_apparatus import HIGH_FRICTION as app
+    from powerassist.systems.fmu_door_plant import FmuDoorPlant
+
+    pl = FmuDoorPlant(app.plant, ensure_fmu("door", cache=tmp_path))
+    assert pl.provides_directional_derivative
+    ctx = pl.CreateDefaultContext()
+    pl.set_door_state(ctx, np.radians(60.0), 0.1)
+    pl.GetInputPort("actuator_force").FixValue(ctx, [20.0])
+    pl.GetInputPort("external_torque").FixValue(ctx, [1.0])
+    # d(omega')/d(F): h / M, and d(omega')/d(omega) against central differences of the derivatives
+    d_force = pl.directional_derivative(ctx, ["der(omega)"], ["actuator_force"], [1.0])[0]
+    h = app.plant.linkage.transmission_ratio(np.radians(60.0))
+    assert d_force == pytest.approx(h / app.plant.inertia(np.radians(60.0)), rel=1e-6)
+    d_omega = pl.directional_derivative(ctx, ["der(omega)"], ["omega"], [1.0])[0]
+    deriv = pl.AllocateTimeDerivatives()
+
+    def acc(om):
+        c = ctx.Clone()
+        pl.set_door_state(c, np.radians(60.0), om)
+        pl.CalcTimeDerivatives(c, deriv)
+        return deriv.CopyToVector()[1]
+
+    assert d_omega == pytest.approx((acc(0.1 + 1e-6) - acc(0.1 - 1e-6)) / 2e-6, rel=1e-4)
+    with pytest.raises(FmuError, match="unknown variable 'speed'"):
+        pl.directional_derivative(ctx, ["speed"], ["omega"], [1.0])
