@@ -56,8 +56,13 @@ def fmu_simulate(
     step: float | None = None,
     start: dict | None = None,
     out: Path | None = None,
+    mcap: Path | None = None,
 ):
-    """Simulate the FMU in a Drake diagram; return ``{"time": ..., output: ...}`` (and write a CSV)."""
+    """Simulate the FMU in a Drake diagram; return ``{"time": ..., output: ...}``.
+
+    Writes the time and outputs as CSV to ``out`` and as an MCAP log (one JSON-schema channel
+    ``/fmu/outputs`` of named fields) to ``mcap`` when given.
+    """
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import LogVectorOutput
@@ -114,6 +119,14 @@ def fmu_simulate(
     s.free()
     if res["time"] is None:
         res["time"] = np.array([0.0, stop])
+    if mcap is not None:
+        from powerassist.logs import McapLog
+
+        names_out = [k for k in res if k != "time"]
+        with McapLog(mcap) as log:
+            log.channel("/fmu/outputs", names_out)
+            for k, t in enumerate(res["time"]):
+                log.write("/fmu/outputs", float(t), [res[n][k] for n in names_out])
     if out is not None:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         with open(out, "w", newline="") as fh:
@@ -155,6 +168,9 @@ def add_parser(sub) -> None:
         help="a parameter or start value, repeatable",
     )
     s.add_argument("--out", type=Path, default=None, help="CSV file (default: print a summary)")
+    s.add_argument(
+        "--mcap", type=Path, default=None, help="also write the outputs as an MCAP log (Foxglove)"
+    )
     s.set_defaults(func=_simulate_cmd)
 
 
@@ -169,13 +185,16 @@ def _simulate_cmd(args) -> int:
             )
             return 2
         start[name] = float(value)
-    res = fmu_simulate(args.fmu, args.interface, args.stop_time, args.step, start or None, args.out)
+    res = fmu_simulate(
+        args.fmu, args.interface, args.stop_time, args.step, start or None, args.out, args.mcap
+    )
     outs = [k for k in res if k != "time"]
     print(
         f"{args.fmu.name}: simulated to {res['time'][-1]:g} s ({args.interface}), outputs: {', '.join(outs) or 'none'}"
     )
     for k in outs:
         print(f"  {k}: final {res[k][-1]:.6g}, min {np.min(res[k]):.6g}, max {np.max(res[k]):.6g}")
-    if args.out:
-        print(f"  wrote {args.out}")
+    for f in (args.out, args.mcap):
+        if f:
+            print(f"  wrote {f}")
     return 0

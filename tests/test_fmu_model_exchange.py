@@ -185,7 +185,29 @@ def test_fmu_cli_info_and_simulate(ball, tmp_path, capsys):
     np.testing.assert_allclose(
         h, 1 - 0.5 * 9.81 * t**2, atol=1e-6
     )  # free fall before the first bounce
-    assert main(["fmu", "simulate", str(ball), "--interface", "cs", "--stop-time", "0.2"]) == 0
+    mc = tmp_path / "bb.mcap"
+    assert (
+        main(
+            [
+                "fmu",
+                "simulate",
+                str(ball),
+                "--interface",
+                "cs",
+                "--stop-time",
+                "0.2",
+                "--step",
+                "0.01",
+                "--mcap",
+                str(mc),
+            ]
+        )
+        == 0
+    )
+    from powerassist.logs import read_mcap
+
+    logged = read_mcap(mc)["/fmu/outputs"]
+    assert len(logged["h"]) == 21 and logged["h"][0] == 1.0
     assert main(["fmu", "simulate", str(ball), "--start", "e"]) == 2
 
 
