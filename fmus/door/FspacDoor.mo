@@ -31,11 +31,13 @@ protected
   Real dx = px - l1 * cos(theta), dy = py - l1 * sin(theta);
   Real da = dx * ax + dy * ay;
   Real disc = da^2 - (dx^2 + dy^2) + l2^2;
+  Real dda = l1 * sin(theta) * ax - l1 * cos(theta) * ay "d(da)/dtheta";
+  Real ddisc = 2 * da * dda - 2 * (dx * l1 * sin(theta) - dy * l1 * cos(theta)) "d(disc)/dtheta";
   Real v_slider = h * omega;
   Real friction = viscous * v_slider + (coulomb + (static - coulomb) * exp(-(v_slider / stribeck_velocity)^2)) * tanh(v_slider / smoothing_velocity);
 equation
   s = -da + br * sqrt(disc);
-  h = der(s) / max(abs(omega), 1e-12) * sign(omega) "equivalently the analytic ds/dtheta of model.c";
+  h = -dda + br * ddisc / (2 * sqrt(disc)) "ds/dtheta, as in model.c";
   der(theta) = omega;
   (door_inertia + moving_mass * h^2) * der(omega) + moving_mass * h * der(h) * omega = h * (actuator_force - friction) + external_torque - hinge_damping * omega;
   annotation(Documentation(info = "<html>See fmus/door/readme.md. The C source computes h = ds/dtheta analytically and dh/dtheta by central differences.</html>"));
