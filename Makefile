@@ -28,6 +28,7 @@ quick: $(STAMP)
 	$(VENV)/bin/powerassist run all --quick --out $(OUT)
 
 test: $(STAMP)
+	$(VENV)/bin/ruff check .
 	$(PY) -m pytest
 
 lint: $(STAMP)

@@ -454,3 +454,13 @@ def test_directional_derivatives_of_the_door_fmu(tmp_path):
     assert d_omega == pytest.approx((acc(0.1 + 1e-6) - acc(0.1 - 1e-6)) / 2e-6, rel=1e-4)
     with pytest.raises(FmuError, match="unknown variable 'speed'"):
         pl.directional_derivative(ctx, ["speed"], ["omega"], [1.0])
+
+
+def test_non_finite_values_stop_with_an_error_naming_the_call(tmp_path):
+    # a NaN parameter makes the derivative NaN: the FMU returns fmi2Error from fmi2GetDerivatives,
+    # which the wrapper reports naming the FMU and the call, and frees the instance
+    fmu = build_fmu(HERE / "fmus" / "reset_decay", tmp_path / "reset_decay.fmu")
+    s = FmuModelExchangeSystem(fmu, parameters={"k": float("nan")})
+    with pytest.raises(FmuError, match=r"reset_decay\.fmu: getDerivatives failed"):
+        _simulate(s, "x", 0.1)
+    assert s._freed
