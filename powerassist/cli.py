@@ -68,7 +68,10 @@ def run_study(
         print(f"{name}: {mlog.count} log messages -> {study_dir}/runs.mcap")
     else:
         if log:
-            print(f"{name}: this study has no single runs to log (--log applies to nlpdc_dynamic)", file=sys.stderr)
+            print(
+                f"{name}: this study has no single runs to log (--log applies to nlpdc_dynamic)",
+                file=sys.stderr,
+            )
         results = mod.run(quick=quick, **kwargs)
     results.save(study_dir)  # results first: a failing plot loses no numbers
     results.figures = mod.plot(results, study_dir)

@@ -15,6 +15,7 @@ from powerassist.systems.fmu_model_exchange_system import (
     open_model_description,
     port_name,
     release_fmu,
+    select_variables,
 )
 
 
@@ -57,23 +58,10 @@ class FmuCoSimulationSystem(LeafSystem):
         if not step > 0:
             raise ValueError(f"FmuCoSimulationSystem: step must be > 0 s; got {step}")
         self._md, self._h = md, float(step)
-        self._vars = {v.name: v for v in md.modelVariables}
-        self._inputs = list(
-            [v.name for v in md.modelVariables if v.causality == "input"]
-            if inputs is None
-            else inputs
-        )
-        self._outputs = list(
-            [v.name for v in md.modelVariables if v.causality == "output"]
-            if outputs is None
-            else outputs
+        self._vars, self._inputs, self._outputs = select_variables(
+            self._path, md, inputs, outputs, parameters
         )
         self._params = dict(parameters or {})
-        for n in self._inputs + self._outputs + list(self._params):
-            if n not in self._vars:
-                raise FmuError(
-                    f"FMU {self._path.name}: unknown variable {n!r}; known: {sorted(self._vars)}"
-                )
         self._serialize = bool(
             md.coSimulation.canSerializeFMUstate and md.coSimulation.canGetAndSetFMUstate
         )

@@ -57,6 +57,31 @@ def open_model_description(path: Path):
     return _open_model_description(Path(path))
 
 
+def select_variables(path: Path, md, inputs, outputs, parameters):
+    """``(variables_by_name, inputs, outputs)`` with the defaults (every input / output) and checks.
+
+    Raises :class:`FmuError` naming the FMU for an unknown name or a non-input used as input.
+    """
+    by_name = {v.name: v for v in md.modelVariables}
+    ins = list(
+        [v.name for v in md.modelVariables if v.causality == "input"] if inputs is None else inputs
+    )
+    outs = list(
+        [v.name for v in md.modelVariables if v.causality == "output"]
+        if outputs is None
+        else outputs
+    )
+    for n in ins + outs + list(parameters or {}):
+        if n not in by_name:
+            raise FmuError(f"FMU {path.name}: unknown variable {n!r}; known: {sorted(by_name)}")
+    for n in ins:
+        if by_name[n].causality != "input":
+            raise FmuError(
+                f"FMU {path.name}: {n!r} is not an input (causality {by_name[n].causality})"
+            )
+    return by_name, ins, outs
+
+
 def load_fmu(path: Path, md, fmu_class, model_identifier: str):
     """Unzip ``path`` into a temporary folder and load its binary with ``fmu_class`` (fmpy).
 
@@ -160,21 +185,9 @@ class FmuModelExchangeSystem(LeafSystem):
         if md.modelExchange is None:
             raise FmuError(f"FMU {self._path.name}: has no Model Exchange interface")
         self._md = md
-        self._vars = {v.name: v for v in md.modelVariables}
-        all_in = [v.name for v in md.modelVariables if v.causality == "input"]
-        all_out = [v.name for v in md.modelVariables if v.causality == "output"]
-        self._inputs = list(all_in if inputs is None else inputs)
-        self._outputs = list(all_out if outputs is None else outputs)
-        for n in self._inputs + self._outputs + list((parameters or {}).keys()):
-            if n not in self._vars:
-                raise FmuError(
-                    f"FMU {self._path.name}: unknown variable {n!r}; known: {sorted(self._vars)}"
-                )
-        for n in self._inputs:
-            if self._vars[n].causality != "input":
-                raise FmuError(
-                    f"FMU {self._path.name}: {n!r} is not an input (causality {self._vars[n].causality})"
-                )
+        self._vars, self._inputs, self._outputs = select_variables(
+            self._path, md, inputs, outputs, parameters
+        )
         self._fmu, self._tmp = load_fmu(self._path, md, FMU2Model, md.modelExchange.modelIdentifier)
         self._freed = False
         self._call("instantiate")
