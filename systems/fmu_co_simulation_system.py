@@ -12,7 +12,7 @@ from powerassist.systems._ports import eval_input
 from powerassist.systems.fmu_model_exchange_system import (
     FmuError,
     load_fmu,
-    open_model_description,
+    open_fmi2_interface,
     port_name,
     release_fmu,
     select_variables,
@@ -48,13 +48,7 @@ class FmuCoSimulationSystem(LeafSystem):
         from fmpy.fmi2 import FMU2Slave
 
         self._path = Path(fmu_path)
-        md = open_model_description(self._path)
-        if md.fmiVersion != "2.0":
-            raise FmuError(
-                f"FMU {self._path.name}: FMI {md.fmiVersion} is not supported by FmuCoSimulationSystem (FMI 2.0 only)"
-            )
-        if md.coSimulation is None:
-            raise FmuError(f"FMU {self._path.name}: has no Co-Simulation interface")
+        md = open_fmi2_interface(self._path, "coSimulation", "FmuCoSimulationSystem")
         if not step > 0:
             raise ValueError(f"FmuCoSimulationSystem: step must be > 0 s; got {step}")
         self._md, self._h = md, float(step)

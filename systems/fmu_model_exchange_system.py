@@ -57,6 +57,23 @@ def open_model_description(path: Path):
     return _open_model_description(Path(path))
 
 
+def open_fmi2_interface(path: Path, interface: str, who: str):
+    """The checked model description of an FMI 2.0 FMU that has ``interface``.
+
+    ``interface`` is ``"modelExchange"`` or ``"coSimulation"``; ``who`` names the wrapper in
+    the error raised otherwise.
+    """
+    md = _open_model_description(path)
+    if md.fmiVersion != "2.0":
+        raise FmuError(
+            f"FMU {path.name}: FMI {md.fmiVersion} is not supported by {who} (FMI 2.0 only)"
+        )
+    if getattr(md, interface) is None:
+        label = "Model Exchange" if interface == "modelExchange" else "Co-Simulation"
+        raise FmuError(f"FMU {path.name}: has no {label} interface")
+    return md
+
+
 def select_variables(path: Path, md, inputs, outputs, parameters):
     """``(variables_by_name, inputs, outputs)`` with the defaults (every input / output) and checks.
 
@@ -177,13 +194,7 @@ class FmuModelExchangeSystem(LeafSystem):
         from fmpy.fmi2 import FMU2Model
 
         self._path = Path(fmu_path)
-        md = _open_model_description(self._path)
-        if md.fmiVersion != "2.0":
-            raise FmuError(
-                f"FMU {self._path.name}: FMI {md.fmiVersion} is not supported by FmuModelExchangeSystem (FMI 2.0 only)"
-            )
-        if md.modelExchange is None:
-            raise FmuError(f"FMU {self._path.name}: has no Model Exchange interface")
+        md = open_fmi2_interface(self._path, "modelExchange", "FmuModelExchangeSystem")
         self._md = md
         self._vars, self._inputs, self._outputs = select_variables(
             self._path, md, inputs, outputs, parameters
