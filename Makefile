@@ -2,7 +2,8 @@
 #   make reproduce   runs every study and analysis, writes out/ (results, figures, REPORT.md)
 #   make test        runs the test suite
 # Each creates or reuses .venv, installs the package with its dependencies, and builds the
-# project's FMUs from their C sources into build/fmus (cmake and gcc).
+# project's FMUs from their C sources into build/fmus (cmake and gcc), and compiles the
+# numba kernels of the closed-loop sweeps into their cache.
 
 PYTHON ?= python3
 VENV   ?= .venv
@@ -19,6 +20,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test,cluster]'
 	$(PY) -m powerassist.fmu_build > $(VENV)/fmu-build.log 2>&1 || (cat $(VENV)/fmu-build.log; exit 1)
+	$(PY) -m powerassist.diagrams.arm_batch  # compile the sweep kernels into numba's cache
 	@touch $@
 
 reproduce: $(STAMP)

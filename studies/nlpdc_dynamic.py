@@ -14,9 +14,13 @@ Fig. 8                    nlpdc_errconf_15    0.0025  0.00254
 Fig. 9                    per-theta2 lists    plots   simulated   theta2 = 15..165 deg x 360
 ========================  ==================  ======  ==========  ===============================
 
-Each theta2 is one simulation holding all 360 directions as an ensemble of arms; settling times
-come from the integrator's dense output (1 ms evaluation, interpolated). The grid is spread over
-the CPU cores with a process pool. ``powerassist run nlpdc_dynamic [--quick]``.
+The Fig. 7 step runs are Drake diagrams (plant native, MultibodyPlant or FMU). The grid (22,320
+runs of 3 s) is one batch of 360 directions per theta2 and method, integrated by the compiled
+per-arm adaptive Dormand-Prince of :mod:`powerassist.diagrams.arm_batch` (same equations, tested
+against the Drake systems; ``NlpdcConfig(engine="drake")`` runs each batch as one Drake ensemble
+diagram instead). Settling times come from the continuous extension on a 1 ms grid, interpolated.
+The batches are spread over the CPU cores with the sweep engine's executor.
+``powerassist run nlpdc_dynamic [--quick]``.
 """
 
 from __future__ import annotations
@@ -43,6 +47,13 @@ class NlpdcConfig:
     theta2_deg: tuple = tuple(range(15, 166, 5))  # paper Sec. V
     theta_des_step_deg: float = 1.0  # paper Sec. V
     duration: float = 3.0  # s
+    # The grid's integrator. "compiled": per-arm adaptive Dormand-Prince 5(4), numba
+    # (diagrams/arm_batch.py), relative tolerances below (settling times within 0.05 ms of an
+    # rtol = 1e-12 reference, measured; tests check 1 ms against a fixed-step reference).
+    # "drake": one Drake ensemble diagram per theta2, RK3 at `accuracy` (slower; the cross-check).
+    engine: str = "compiled"
+    rtol_pdc: float = 1e-8
+    rtol_nlpdc: float = 1e-7
     accuracy: float = 1e-6
     plant: str = (
         "native"  # of the single (Fig. 7) runs: "native" or "multibody" (MultibodyPlant from URDF)
@@ -54,16 +65,25 @@ class NlpdcConfig:
 
 
 def _sweep(args):
-    method, theta2_deg, step_deg, dist, duration, accuracy = args
-    from powerassist.diagrams.arm_closed_loop import make_arm_diagram, settling, simulate_arms
+    """One theta2 of the grid: all directions of one method as one batch (or one Drake ensemble)."""
+    method, theta2_deg, step_deg, dist, duration, tol, engine = args
     from powerassist.systems.arm_controllers import desired_positions
 
     th = np.radians(np.arange(0.0, 360.0, step_deg))
     q0 = np.tile(np.radians([0.0, theta2_deg]), (len(th), 1))
-    run = simulate_arms(
-        make_arm_diagram(method, len(th)), q0, desired_positions(q0, th, dist), duration, accuracy
-    )
-    st, et = settling(run, dist)
+    Xd = desired_positions(q0, th, dist)
+    if engine == "compiled":
+        from powerassist.diagrams.arm_batch import simulate_settling
+
+        r = simulate_settling(method, q0, Xd, duration, dist, rtol=tol, atol=tol * 1e-2)
+        st, et = r.st, r.errtot
+    elif engine == "drake":
+        from powerassist.diagrams.arm_closed_loop import make_arm_diagram, settling, simulate_arms
+
+        run = simulate_arms(make_arm_diagram(method, len(th)), q0, Xd, duration, tol)
+        st, et = settling(run, dist)
+    else:
+        raise ValueError(f"nlpdc_dynamic: engine must be 'compiled' or 'drake'; got {engine!r}")
     return {"st": st.tolist(), "errtot": et.tolist()}
 
 
@@ -140,18 +160,23 @@ def run(
         }
 
     cases = {
-        f"{m}/theta2={t2}/step={cfg.theta_des_step_deg}": (
+        f"{m}/theta2={t2}/step={cfg.theta_des_step_deg}/{cfg.engine}": (
             m,
             t2,
             cfg.theta_des_step_deg,
             cfg.dist,
             cfg.duration,
-            cfg.accuracy,
+            cfg.accuracy if cfg.engine == "drake" else getattr(cfg, f"rtol_{m}"),
+            cfg.engine,
         )
         for t2 in cfg.theta2_deg
         for m in ("pdc", "nlpdc")
     }
     store = Path(work_dir) / "sweep.jsonl" if work_dir is not None else None
+    if cfg.engine == "compiled":
+        from powerassist.diagrams.arm_batch import warm_up
+
+        warm_up()  # compile once here; forked workers inherit the compiled kernels
     res = run_sweep(_sweep, cases, store=store, executor=executor, resume=resume, desc="NLPDC grid")
     got = {
         (a[0], a[1]): (

@@ -74,6 +74,18 @@ def test_nlpdc_full_theta2_15_sweep():
     assert r.metrics["pdc_errconf_15"] == pytest.approx(0.0030, abs=5e-5)
 
 
+def test_nlpdc_grid_engines_agree():
+    # the compiled per-arm batch (default) and one Drake ensemble diagram per theta2
+    cfg = dict(theta2_deg=(30,), theta_des_step_deg=45.0)
+    a = nlpdc_dynamic.run(nlpdc_dynamic.NlpdcConfig(**cfg))
+    b = nlpdc_dynamic.run(nlpdc_dynamic.NlpdcConfig(**cfg, engine="drake", accuracy=1e-8))
+    for m in ("pdc", "nlpdc"):
+        assert a.metrics[f"st_max_{m}"] == pytest.approx(b.metrics[f"st_max_{m}"], abs=1e-3)
+        assert a.metrics[f"errconf_{m}"] == pytest.approx(b.metrics[f"errconf_{m}"], rel=1e-3)
+    with pytest.raises(ValueError, match="engine must be"):
+        nlpdc_dynamic._sweep(("pdc", 30, 90.0, 0.01, 3.0, 1e-6, "gpu"))
+
+
 @pytest.mark.parametrize("k", [1, 2, 3])
 def test_nonredundant_static_claims(k):
     # thesis App. E, Fig. E.3: same vertical force, more horizontal force with mono-bi
