@@ -1,4 +1,4 @@
-"""An FMI 2.0 Co-Simulation FMU as a Drake system: a periodic doStep at the communication step."""
+"""An FMI 2.0 or 3.0 Co-Simulation FMU as a Drake system: a periodic doStep at the communication step."""
 
 from __future__ import annotations
 
@@ -11,8 +11,9 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from powerassist.systems._ports import eval_input
 from powerassist.systems.fmu_model_exchange_system import (
     FmuError,
+    interface_attributes,
     load_fmu,
-    open_fmi2_interface,
+    open_fmi_interface,
     port_name,
     release_fmu,
     select_variables,
@@ -20,9 +21,9 @@ from powerassist.systems.fmu_model_exchange_system import (
 
 
 class FmuCoSimulationSystem(LeafSystem):
-    """Run an FMI 2.0 Co-Simulation FMU inside a Drake diagram.
+    """Run an FMI 2.0 or 3.0 Co-Simulation FMU inside a Drake diagram.
 
-    Every ``step`` seconds a periodic update sets the inputs and calls ``fmi2DoStep``; the
+    Every ``step`` seconds a periodic update sets the inputs and calls ``doStep``; the
     outputs are held between communication points (named ports of size 1).
 
     The FMU's own state is kept consistent with the Drake Context: where the FMU can serialise
@@ -45,10 +46,10 @@ class FmuCoSimulationSystem(LeafSystem):
 
     def __init__(self, fmu_path, step: float, inputs=None, outputs=None, parameters=None):
         super().__init__()
-        from fmpy.fmi2 import FMU2Slave
+        from powerassist.systems._fmi_versions import fmpy_class
 
         self._path = Path(fmu_path)
-        md = open_fmi2_interface(self._path, "coSimulation", "FmuCoSimulationSystem")
+        md = open_fmi_interface(self._path, "coSimulation", "FmuCoSimulationSystem")
         if not step > 0:
             raise ValueError(f"FmuCoSimulationSystem: step must be > 0 s; got {step}")
         self._md, self._h = md, float(step)
@@ -56,10 +57,21 @@ class FmuCoSimulationSystem(LeafSystem):
             self._path, md, inputs, outputs, parameters
         )
         self._params = dict(parameters or {})
-        self._serialize = bool(
-            md.coSimulation.canSerializeFMUstate and md.coSimulation.canGetAndSetFMUstate
+        # capability flags from the XML ourselves (FMI 2.0 spells ...FMUstate, 3.0 ...FMUState)
+        flags = {
+            k.lower(): v.lower()
+            for k, v in interface_attributes(self._path, "CoSimulation").items()
+        }
+        self._serialize = (
+            flags.get("canserializefmustate") == "true"
+            and flags.get("cangetandsetfmustate") == "true"
         )
-        self._fmu, self._tmp = load_fmu(self._path, md, FMU2Slave, md.coSimulation.modelIdentifier)
+        self._fmu, self._tmp = load_fmu(
+            self._path,
+            md,
+            fmpy_class(md.fmiVersion, "coSimulation"),
+            md.coSimulation.modelIdentifier,
+        )
         self._freed = False
         self._init_instance()
         y0 = self._read_outputs()

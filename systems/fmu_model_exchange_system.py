@@ -1,9 +1,9 @@
-"""An FMI 2.0 Model Exchange FMU as a Drake system (fmpy underneath).
+"""An FMI 2.0 or 3.0 Model Exchange FMU as a Drake system (fmpy underneath).
 
-Work in progress towards issue #5: FMI 2.0 Model Exchange with continuous states, named input
-and output ports, parameters by name, and state events through event indicators as Drake
-witness functions with the FMU's event update. FMI 3.0, time events and Co-Simulation are not
-here yet.
+Continuous states, named input and output ports, parameters by name, state events through event
+indicators as Drake witness functions with the FMU's event update, time events, and
+completedIntegratorStep where the FMU needs it. Helpers shared with the Co-Simulation wrapper
+(model description checks, variable selection, loading and freeing) live here too.
 """
 
 from __future__ import annotations
@@ -57,21 +57,22 @@ def open_model_description(path: Path):
     return _open_model_description(Path(path))
 
 
-def open_fmi2_interface(path: Path, interface: str, who: str):
-    """The checked model description of an FMI 2.0 FMU that has ``interface``.
+def open_fmi_interface(path: Path, interface: str, who: str):
+    """The checked model description of an FMI 2.0 or 3.0 FMU that has ``interface``.
 
     ``interface`` is ``"modelExchange"`` or ``"coSimulation"``; ``who`` names the wrapper in
     the error raised otherwise.
     """
     md = _open_model_description(path)
-    if md.fmiVersion != "2.0":
-        raise FmuError(
-            f"FMU {path.name}: FMI {md.fmiVersion} is not supported by {who} (FMI 2.0 only)"
-        )
     if getattr(md, interface) is None:
         label = "Model Exchange" if interface == "modelExchange" else "Co-Simulation"
-        raise FmuError(f"FMU {path.name}: has no {label} interface")
+        raise FmuError(f"FMU {path.name}: has no {label} interface (needed by {who})")
     return md
+
+
+def is_fmi3(md) -> bool:
+    """Whether a model description is FMI 3.0."""
+    return str(md.fmiVersion).startswith("3.")
 
 
 def select_variables(path: Path, md, inputs, outputs, parameters):
@@ -162,7 +163,7 @@ def _open_model_description(path: Path):
 
 
 class FmuModelExchangeSystem(LeafSystem):
-    """Run an FMI 2.0 Model Exchange FMU inside a Drake diagram.
+    """Run an FMI 2.0 or 3.0 Model Exchange FMU inside a Drake diagram.
 
     Parameters
     ----------
@@ -191,15 +192,20 @@ class FmuModelExchangeSystem(LeafSystem):
 
     def __init__(self, fmu_path, inputs=None, outputs=None, parameters=None):
         super().__init__()
-        from fmpy.fmi2 import FMU2Model
+        from powerassist.systems._fmi_versions import fmpy_class
 
         self._path = Path(fmu_path)
-        md = open_fmi2_interface(self._path, "modelExchange", "FmuModelExchangeSystem")
+        md = open_fmi_interface(self._path, "modelExchange", "FmuModelExchangeSystem")
         self._md = md
         self._vars, self._inputs, self._outputs = select_variables(
             self._path, md, inputs, outputs, parameters
         )
-        self._fmu, self._tmp = load_fmu(self._path, md, FMU2Model, md.modelExchange.modelIdentifier)
+        self._fmu, self._tmp = load_fmu(
+            self._path,
+            md,
+            fmpy_class(md.fmiVersion, "modelExchange"),
+            md.modelExchange.modelIdentifier,
+        )
         self._freed = False
         self._call("instantiate")
         self._call("setupExperiment", startTime=0.0)
@@ -258,10 +264,16 @@ class FmuModelExchangeSystem(LeafSystem):
             )
         if self._nx:
             self.DeclareStateOutputPort("fmu_state", self._state)
-        # fmi2CompletedIntegratorStep after every step (it may ask for an event iteration),
-        # unless the FMU declares completedIntegratorStepNotNeeded
+        # completedIntegratorStep after every step (it may ask for an event iteration), unless
+        # the FMU does not need it (FMI 2.0: completedIntegratorStepNotNeeded; FMI 3.0:
+        # needsCompletedIntegratorStep; both read from the XML ourselves)
         flags = interface_attributes(self._path, "ModelExchange")
-        if flags.get("completedIntegratorStepNotNeeded", "false").lower() != "true":
+        if is_fmi3(md):  # FMI 3.0 says it positively, default false
+            needed = flags.get("needsCompletedIntegratorStep", "false").lower() == "true"
+        else:
+            needed = flags.get("completedIntegratorStepNotNeeded", "false").lower() != "true"
+        self.needs_completed_integrator_step = needed
+        if needed:
             self.DeclarePerStepUnrestrictedUpdateEvent(self._on_step)
         self._xbuf = (ctypes.c_double * max(self._nx, 1))()
         self._dxbuf = (ctypes.c_double * max(self._nx, 1))()

@@ -1,9 +1,9 @@
-"""FMI 2.0 Model Exchange FMUs in Drake: the project's own bouncing ball, built from C sources.
+"""FMUs in Drake (issue #5): the project's own test FMUs, built from C sources as FMI 2.0 and 3.0.
 
-Work towards issue #5 (the wrapper's state events, parameters, errors); the rest of that issue
-(Co-Simulation, FMI 3.0, time events, linearisation, the door and arm FMUs) is still open.
+The ``ball`` fixture runs each of its tests on both builds of the bouncing ball.
 """
 
+import re
 import zipfile
 from pathlib import Path
 
@@ -20,10 +20,12 @@ from powerassist.systems.fmu_model_exchange_system import FmuError, FmuModelExch
 HERE = Path(__file__).parent
 
 
-@pytest.fixture(scope="module")
-def ball(tmp_path_factory):
+@pytest.fixture(scope="module", params=["2.0", "3.0"], ids=["fmi2", "fmi3"])
+def ball(request, tmp_path_factory):
     return build_fmu(
-        HERE / "fmus" / "bouncing_ball", tmp_path_factory.mktemp("fmu") / "bouncing_ball.fmu"
+        HERE / "fmus" / "bouncing_ball",
+        tmp_path_factory.mktemp("fmu") / "bouncing_ball.fmu",
+        request.param,
     )
 
 
@@ -99,8 +101,8 @@ def test_corrupt_zip(tmp_path):
 
 def test_fmi1_is_refused(tmp_path, ball):
     with zipfile.ZipFile(ball) as zf:
-        xml = (
-            zf.read("modelDescription.xml").decode().replace('fmiVersion="2.0"', 'fmiVersion="1.0"')
+        xml = re.sub(
+            r'fmiVersion="[0-9.]+"', 'fmiVersion="1.0"', zf.read("modelDescription.xml").decode()
         )
     old = tmp_path / "old.fmu"
     with zipfile.ZipFile(old, "w") as zf:
@@ -257,14 +259,16 @@ def test_no_leak_over_1000_instantiate_free_cycles(ball, tmp_path):
     # issue #5: measured on the FMU's own lifecycle (load, instantiate, initialise, terminate,
     # free, unload), which is what the wrappers do per system
     from fmpy import read_model_description
-    from fmpy.fmi2 import FMU2Model
+
+    from powerassist.systems._fmi_versions import fmpy_class
 
     md = read_model_description(str(ball))
+    FmuModel = fmpy_class(md.fmiVersion, "modelExchange")  # FMU2Model or the FMI 3.0 one
     with zipfile.ZipFile(ball) as zf:
         zf.extractall(tmp_path)
 
     def cycle():
-        f = FMU2Model(
+        f = FmuModel(
             guid=md.guid,
             unzipDirectory=str(tmp_path),
             modelIdentifier="bouncing_ball",

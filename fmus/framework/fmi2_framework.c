@@ -20,7 +20,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "model.h"
+#include "model_core.h"
 
 typedef struct {
     double r[NR];
@@ -42,8 +42,6 @@ static void logmsg(Instance *c, fmi2Status s, const char *cat, const char *fmt, 
     c->cb->logger(c->cb->componentEnvironment, c->name, s, cat, "%s", buf);
 }
 
-static const int STATES[] = STATE_VRS;
-static const int DERS[] = DERIVATIVE_VRS;
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
@@ -156,24 +154,11 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n
     return fmi2OK;
 }
 
-/* Directional derivatives by central differences of model_evaluate (exact enough for a check). */
+/* Directional derivatives by central differences of model_evaluate (model_core.h). */
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown[], size_t nU,
                                         const fmi2ValueReference vKnown[], size_t nK, const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
     Instance *i = (Instance *)c;
-    double up[NR], dn[NR];
-    size_t k;
-    double h = 1e-7;
-    memcpy(up, i->r, sizeof up);
-    memcpy(dn, i->r, sizeof dn);
-    for (k = 0; k < nK; k++) {
-        double s = h * (1.0 + fabs(i->r[vKnown[k]]));
-        up[vKnown[k]] += s * dvKnown[k];
-        dn[vKnown[k]] -= s * dvKnown[k];
-        h = s;
-    }
-    model_evaluate(i->time, up);
-    model_evaluate(i->time, dn);
-    for (k = 0; k < nU; k++) dvUnknown[k] = (up[vUnknown[k]] - dn[vUnknown[k]]) / (2 * h);
+    core_directional(i->r, i->time, vUnknown, nU, vKnown, nK, dvKnown, dvUnknown);
     return fmi2OK;
 }
 
@@ -240,52 +225,15 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size
     return fmi2OK;
 }
 
-/* ---- Co-Simulation: RK4 substeps of at most CS_STEP, events at substep ends ---- */
-static void derivs(Instance *i, double t, const double *x, double *dx) {
-    int k;
-    for (k = 0; k < NX; k++) i->r[STATES[k]] = x[k];
-    model_evaluate(t, i->r);
-    for (k = 0; k < NX; k++) dx[k] = i->r[DERS[k]];
-}
-
+/* ---- Co-Simulation: RK4 substeps of at most CS_STEP, events at substep ends (model_core.h) ---- */
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t0, fmi2Real h, fmi2Boolean noSetPrior) {
     Instance *i = (Instance *)c;
-    int n = (int)ceil(h / CS_STEP - 1e-9), s, k;
-    double dt = h / (n > 0 ? n : 1), x[NX], k1[NX], k2[NX], k3[NX], k4[NX], tmp[NX];
+    double t_fail = 0;
+    int bad;
     (void)noSetPrior;
-    if (n < 1) n = 1;
-    for (s = 0; s < n; s++) {
-        double t = t0 + s * dt;
-        for (k = 0; k < NX; k++) x[k] = i->r[STATES[k]];
-        derivs(i, t, x, k1);
-        for (k = 0; k < NX; k++) tmp[k] = x[k] + 0.5 * dt * k1[k];
-        derivs(i, t + 0.5 * dt, tmp, k2);
-        for (k = 0; k < NX; k++) tmp[k] = x[k] + 0.5 * dt * k2[k];
-        derivs(i, t + 0.5 * dt, tmp, k3);
-        for (k = 0; k < NX; k++) tmp[k] = x[k] + dt * k3[k];
-        derivs(i, t + dt, tmp, k4);
-        for (k = 0; k < NX; k++) {
-            x[k] += dt / 6.0 * (k1[k] + 2 * k2[k] + 2 * k3[k] + k4[k]);
-            if (!isfinite(x[k])) { logmsg(i, fmi2Error, "error", "fmi2DoStep: state %d is not finite at t = %g", k, t + dt); return fmi2Error; }
-            i->r[STATES[k]] = x[k];
-        }
-        i->time = t + dt;
-        model_evaluate(i->time, i->r);
-#ifdef HAS_TIME_EVENTS
-        {
-            double tn = model_next_time_event(t, i->r);
-            if (tn >= 0 && tn <= i->time + 1e-12) { model_event(i->time, i->r); model_evaluate(i->time, i->r); }
-        }
-#endif
-        if (NZ > 0) {
-            double z[NZ > 0 ? NZ : 1];
-            int crossed = 0;
-            model_indicators(i->time, i->r, z);
-            for (k = 0; k < NZ; k++) if ((i->z_prev[k] > 0) != (z[k] > 0)) crossed = 1;
-            if (crossed) { model_event(i->time, i->r); model_evaluate(i->time, i->r); model_indicators(i->time, i->r, z); }
-            for (k = 0; k < NZ; k++) i->z_prev[k] = z[k];
-        }
-    }
+    i->time = t0;
+    bad = core_do_step(i->r, &i->time, i->z_prev, h, &t_fail);
+    if (bad >= 0) { logmsg(i, fmi2Error, "error", "fmi2DoStep: state %d is not finite at t = %g", bad, t_fail); return fmi2Error; }
     return fmi2OK;
 }
 fmi2Status fmi2CancelStep(fmi2Component c) { (void)c; return fmi2Error; }

@@ -1,0 +1,81 @@
+/* The parts of powerassist's FMI frameworks that do not depend on the FMI version: the
+ * Co-Simulation step (RK4 substeps of at most CS_STEP, time and state events at substep ends)
+ * and directional derivatives by central differences of model_evaluate. Included by
+ * fmi2_framework.c and fmi3_framework.c; a model provides model.h and model.c (see there). */
+#ifndef POWERASSIST_MODEL_CORE_H
+#define POWERASSIST_MODEL_CORE_H
+#include <math.h>
+#include <string.h>
+
+#include "model.h"
+
+static const int STATES[] = STATE_VRS;
+static const int DERS[] = DERIVATIVE_VRS;
+
+static void core_derivs(double *r, double t, const double *x, double *dx) {
+    int k;
+    for (k = 0; k < NX; k++) r[STATES[k]] = x[k];
+    model_evaluate(t, r);
+    for (k = 0; k < NX; k++) dx[k] = r[DERS[k]];
+}
+
+/* Advance r from *time by h; z_prev holds the event indicators at the start. Returns the index
+ * of a state that became non-finite (and sets *t_fail), or -1. */
+static int core_do_step(double *r, double *time, double *z_prev, double h, double *t_fail) {
+    int n = (int)ceil(h / CS_STEP - 1e-9), s, k;
+    double t0 = *time, dt, x[NX], k1[NX], k2[NX], k3[NX], k4[NX], tmp[NX];
+    if (n < 1) n = 1;
+    dt = h / n;
+    for (s = 0; s < n; s++) {
+        double t = t0 + s * dt;
+        for (k = 0; k < NX; k++) x[k] = r[STATES[k]];
+        core_derivs(r, t, x, k1);
+        for (k = 0; k < NX; k++) tmp[k] = x[k] + 0.5 * dt * k1[k];
+        core_derivs(r, t + 0.5 * dt, tmp, k2);
+        for (k = 0; k < NX; k++) tmp[k] = x[k] + 0.5 * dt * k2[k];
+        core_derivs(r, t + 0.5 * dt, tmp, k3);
+        for (k = 0; k < NX; k++) tmp[k] = x[k] + dt * k3[k];
+        core_derivs(r, t + dt, tmp, k4);
+        for (k = 0; k < NX; k++) {
+            x[k] += dt / 6.0 * (k1[k] + 2 * k2[k] + 2 * k3[k] + k4[k]);
+            if (!isfinite(x[k])) { *t_fail = t + dt; return k; }
+            r[STATES[k]] = x[k];
+        }
+        *time = t + dt;
+        model_evaluate(*time, r);
+#ifdef HAS_TIME_EVENTS
+        {
+            double tn = model_next_time_event(t, r);
+            if (tn >= 0 && tn <= *time + 1e-12) { model_event(*time, r); model_evaluate(*time, r); }
+        }
+#endif
+        if (NZ > 0) {
+            double z[NZ > 0 ? NZ : 1];
+            int crossed = 0;
+            model_indicators(*time, r, z);
+            for (k = 0; k < NZ; k++) if ((z_prev[k] > 0) != (z[k] > 0)) crossed = 1;
+            if (crossed) { model_event(*time, r); model_evaluate(*time, r); model_indicators(*time, r, z); }
+            for (k = 0; k < NZ; k++) z_prev[k] = z[k];
+        }
+    }
+    return -1;
+}
+
+/* d(unknowns)/d(knowns) . seed by central differences of model_evaluate. */
+static void core_directional(const double *r, double time, const unsigned int *vU, size_t nU,
+                             const unsigned int *vK, size_t nK, const double *seed, double *out) {
+    double up[NR], dn[NR], scale = 0.0, h;
+    size_t k;
+    memcpy(up, r, sizeof up);
+    memcpy(dn, r, sizeof dn);
+    for (k = 0; k < nK; k++) if (fabs(r[vK[k]]) > scale) scale = fabs(r[vK[k]]);
+    h = 1e-7 * (1.0 + scale); /* one step for every known: the seed sets the direction */
+    for (k = 0; k < nK; k++) {
+        up[vK[k]] += h * seed[k];
+        dn[vK[k]] -= h * seed[k];
+    }
+    model_evaluate(time, up);
+    model_evaluate(time, dn);
+    for (k = 0; k < nU; k++) out[k] = (up[vU[k]] - dn[vU[k]]) / (2 * h);
+}
+#endif
