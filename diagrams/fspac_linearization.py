@@ -102,8 +102,8 @@ def linearize_plant(
     pl.set_door_state(pl.GetMyMutableContextFromRoot(ctx), op.angle, op.velocity)
     d.GetInputPort("actuator_force").FixValue(ctx, [op.actuator_force])
     d.GetInputPort("external_torque").FixValue(ctx, [op.external_torque])
-    # Drake's Taylor approximation when everything converts to AutoDiffXd; finite differences
-    # through an FMU plant (powerassist.linearize decides)
+    # Drake's Taylor approximation when everything converts to AutoDiffXd; through an FMU
+    # plant, its directional derivatives composed with the encoder's (powerassist.linearize)
     lin = linearize(
         d, ctx, d.GetInputPort("actuator_force"), d.GetOutputPort("measured_door_angle")
     )

@@ -331,6 +331,45 @@ class FmuModelExchangeSystem(LeafSystem):
             self._call("getDirectionalDerivative", vu, vk, [float(v) for v in seed]), dtype=float
         )
 
+    def jacobians(self, context):
+        """``(A, B, C, D)`` at ``context`` from the FMU's directional derivatives.
+
+        ``x' = A x + B u`` and ``y = C x + D u`` with ``u`` the input ports and ``y`` the output
+        ports in port order (the variables, then ``fmu_state``, whose rows are the identity).
+        One ``getDirectionalDerivative`` call per state and input.
+
+        Raises
+        ------
+        FmuError
+            If the FMU does not provide directional derivatives.
+        """
+        if not self.provides_directional_derivative:
+            raise FmuError(f"FMU {self._path.name}: does not provide directional derivatives")
+        ders = [u.variable for u in self._md.derivatives]
+        states = [v.derivative for v in ders]
+        if any(s is None for s in states):
+            raise FmuError(f"FMU {self._path.name}: a derivative does not name its state")
+        knowns = [s.valueReference for s in states] + [
+            self._vars[n].valueReference for n in self._inputs
+        ]
+        unknowns = [v.valueReference for v in ders] + [
+            self._vars[n].valueReference for n in self._outputs
+        ]
+        self._sync(context)
+        J = np.zeros((len(unknowns), len(knowns)))
+        for j, vr in enumerate(knowns):
+            J[:, j] = self._call("getDirectionalDerivative", unknowns, [vr], [1.0])
+        if not np.all(np.isfinite(J)):
+            raise FmuError(
+                f"FMU {self._path.name}: getDirectionalDerivative returned non-finite values at t = {context.get_time():.6g} s"
+            )
+        nx = self._nx
+        A, B, C, D = J[:nx, :nx], J[:nx, nx:], J[nx:, :nx], J[nx:, nx:]
+        if nx:  # the fmu_state port
+            C = np.vstack([C, np.eye(nx)])
+            D = np.vstack([D, np.zeros((nx, len(self._inputs)))])
+        return A, B, C, D
+
     def _output_dependencies(self) -> dict[str, list[str]]:
         """Inputs each output depends on, from ``<ModelStructure><Outputs>`` (where listed)."""
         out = {}

@@ -214,7 +214,8 @@ def test_fmu_cli_info_and_simulate(ball, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("name", ["low", "high"])
-def test_door_fmu_reproduces_the_native_plant(name, tmp_path):
+@pytest.mark.parametrize("fmi", ["2.0", "3.0"], ids=["fmi2", "fmi3"])
+def test_door_fmu_reproduces_the_native_plant(name, tmp_path, fmi):
     # issue #5: a Model Exchange plant reproduces the native result to 1e-6 relative
     from powerassist.diagrams.fspac_door import make_fspac_door_diagram, simulate_fspac
     from powerassist.fmu_build import ensure_fmu
@@ -222,7 +223,7 @@ def test_door_fmu_reproduces_the_native_plant(name, tmp_path):
     from powerassist.systems.fmu_door_plant import FmuDoorPlant
 
     app = door_apparatus(name)
-    fmu = ensure_fmu("door", cache=tmp_path)
+    fmu = ensure_fmu("door", cache=tmp_path, fmi_version=fmi)
     a = simulate_fspac(make_fspac_door_diagram(app, "vdtg", "weight"), 1.0, np.radians(67.0))
     b = simulate_fspac(
         make_fspac_door_diagram(app, "vdtg", "weight", plant=FmuDoorPlant(app.plant, fmu)),
@@ -303,35 +304,63 @@ def test_wrapper_frees_its_instance_and_files(ball):
     s.free()  # safe twice
 
 
-def test_linearize_through_an_fmu_plant(tmp_path):
-    # issue #5 sec. 2: Drake's Taylor approximation where AutoDiff converts, finite differences
-    # through an FMU; the FSPAC analysis works with the FMU plant
+@pytest.mark.parametrize("fmi", ["2.0", "3.0"], ids=["fmi2", "fmi3"])
+def test_linearize_through_an_fmu_plant(tmp_path, fmi, monkeypatch):
+    # issue #5 sec. 2: Drake's Taylor approximation where AutoDiff converts; through an FMU,
+    # the FMU's directional derivatives (it provides them) composed with the other systems;
+    # the FSPAC analysis works with the FMU plant
     import powerassist
     from powerassist import stability as st
-    from powerassist.diagrams.fspac_linearization import fspac_loop
+    from powerassist.diagrams.fspac_linearization import (
+        fspac_loop,
+        linearize_plant,
+        operating_point,
+    )
     from powerassist.fmu_build import ensure_fmu
     from powerassist.systems.door_apparatus import HIGH_FRICTION as app
     from powerassist.systems.door_plant import DoorPlant
     from powerassist.systems.fmu_door_plant import FmuDoorPlant
 
-    fmu = ensure_fmu("door", cache=tmp_path)
+    fmu = ensure_fmu("door", cache=tmp_path, fmi_version=fmi)
+    calls = []
+    original = FmuDoorPlant.jacobians
+    monkeypatch.setattr(
+        FmuDoorPlant, "jacobians", lambda self, c: calls.append(1) or original(self, c)
+    )
     models = []
-    for pl in (DoorPlant(app.plant), FmuDoorPlant(app.plant, fmu)):
+    for pl, method in (
+        (DoorPlant(app.plant), "auto"),
+        (FmuDoorPlant(app.plant, fmu), "auto"),
+        (FmuDoorPlant(app.plant, fmu), "finite_difference"),
+    ):
         ctx = pl.CreateDefaultContext()
         pl.set_door_state(ctx, np.radians(60.0), 0.1)
         pl.GetInputPort("actuator_force").FixValue(ctx, [20.0])
         pl.GetInputPort("external_torque").FixValue(ctx, [1.0])
         models.append(
             powerassist.linearize(
-                pl, ctx, pl.GetInputPort("actuator_force"), pl.GetOutputPort("drive_torque")
+                pl,
+                ctx,
+                pl.GetInputPort("actuator_force"),
+                pl.GetOutputPort("drive_torque"),
+                method=method,
             )
         )
-    for m in ("A", "B", "C", "D"):
-        np.testing.assert_allclose(
-            getattr(models[1], m), getattr(models[0], m), rtol=1e-6, atol=1e-8
-        )
+    assert len(calls) == 1  # "auto" took the FMU's directional derivatives, once
+    for other in models[1:]:
+        for m in ("A", "B", "C", "D"):
+            np.testing.assert_allclose(
+                getattr(other, m), getattr(models[0], m), rtol=1e-6, atol=1e-8
+            )
     with pytest.raises(ValueError, match="not every subsystem converts to AutoDiffXd"):
         powerassist.linearize(pl, ctx, method="autodiff")
+    # a diagram: FMU plant + encoder, composed from the FMU's and the encoder's Jacobians
+    op = operating_point(app, 0.08, 0.0)
+    native = linearize_plant(app, op)
+    with_fmu = linearize_plant(app, op, plant=FmuDoorPlant(app.plant, fmu))
+    assert len(calls) == 2
+    for m in ("A", "B", "C", "D"):
+        np.testing.assert_allclose(getattr(with_fmu, m), getattr(native, m), rtol=1e-6, atol=1e-9)
     k_native = st.stable_gain_limit(fspac_loop(app, 0.08, with_vdtg=False).L)[0]
     k_fmu = st.stable_gain_limit(
         fspac_loop(app, 0.08, with_vdtg=False, plant=FmuDoorPlant(app.plant, fmu)).L
@@ -339,9 +368,41 @@ def test_linearize_through_an_fmu_plant(tmp_path):
     assert k_fmu == pytest.approx(k_native, rel=1e-3)
 
 
-def test_time_events(tmp_path):
+def test_composed_linearisation_equals_autodiff_in_a_feedback_loop():
+    # a plant with direct feedthrough, a gain and an adder in a loop closed by an integrator,
+    # composed leaf by leaf vs Drake's Taylor approximation of the whole diagram
+    from pydrake.systems.primitives import Adder, Gain, Integrator, LinearSystem
+
+    import powerassist
+
+    b = DiagramBuilder()
+    plant = b.AddSystem(
+        LinearSystem([[0.0, 1.0], [-4.0, -0.5]], [[0.0], [1.0]], [[1.0, 0.0]], [[0.3]])
+    )
+    k = b.AddSystem(Gain(-2.0, 1))
+    add = b.AddSystem(Adder(2, 1))
+    integ = b.AddSystem(Integrator(1))
+    b.Connect(integ.get_output_port(), k.get_input_port())
+    b.Connect(k.get_output_port(), add.get_input_port(0))
+    b.Connect(add.get_output_port(), plant.get_input_port())
+    b.Connect(plant.get_output_port(), integ.get_input_port())
+    b.ExportInput(add.get_input_port(1), "r")
+    b.ExportOutput(plant.get_output_port(), "y")
+    d = b.Build()
+    ctx = d.CreateDefaultContext()
+    d.get_input_port(0).FixValue(ctx, [0.5])
+    ctx.get_mutable_continuous_state_vector().SetFromVector([0.1, -0.2, 0.3])
+    a = powerassist.linearize(d, ctx, method="autodiff")
+    c = powerassist.linearize(d, ctx, method="composed")
+    assert np.any(np.asarray(a.D) != 0)  # the feedthrough reaches the output
+    for m in ("A", "B", "C", "D"):
+        np.testing.assert_allclose(getattr(c, m), getattr(a, m), rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize("fmi", ["2.0", "3.0"], ids=["fmi2", "fmi3"])
+def test_time_events(tmp_path, fmi):
     # x' = -k x with a time event resetting x to x0 every period
-    fmu = build_fmu(HERE / "fmus" / "reset_decay", tmp_path / "reset_decay.fmu")
+    fmu = build_fmu(HERE / "fmus" / "reset_decay", tmp_path / "reset_decay.fmu", fmi)
     t, x = _simulate(FmuModelExchangeSystem(fmu), "x", 2.5)
     for tc, expected in (
         (0.99, np.exp(-2 * 0.99)),
@@ -406,7 +467,8 @@ def test_infnorm_time_responses_with_the_arm_fmu():
         assert b.metrics[k] == pytest.approx(a.metrics[k], rel=1e-6)
 
 
-def test_door_co_simulation_error_is_first_order_in_the_step(tmp_path):
+@pytest.mark.parametrize("fmi", ["2.0", "3.0"], ids=["fmi2", "fmi3"])
+def test_door_co_simulation_error_is_first_order_in_the_step(tmp_path, fmi):
     # issue #5 sec. 4: a Co-Simulation plant agrees within a tolerance that depends on the step:
     # inputs are held over a communication step, so the error is O(h); stated tolerance:
     # max |angle error| <= 0.3 h/s of the angle's range (measured ~0.17 h/s)
@@ -415,7 +477,7 @@ def test_door_co_simulation_error_is_first_order_in_the_step(tmp_path):
     from powerassist.systems.door_apparatus import HIGH_FRICTION as app
     from powerassist.systems.fmu_door_plant import FmuDoorPlantCoSimulation
 
-    fmu = ensure_fmu("door", cache=tmp_path)
+    fmu = ensure_fmu("door", cache=tmp_path, fmi_version=fmi)
     a = simulate_fspac(make_fspac_door_diagram(app, "vdtg", "weight"), 1.0, np.radians(67.0))
     errs = {}
     for h in (1e-3, 2.5e-4):
@@ -431,12 +493,13 @@ def test_door_co_simulation_error_is_first_order_in_the_step(tmp_path):
     assert 3.0 < errs[1e-3] / errs[2.5e-4] < 5.0  # first order: 4x smaller for a 4x smaller step
 
 
-def test_directional_derivatives_of_the_door_fmu(tmp_path):
+@pytest.mark.parametrize("fmi", ["2.0", "3.0"], ids=["fmi2", "fmi3"])
+def test_directional_derivatives_of_the_door_fmu(tmp_path, fmi):
     from powerassist.fmu_build import ensure_fmu
     from powerassist.systems.door_apparatus import HIGH_FRICTION as app
     from powerassist.systems.fmu_door_plant import FmuDoorPlant
 
-    pl = FmuDoorPlant(app.plant, ensure_fmu("door", cache=tmp_path))
+    pl = FmuDoorPlant(app.plant, ensure_fmu("door", cache=tmp_path, fmi_version=fmi))
     assert pl.provides_directional_derivative
     ctx = pl.CreateDefaultContext()
     pl.set_door_state(ctx, np.radians(60.0), 0.1)
@@ -460,10 +523,11 @@ def test_directional_derivatives_of_the_door_fmu(tmp_path):
         pl.directional_derivative(ctx, ["speed"], ["omega"], [1.0])
 
 
-def test_non_finite_values_stop_with_an_error_naming_the_call(tmp_path):
+@pytest.mark.parametrize("fmi", ["2.0", "3.0"], ids=["fmi2", "fmi3"])
+def test_non_finite_values_stop_with_an_error_naming_the_call(tmp_path, fmi):
     # a NaN parameter makes the derivative NaN: the FMU returns fmi2Error from fmi2GetDerivatives,
     # which the wrapper reports naming the FMU and the call, and frees the instance
-    fmu = build_fmu(HERE / "fmus" / "reset_decay", tmp_path / "reset_decay.fmu")
+    fmu = build_fmu(HERE / "fmus" / "reset_decay", tmp_path / "reset_decay.fmu", fmi)
     s = FmuModelExchangeSystem(fmu, parameters={"k": float("nan")})
     with pytest.raises(FmuError, match=r"reset_decay\.fmu: getDerivatives failed"):
         _simulate(s, "x", 0.1)

@@ -69,7 +69,7 @@ static void core_directional(const double *r, double time, const unsigned int *v
     memcpy(up, r, sizeof up);
     memcpy(dn, r, sizeof dn);
     for (k = 0; k < nK; k++) if (fabs(r[vK[k]]) > scale) scale = fabs(r[vK[k]]);
-    h = 1e-7 * (1.0 + scale); /* one step for every known: the seed sets the direction */
+    h = 6e-6 * (1.0 + scale); /* ~ cbrt(machine eps): balances truncation and round-off */
     for (k = 0; k < nK; k++) {
         up[vK[k]] += h * seed[k];
         dn[vK[k]] -= h * seed[k];
