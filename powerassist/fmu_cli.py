@@ -17,18 +17,17 @@ def fmu_info(path: Path) -> str:
     lines = [f"{Path(path).name}: {md.modelName} (FMI {md.fmiVersion}), GUID {md.guid}"]
     if md.description:
         lines.append(f"  {md.description}")
-    for label, itf in (("Model Exchange", md.modelExchange), ("Co-Simulation", md.coSimulation)):
+    from powerassist.systems.fmu_model_exchange_system import interface_attributes
+
+    for label, tag, itf in (
+        ("Model Exchange", "ModelExchange", md.modelExchange),
+        ("Co-Simulation", "CoSimulation", md.coSimulation),
+    ):
         if itf is None:
             continue
-        caps = [
-            c
-            for c in (
-                "canGetAndSetFMUstate",
-                "canSerializeFMUstate",
-                "providesDirectionalDerivative",
-            )
-            if getattr(itf, c, False)
-        ]
+        # the flags from the XML ourselves (fmpy misreads FMI 3.0's providesDirectionalDerivatives)
+        flags = interface_attributes(Path(path), tag)
+        caps = [k for k, v in flags.items() if k != "modelIdentifier" and v.lower() == "true"]
         lines.append(
             f"  {label}: modelIdentifier {itf.modelIdentifier}; {', '.join(caps) or 'no optional capabilities'}"
         )
@@ -60,6 +59,9 @@ def fmu_simulate(
 ):
     """Simulate the FMU in a Drake diagram; return ``{"time": ..., output: ...}``.
 
+    ``start`` sets parameters and start values by name; an input named there is held at that
+    value (other inputs at their start value, or 0).
+
     Writes the time and outputs as CSV to ``out`` and as an MCAP log (one JSON-schema channel
     ``/fmu/outputs`` of named fields) to ``mcap`` when given.
     """
@@ -87,17 +89,26 @@ def fmu_simulate(
         if step is not None
         else (float(de.stepSize) if de is not None and de.stepSize else stop / 500)
     )
+    start = dict(start or {})
+    inputs = {v.name: v for v in md.modelVariables if v.causality == "input"}
+    # inputs are held constant: at their --start value, else the FMU's start value, else 0
+    held = {
+        n: float(start.pop(n, v.start if v.start is not None else 0.0)) for n, v in inputs.items()
+    }
     b = DiagramBuilder()
     if interface == "me":
-        s = b.AddSystem(FmuModelExchangeSystem(path, parameters=start))
+        s = b.AddSystem(FmuModelExchangeSystem(path, parameters=start or None))
     elif interface == "cs":
-        s = b.AddSystem(FmuCoSimulationSystem(path, h, parameters=start))
+        s = b.AddSystem(FmuCoSimulationSystem(path, h, parameters=start or None))
     else:
         raise ValueError(f"interface must be 'me' or 'cs'; got {interface!r}")
-    if s.num_input_ports():
-        raise ValueError(
-            f"FMU {Path(path).name} has inputs ({s.num_input_ports()}): connect them in a diagram; the CLI runs FMUs without inputs"
-        )
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from powerassist.systems.fmu_model_exchange_system import port_name
+
+    for n, value in held.items():
+        src = b.AddSystem(ConstantVectorSource([value]))
+        b.Connect(src.get_output_port(0), s.GetInputPort(port_name(n)))
     names = [
         s.get_output_port(i).get_name()
         for i in range(s.num_output_ports())
@@ -139,13 +150,15 @@ def fmu_simulate(
 
 def add_parser(sub) -> None:
     """Register ``fmu info`` and ``fmu simulate`` on the CLI's subparsers."""
-    f = sub.add_parser("fmu", help="inspect an FMU or run it inside a Drake diagram (FMI 2.0)")
+    f = sub.add_parser(
+        "fmu", help="inspect an FMU or run it inside a Drake diagram (FMI 2.0 and 3.0)"
+    )
     fs = f.add_subparsers(dest="fmu_command", required=True, metavar="ACTION")
     i = fs.add_parser(
         "info", help="interfaces, variables (causality, units), default experiment, capabilities"
     )
     i.add_argument("fmu", type=Path)
-    i.set_defaults(func=lambda a: (print(fmu_info(a.fmu)), 0)[1])
+    i.set_defaults(func=_info_cmd)
     s = fs.add_parser(
         "simulate", help="run the FMU in a Drake diagram and write time and outputs as CSV"
     )
@@ -165,7 +178,7 @@ def add_parser(sub) -> None:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="a parameter or start value, repeatable",
+        help="a parameter, start value or (held constant) input value, repeatable",
     )
     s.add_argument("--out", type=Path, default=None, help="CSV file (default: print a summary)")
     s.add_argument(
@@ -185,9 +198,15 @@ def _simulate_cmd(args) -> int:
             )
             return 2
         start[name] = float(value)
-    res = fmu_simulate(
-        args.fmu, args.interface, args.stop_time, args.step, start or None, args.out, args.mcap
-    )
+    from powerassist.systems.fmu_model_exchange_system import FmuError
+
+    try:
+        res = fmu_simulate(
+            args.fmu, args.interface, args.stop_time, args.step, start or None, args.out, args.mcap
+        )
+    except (FmuError, ValueError, FileNotFoundError, RuntimeError) as err:
+        print(f"powerassist fmu simulate: {err}", file=sys.stderr)
+        return 2
     outs = [k for k in res if k != "time"]
     print(
         f"{args.fmu.name}: simulated to {res['time'][-1]:g} s ({args.interface}), outputs: {', '.join(outs) or 'none'}"
@@ -197,4 +216,15 @@ def _simulate_cmd(args) -> int:
     for f in (args.out, args.mcap):
         if f:
             print(f"  wrote {f}")
+    return 0
+
+
+def _info_cmd(args) -> int:
+    from powerassist.systems.fmu_model_exchange_system import FmuError
+
+    try:
+        print(fmu_info(args.fmu))
+    except (FmuError, FileNotFoundError) as err:
+        print(f"powerassist fmu info: {err}", file=sys.stderr)
+        return 2
     return 0

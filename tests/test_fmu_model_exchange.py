@@ -211,6 +211,41 @@ def test_fmu_cli_info_and_simulate(ball, tmp_path, capsys):
     logged = read_mcap(mc)["/fmu/outputs"]
     assert len(logged["h"]) == 21 and logged["h"][0] == 1.0
     assert main(["fmu", "simulate", str(ball), "--start", "e"]) == 2
+    # bad input: a clear one-line error and exit code 2, no traceback
+    assert main(["fmu", "simulate", str(ball), "--start", "mass=1"]) == 2
+    assert "unknown variable 'mass'" in capsys.readouterr().err
+    assert main(["fmu", "info", str(tmp_path / "bb.csv")]) == 2
+    assert "not a zip archive" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("fmi", ["2.0", "3.0"], ids=["fmi2", "fmi3"])
+def test_fmu_cli_holds_inputs_and_reads_flags_from_the_xml(tmp_path, capsys, fmi):
+    from powerassist.cli import main
+    from powerassist.fmu_build import ensure_fmu
+    from powerassist.systems.arm_dynamics import TwoLinkArmParameters, mass_matrix
+
+    arm = ensure_fmu("two_link_arm", cache=tmp_path, fmi_version=fmi)
+    assert main(["fmu", "info", str(arm)]) == 0
+    flag = "providesDirectionalDerivative" + ("s" if fmi == "3.0" else "")
+    assert flag in capsys.readouterr().out  # fmpy misreads FMI 3.0's flag; we read the XML
+    out = tmp_path / "arm.csv"
+    args = ["fmu", "simulate", str(arm), "--stop-time", "0.1", "--step", "0.01"]
+    assert main([*args, "--start", "T1=0.5", "--out", str(out)]) == 0
+    data = np.genfromtxt(out, delimiter=",", names=True)
+    # from rest at the FMU's start configuration, a constant torque T1 = 0.5 Nm (T2 = 0):
+    # the end effector's initial acceleration is J M^-1 T
+    p = TwoLinkArmParameters()
+    from fmpy import read_model_description
+
+    start = {v.name: v.start for v in read_model_description(str(arm)).modelVariables}
+    q = np.array([float(start["q1"]), float(start["q2"])])
+    acc = np.linalg.solve(mass_matrix(q, p), [0.5, 0.0])
+    from powerassist.systems.arm_kinematics import jacobian
+
+    a_ee = jacobian(q, p.lengths) @ acc
+    np.testing.assert_allclose(
+        [data["xdot"][1] / 0.01, data["ydot"][1] / 0.01], a_ee, rtol=1e-2, atol=1e-6
+    )
 
 
 @pytest.mark.parametrize("name", ["low", "high"])
