@@ -32,6 +32,7 @@ import numpy as np
 from numba import njit
 
 from powerassist.systems.arm_dynamics import TwoLinkArmParameters
+from powerassist.systems.arm_kinematics import check_in_workspace
 from powerassist.systems.redundancy import TRANSMISSION, MuscleLimits, vertex_activations
 
 METHODS = {"pdc": 0, "nlpdc": 1}
@@ -518,15 +519,7 @@ def simulate_settling(
             raise ValueError(
                 f"simulate_settling: {name} must be finite; row {int(np.argmax(~np.isfinite(v).all(1)))} is not"
             )
-    l1, l2 = p.lengths
-    r = np.hypot(X_des[:, 0], X_des[:, 1])
-    bad = (r > l1 + l2) | (r < abs(l1 - l2))
-    if bad.any():
-        k = int(np.argmax(bad))
-        raise ValueError(
-            f"simulate_settling: target {k} at ({X_des[k, 0]:.4g}, {X_des[k, 1]:.4g}) m is outside the "
-            f"workspace ({abs(l1 - l2):g} <= |X| <= {l1 + l2:g} m)"
-        )
+    check_in_workspace(X_des, p.lengths, "simulate_settling")
     par, Tv, V = _defaults(p, gains, limits)
     y0 = np.column_stack([q0, np.zeros((n, 2))])
     res = _batch(y0, X_des, par, Tv, V, m, float(t_final), band * dist, dt, rtol, atol, max_steps)

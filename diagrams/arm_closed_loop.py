@@ -19,6 +19,7 @@ from powerassist.systems.arm_controllers import (
     OperationalSpacePdController,
 )
 from powerassist.systems.arm_dynamics import TwoLinkArmParameters, forward_kinematics
+from powerassist.systems.arm_kinematics import check_in_workspace
 from powerassist.systems.biarticular_transmission import BiarticularTransmission
 from powerassist.systems.muscle_model import MuscleModel
 from powerassist.systems.redundancy import MuscleLimits
@@ -209,15 +210,7 @@ def simulate_arms(
     q0 = np.broadcast_to(np.asarray(q0, dtype=float), (n, 2))
     X_des = np.broadcast_to(np.asarray(X_des, dtype=float), (n, 2))
     x0 = np.column_stack([q0, np.zeros((n, 2))])
-    r = np.hypot(X_des[:, 0], X_des[:, 1])
-    l1, l2 = p.lengths
-    bad = (r > l1 + l2) | (r < abs(l1 - l2))
-    if bad.any():
-        k = int(np.argmax(bad))
-        raise ValueError(
-            f"simulate_arms: target {k} at ({X_des[k, 0]:.4g}, {X_des[k, 1]:.4g}) m is outside the workspace "
-            f"({abs(l1 - l2):g} <= |X| <= {l1 + l2:g} m)"
-        )
+    check_in_workspace(X_des, p.lengths, "simulate_arms")
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
     pctx = plant.GetMyMutableContextFromRoot(ctx)

@@ -31,6 +31,23 @@ def check_lengths(lengths) -> np.ndarray:
     return positive(lengths, "link lengths (l1, l2) [m]", size=2)
 
 
+def check_in_workspace(X, lengths=(1.0, 1.0), where: str = "") -> None:
+    """Raise ``ValueError`` naming the first target ``X`` (``(N, 2)``, m) outside the workspace.
+
+    The workspace of the two-link arm is the annulus ``|l1 - l2| <= |X| <= l1 + l2``.
+    """
+    X = np.atleast_2d(np.asarray(X, dtype=float))
+    l1, l2 = lengths
+    r = np.hypot(X[:, 0], X[:, 1])
+    bad = (r > l1 + l2) | (r < abs(l1 - l2))
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise ValueError(
+            f"{where}: target {k} at ({X[k, 0]:.4g}, {X[k, 1]:.4g}) m is outside the workspace "
+            f"({abs(l1 - l2):g} <= |X| <= {l1 + l2:g} m)"
+        )
+
+
 def check_nonsingular(
     q, lengths=(1.0, 1.0), where: str = "", tol: float = SINGULAR_SIN_TOL
 ) -> np.ndarray:

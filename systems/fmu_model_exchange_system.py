@@ -278,6 +278,7 @@ class FmuModelExchangeSystem(LeafSystem):
         self._xbuf = (ctypes.c_double * max(self._nx, 1))()
         self._dxbuf = (ctypes.c_double * max(self._nx, 1))()
         self._in_vrs = {n: self._vars[n].valueReference for n in self._inputs}
+        self._fast = self._fast_calls(is_fmi3(md))
 
     # ---- FMI calls with errors that name the FMU, the call and the variable ----------------
     def _call(self, fn: str, *args, variable: str | None = None, **kwargs):
@@ -446,9 +447,60 @@ class FmuModelExchangeSystem(LeafSystem):
         self._sync(context)
         return self._array_call("getEventIndicators", self._nz)
 
+    def _fast_calls(self, fmi3: bool):
+        """The raw FMI functions of the derivative evaluation (fmpy's ctypes pointers), or None.
+
+        The hot path of a simulation calls them directly, without fmpy's Python wrappers; any
+        status above warning falls back to the wrapped calls, which raise the named error.
+        """
+        names = (
+            (
+                "fmi3SetTime",
+                "fmi3SetContinuousStates",
+                "fmi3SetFloat64",
+                "fmi3GetContinuousStateDerivatives",
+            )
+            if fmi3
+            else ("fmi2SetTime", "fmi2SetContinuousStates", "fmi2SetReal", "fmi2GetDerivatives")
+        )
+        funcs = getattr(self._fmu, "_functions", {})
+        if not all(n in funcs for n in names):
+            return None
+        n_in = len(self._inputs)
+        self._in_vr_buf = (ctypes.c_uint * max(n_in, 1))(*[self._in_vrs[n] for n in self._inputs])
+        self._in_buf = (ctypes.c_double * max(n_in, 1))()
+        self._xview = np.ctypeslib.as_array(self._xbuf)
+        self._dxview = np.ctypeslib.as_array(self._dxbuf)
+        return (fmi3, *(funcs[n] for n in names))
+
+    def _derivatives_fast(self, context) -> bool:
+        fmi3, set_time, set_x, set_real, get_dx = self._fast
+        c = self._fmu.component
+        if set_time(c, float(context.get_time())) > 1:
+            return False
+        if self._nx:
+            self._xview[: self._nx] = context.get_continuous_state_vector().CopyToVector()
+            if set_x(c, self._xbuf, self._nx) > 1:
+                return False
+        if self._inputs:
+            for k, n in enumerate(self._inputs):
+                try:
+                    v = float(self._in_ports[n].Eval(context)[0])
+                except RuntimeError:  # unconnected: the slow path says so clearly
+                    return False
+                if not math.isfinite(v):
+                    return False  # the slow path names the input
+                self._in_buf[k] = v
+            n_in = len(self._inputs)
+            args = (c, self._in_vr_buf, n_in, self._in_buf) + ((n_in,) if fmi3 else ())
+            if set_real(*args) > 1:
+                return False
+        return get_dx(c, self._dxbuf, self._nx) <= 1
+
     def DoCalcTimeDerivatives(self, context, derivatives):
-        self._sync(context)
-        self._call("getDerivatives", self._dxbuf, self._nx)
+        if self._fast is None or not self._derivatives_fast(context):
+            self._sync(context)  # the wrapped calls: they raise errors naming the call
+            self._call("getDerivatives", self._dxbuf, self._nx)
         dx = np.array(self._dxbuf[: self._nx], dtype=float)
         if not np.all(np.isfinite(dx)):
             raise FmuError(

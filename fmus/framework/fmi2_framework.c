@@ -166,21 +166,15 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
 fmi2Status fmi2EnterEventMode(fmi2Component c) { (void)c; return fmi2OK; }
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *e) {
     Instance *i = (Instance *)c;
-    int changed = model_event(i->time, i->r);
-    model_evaluate(i->time, i->r);
-    if (NZ > 0) model_indicators(i->time, i->r, i->z_prev);
+    int next_defined;
+    double next_time;
+    int changed = core_event_update(i->r, i->time, i->z_prev, &next_defined, &next_time);
     e->newDiscreteStatesNeeded = fmi2False;
     e->terminateSimulation = fmi2False;
     e->nominalsOfContinuousStatesChanged = fmi2False;
     e->valuesOfContinuousStatesChanged = changed ? fmi2True : fmi2False;
-    e->nextEventTimeDefined = fmi2False;
-    e->nextEventTime = 0;
-#ifdef HAS_TIME_EVENTS
-    {
-        double tn = model_next_time_event(i->time, i->r);
-        if (tn >= 0) { e->nextEventTimeDefined = fmi2True; e->nextEventTime = tn; }
-    }
-#endif
+    e->nextEventTimeDefined = next_defined ? fmi2True : fmi2False;
+    e->nextEventTime = next_time;
     return fmi2OK;
 }
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { (void)c; return fmi2OK; }
@@ -189,21 +183,13 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSet, fmi2B
 }
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t) { ((Instance *)c)->time = t; return fmi2OK; }
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n) {
-    Instance *i = (Instance *)c;
-    size_t k;
-    if (n != NX) return fmi2Error;
-    for (k = 0; k < n; k++) i->r[STATES[k]] = x[k];
-    return fmi2OK;
+    return core_set_states(((Instance *)c)->r, x, n) ? fmi2Error : fmi2OK;
 }
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t n) {
     Instance *i = (Instance *)c;
-    size_t k;
-    if (n != NX) return fmi2Error;
-    model_evaluate(i->time, i->r);
-    for (k = 0; k < n; k++) {
-        dx[k] = i->r[DERS[k]];
-        if (!isfinite(dx[k])) { logmsg(i, fmi2Error, "error", "fmi2GetDerivatives: derivative %u is not finite", (unsigned)k); return fmi2Error; }
-    }
+    int bad = core_get_derivatives(i->r, i->time, dx, n);
+    if (bad == -2) return fmi2Error;
+    if (bad >= 0) { logmsg(i, fmi2Error, "error", "fmi2GetDerivatives: derivative %d is not finite", bad); return fmi2Error; }
     return fmi2OK;
 }
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t n) {
@@ -213,11 +199,7 @@ fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t n) {
     return fmi2OK;
 }
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t n) {
-    Instance *i = (Instance *)c;
-    size_t k;
-    if (n != NX) return fmi2Error;
-    for (k = 0; k < n; k++) x[k] = i->r[STATES[k]];
-    return fmi2OK;
+    return core_get_states(((Instance *)c)->r, x, n) ? fmi2Error : fmi2OK;
 }
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size_t n) {
     size_t k; (void)c;

@@ -235,21 +235,13 @@ fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance c) { (void)c; return fmi3OK; 
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *needUpdate, fmi3Boolean *terminate, fmi3Boolean *nominalsChanged,
                                     fmi3Boolean *valuesChanged, fmi3Boolean *nextDefined, fmi3Float64 *nextTime) {
     Instance *i = (Instance *)c;
-    int changed = model_event(i->time, i->r);
-    model_evaluate(i->time, i->r);
-    if (NZ > 0) model_indicators(i->time, i->r, i->z_prev);
+    int next_defined;
+    int changed = core_event_update(i->r, i->time, i->z_prev, &next_defined, nextTime);
     *needUpdate = fmi3False;
     *terminate = fmi3False;
     *nominalsChanged = fmi3False;
     *valuesChanged = changed ? fmi3True : fmi3False;
-    *nextDefined = fmi3False;
-    *nextTime = 0;
-#ifdef HAS_TIME_EVENTS
-    {
-        double tn = model_next_time_event(i->time, i->r);
-        if (tn >= 0) { *nextDefined = fmi3True; *nextTime = tn; }
-    }
-#endif
+    *nextDefined = next_defined ? fmi3True : fmi3False;
     return fmi3OK;
 }
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance c) { (void)c; return fmi3OK; }
@@ -259,20 +251,14 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c, fmi3Boolean noSet, fmi3Bo
 fmi3Status fmi3SetTime(fmi3Instance c, fmi3Float64 t) { ((Instance *)c)->time = t; return fmi3OK; }
 fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 x[], size_t n) {
     Instance *i = (Instance *)c;
-    size_t k;
-    if (n != NX) { logmsg(i, fmi3Error, "error", "fmi3SetContinuousStates: %u states given, the model has %d", (unsigned)n, NX); return fmi3Error; }
-    for (k = 0; k < n; k++) i->r[STATES[k]] = x[k];
+    if (core_set_states(i->r, x, n)) { logmsg(i, fmi3Error, "error", "fmi3SetContinuousStates: %u states given, the model has %d", (unsigned)n, NX); return fmi3Error; }
     return fmi3OK;
 }
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 dx[], size_t n) {
     Instance *i = (Instance *)c;
-    size_t k;
-    if (n != NX) return fmi3Error;
-    model_evaluate(i->time, i->r);
-    for (k = 0; k < n; k++) {
-        dx[k] = i->r[DERS[k]];
-        if (!isfinite(dx[k])) { logmsg(i, fmi3Error, "error", "fmi3GetContinuousStateDerivatives: derivative %u is not finite", (unsigned)k); return fmi3Error; }
-    }
+    int bad = core_get_derivatives(i->r, i->time, dx, n);
+    if (bad == -2) return fmi3Error;
+    if (bad >= 0) { logmsg(i, fmi3Error, "error", "fmi3GetContinuousStateDerivatives: derivative %d is not finite", bad); return fmi3Error; }
     return fmi3OK;
 }
 fmi3Status fmi3GetEventIndicators(fmi3Instance c, fmi3Float64 z[], size_t n) {
@@ -282,11 +268,7 @@ fmi3Status fmi3GetEventIndicators(fmi3Instance c, fmi3Float64 z[], size_t n) {
     return fmi3OK;
 }
 fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n) {
-    Instance *i = (Instance *)c;
-    size_t k;
-    if (n != NX) return fmi3Error;
-    for (k = 0; k < n; k++) x[k] = i->r[STATES[k]];
-    return fmi3OK;
+    return core_get_states(((Instance *)c)->r, x, n) ? fmi3Error : fmi3OK;
 }
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n) {
     size_t k; (void)c;

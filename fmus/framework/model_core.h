@@ -78,4 +78,47 @@ static void core_directional(const double *r, double time, const unsigned int *v
     model_evaluate(time, dn);
     for (k = 0; k < nU; k++) out[k] = (up[vU[k]] - dn[vU[k]]) / (2 * h);
 }
+/* ---- Model Exchange helpers ---- */
+/* States x into r; 0, or -1 if n is not the number of states. */
+static int core_set_states(double *r, const double *x, size_t n) {
+    size_t k;
+    if (n != NX) return -1;
+    for (k = 0; k < n; k++) r[STATES[k]] = x[k];
+    return 0;
+}
+
+static int core_get_states(const double *r, double *x, size_t n) {
+    size_t k;
+    if (n != NX) return -1;
+    for (k = 0; k < n; k++) x[k] = r[STATES[k]];
+    return 0;
+}
+
+/* Derivatives into dx: -1 if fine, -2 if n is wrong, else the index of a non-finite one. */
+static int core_get_derivatives(double *r, double time, double *dx, size_t n) {
+    size_t k;
+    if (n != NX) return -2;
+    model_evaluate(time, r);
+    for (k = 0; k < n; k++) {
+        dx[k] = r[DERS[k]];
+        if (!isfinite(dx[k])) return (int)k;
+    }
+    return -1;
+}
+
+/* The event update: 1 if the continuous states changed; the next time event, if any. */
+static int core_event_update(double *r, double time, double *z_prev, int *next_defined, double *next_time) {
+    int changed = model_event(time, r);
+    model_evaluate(time, r);
+    if (NZ > 0) model_indicators(time, r, z_prev);
+    *next_defined = 0;
+    *next_time = 0;
+#ifdef HAS_TIME_EVENTS
+    {
+        double tn = model_next_time_event(time, r);
+        if (tn >= 0) { *next_defined = 1; *next_time = tn; }
+    }
+#endif
+    return changed;
+}
 #endif
