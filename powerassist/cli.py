@@ -5,7 +5,7 @@
     powerassist studies                       list the studies and what they reproduce
     powerassist run STUDY|all [--quick] [--out DIR]
     powerassist report [--out DIR]            REPORT.md and report.html from DIR/*/results.json
-    powerassist analyze fspac --apparatus low|high [--out DIR]
+    powerassist analyze fspac --apparatus low|high [--out DIR] [--plant native|fmu]
     powerassist fmu info FMU | fmu simulate FMU [--interface me|cs] [--stop-time T] [--step H]
                                                 [--start NAME=VALUE ...] [--out FILE.csv]
 """
@@ -144,7 +144,12 @@ def _cmd_analyze_fspac(args) -> int:
 
     out = args.out or Path("out") / f"analyze_fspac_{args.apparatus}"
     t0 = time.perf_counter()
-    res = analyze(args.apparatus, n_velocities=args.velocities, validate=not args.no_validate)
+    res = analyze(
+        args.apparatus,
+        n_velocities=args.velocities,
+        validate=not args.no_validate,
+        plant=args.plant,
+    )
     files = write_analysis(res, out)
     m = res.margins_json()
     print(
@@ -243,6 +248,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fs.add_argument(
         "--no-validate", action="store_true", help="skip the validating non-linear simulations"
+    )
+    fs.add_argument(
+        "--plant",
+        choices=["native", "fmu"],
+        default="native",
+        help="door plant: native DoorPlant or the door FMU (linearised through its FMI "
+        "directional derivatives)",
     )
     fs.set_defaults(func=_cmd_analyze_fspac)
 

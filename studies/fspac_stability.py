@@ -139,8 +139,11 @@ def validate_by_simulation(
     velocity: float,
     duration: float = 0.6,
     kick: float = 0.05,
+    plant=None,
 ) -> dict:
     """Simulate the non-linear loop at ``velocity`` with a constant gain (or ``"vdtg"``).
+
+    ``plant``: a door plant system to use instead of the native ``DoorPlant`` (e.g. the FMU).
 
     Plant and controller start at the steady state of ``velocity`` (external torque holding it),
     with the door ``kick`` (relative) faster; encoder quantisation, friction and the force limit
@@ -155,10 +158,12 @@ def validate_by_simulation(
     app = door_apparatus(apparatus_name)
     if gain == "vdtg":
         K = float(vdtg_gain(velocity, app.controller.vdtg))
-        d = make_fspac_door_diagram(app, "vdtg", "none")
+        d = make_fspac_door_diagram(app, "vdtg", "none", plant=plant)
     else:
         K = float(gain)
-        d = make_fspac_door_diagram(app, "constant", "none", feedback_gain=ConstantFeedbackGain(K))
+        d = make_fspac_door_diagram(
+            app, "constant", "none", feedback_gain=ConstantFeedbackGain(K), plant=plant
+        )
     op = operating_point(app, velocity, K)
     try:
         log = simulate_fspac(
@@ -189,7 +194,22 @@ def validate_by_simulation(
     }
 
 
-def analyze(apparatus_name: str, n_velocities: int = 40, validate: bool = True) -> FspacAnalysis:
+def _plant_factory(app, plant: str):
+    """``None`` (the native DoorPlant) or a maker of door FMU plants (Model Exchange)."""
+    if plant == "native":
+        return lambda: None
+    if plant == "fmu":
+        from powerassist.fmu_build import ensure_fmu
+        from powerassist.systems.fmu_door_plant import FmuDoorPlant
+
+        path = ensure_fmu("door")
+        return lambda: FmuDoorPlant(app.plant, path)
+    raise ValueError(f"plant must be 'native' or 'fmu'; got {plant!r}")
+
+
+def analyze(
+    apparatus_name: str, n_velocities: int = 40, validate: bool = True, plant: str = "native"
+) -> FspacAnalysis:
     """Linearise, compute margins, K_max(v), circle criterion and describing function; validate.
 
     Parameters
@@ -199,18 +219,22 @@ def analyze(apparatus_name: str, n_velocities: int = 40, validate: bool = True) 
         Operating velocities, log-spaced over ``[v1/20, v3]`` plus 0, v1 and v3.
     validate : bool
         Also run the three non-linear simulations (a few seconds).
+    plant : {"native", "fmu"}
+        The door plant of the linearised and simulated loops: ``DoorPlant`` or the door FMU
+        (linearised through its FMI directional derivatives by :func:`powerassist.linearize`).
     """
     from powerassist.diagrams.fspac_linearization import fspac_loop
 
     t0 = time.perf_counter()
     app = door_apparatus(apparatus_name)
+    make_plant = _plant_factory(app, plant)
     c = app.controller
     p = c.vdtg
     vs = _velocity_grid(p.v1, p.v3, n_velocities)
     kmax, ol, csec, vstab = [], [], [], []
     loops = {}
     for v in vs:
-        lp = fspac_loop(app, v)
+        lp = fspac_loop(app, v, plant=make_plant())
         loops[float(v)] = lp
         k, ok = st.stable_gain_limit(lp.L)
         kmax.append(k)
@@ -223,7 +247,7 @@ def analyze(apparatus_name: str, n_velocities: int = 40, validate: bool = True) 
     circle_holds = bool(np.all(ol[active]) and p.vg_max < circle_sector)
 
     v_nom = p.v2  # the velocity of maximum assistance
-    L = fspac_loop(app, v_nom, with_vdtg=False).L
+    L = fspac_loop(app, v_nom, with_vdtg=False, plant=make_plant()).L
     w = st.unit_circle_frequencies(c.sample_period, 3000)
     H = st.frequency_response(L, w)
     gm, pm, wpc, wgc = st.margins_from_response(c.constant_gain * H, w)
@@ -262,9 +286,13 @@ def analyze(apparatus_name: str, n_velocities: int = 40, validate: bool = True) 
     if validate:
         k_nom = float(kmax[np.argmin(np.abs(vs - v_nom))])
         res.validation = {
-            "below_k_max": validate_by_simulation(apparatus_name, 0.8 * k_nom, v_nom),
-            "above_k_max": validate_by_simulation(apparatus_name, 1.2 * k_nom, v_nom),
-            "vdtg": validate_by_simulation(apparatus_name, "vdtg", v_nom),
+            "below_k_max": validate_by_simulation(
+                apparatus_name, 0.8 * k_nom, v_nom, plant=make_plant()
+            ),
+            "above_k_max": validate_by_simulation(
+                apparatus_name, 1.2 * k_nom, v_nom, plant=make_plant()
+            ),
+            "vdtg": validate_by_simulation(apparatus_name, "vdtg", v_nom, plant=make_plant()),
             "k_max_at_nominal_velocity": k_nom,
         }
     res.seconds = time.perf_counter() - t0

@@ -567,3 +567,19 @@ def test_non_finite_values_stop_with_an_error_naming_the_call(tmp_path, fmi):
     with pytest.raises(FmuError, match=r"reset_decay\.fmu: getDerivatives failed"):
         _simulate(s, "x", 0.1)
     assert s._freed
+
+
+def test_fspac_analysis_with_the_door_fmu_equals_the_native_one():
+    # issue #5 sec. 2: "The FSPAC analysis uses it with an FMU plant" (analyze fspac --plant fmu)
+    from powerassist.studies.fspac_stability import analyze
+
+    nat = analyze("high", n_velocities=6, validate=False)
+    fmu = analyze("high", n_velocities=6, validate=False, plant="fmu")
+    # the plant Jacobians agree to ~1e-9 (test above); K_max(v) is ill-conditioned in the loop
+    # matrix near v3 (measured: a random 1e-12 relative perturbation of L.A moves K_max(v3) by up
+    # to 8e-4, slow modes near z = 1), so K_max is compared at 1e-3, the margins at 1e-5
+    np.testing.assert_allclose(fmu.k_max, nat.k_max, rtol=1e-3)
+    assert fmu.gain_margin == pytest.approx(nat.gain_margin, rel=1e-5)
+    assert fmu.phase_crossover == pytest.approx(nat.phase_crossover, rel=1e-5)
+    assert fmu.circle_sector == pytest.approx(nat.circle_sector, rel=1e-5)
+    assert fmu.circle_holds == nat.circle_holds

@@ -61,15 +61,15 @@ static int core_do_step(double *r, double *time, double *z_prev, double h, doubl
     return -1;
 }
 
-/* d(unknowns)/d(knowns) . seed by central differences of model_evaluate. */
-static void core_directional(const double *r, double time, const unsigned int *vU, size_t nU,
-                             const unsigned int *vK, size_t nK, const double *seed, double *out) {
-    double up[NR], dn[NR], scale = 0.0, h;
+/* d(unknowns)/d(knowns) . seed by central differences of model_evaluate at steps h and h/2,
+ * combined by Richardson extrapolation (truncation error O(h^4)): the models' smoothed friction
+ * curves too sharply for a plain central difference at a round-off-safe step. */
+static void core_central(const double *r, double time, const unsigned int *vU, size_t nU,
+                         const unsigned int *vK, size_t nK, const double *seed, double h, double *out) {
+    double up[NR], dn[NR];
     size_t k;
     memcpy(up, r, sizeof up);
     memcpy(dn, r, sizeof dn);
-    for (k = 0; k < nK; k++) if (fabs(r[vK[k]]) > scale) scale = fabs(r[vK[k]]);
-    h = 6e-6 * (1.0 + scale); /* ~ cbrt(machine eps): balances truncation and round-off */
     for (k = 0; k < nK; k++) {
         up[vK[k]] += h * seed[k];
         dn[vK[k]] -= h * seed[k];
@@ -78,6 +78,18 @@ static void core_directional(const double *r, double time, const unsigned int *v
     model_evaluate(time, dn);
     for (k = 0; k < nU; k++) out[k] = (up[vU[k]] - dn[vU[k]]) / (2 * h);
 }
+
+static void core_directional(const double *r, double time, const unsigned int *vU, size_t nU,
+                             const unsigned int *vK, size_t nK, const double *seed, double *out) {
+    double coarse[NR], scale = 0.0, h;
+    size_t k;
+    for (k = 0; k < nK; k++) if (fabs(r[vK[k]]) > scale) scale = fabs(r[vK[k]]);
+    h = 1e-6 * (1.0 + scale); /* one step for every known: the seed sets the direction */
+    core_central(r, time, vU, nU, vK, nK, seed, h, coarse);
+    core_central(r, time, vU, nU, vK, nK, seed, 0.5 * h, out);
+    for (k = 0; k < nU; k++) out[k] = (4.0 * out[k] - coarse[k]) / 3.0;
+}
+
 /* ---- Model Exchange helpers ---- */
 /* States x into r; 0, or -1 if n is not the number of states. */
 static int core_set_states(double *r, const double *x, size_t n) {
