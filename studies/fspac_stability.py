@@ -542,6 +542,10 @@ def run(config=None, quick: bool = False) -> Results:
         "gain inside [0, VGmax], which a frozen-gain margin cannot.",
         "Below v1 the linearised open loop is unstable at some velocities (negative slope of the "
         "Stribeck friction: stick-slip); the VD-TG is zero there, so no gain choice changes it.",
+        "K_max(v) is numerically sensitive near v3 (slow modes near z = 1): a random 1e-12 relative "
+        "perturbation of the loop matrix moved K_max(v3) by up to 8e-4 (measured with the high-"
+        "friction door). The margins at v2 and the circle sector are not; the conclusions above "
+        "do not depend on K_max's last digits (it is ~800x VGmax).",
     ]
     return Results(NAME, TITLE, metrics, checks, params, series, notes=notes)
 
