@@ -64,6 +64,12 @@ def main():
     ap.add_argument("--step", type=float, default=20.0, help="theta_des step of the sample, deg")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-full", action="store_true", help="skip timing the full grid")
+    ap.add_argument(
+        "--baseline-rtol",
+        type=float,
+        default=None,
+        help="the baseline's rtol (default: the study's per-method rtol, as the sweep)",
+    )
     args = ap.parse_args()
     p = TwoLinkArmParameters()
     lim = MuscleLimits.symmetric((1000.0, 1000.0, 1000.0))
@@ -89,7 +95,7 @@ def main():
         for m in ("pdc", "nlpdc"):
             for t2 in args.theta2:
                 for d in dirs:
-                    baseline_case(m, t2, d, p, lim, rtol[m])
+                    baseline_case(m, t2, d, p, lim, args.baseline_rtol or rtol[m])
         base.append(time.perf_counter() - t0)
         if not args.no_full:
             t0 = time.perf_counter()
@@ -105,7 +111,8 @@ def main():
         f"powerassist sweep (compiled per-arm DOPRI5, process pool): {r_ours:8.1f} runs/s  (median {t_ours:.2f} s of {args.repeat})"
     )
     print(
-        f"baseline solve_ivp RK45 loop, one process:                 {r_base:8.1f} runs/s  (median {t_base:.2f} s)"
+        f"baseline solve_ivp RK45 loop, one process:                 {r_base:8.1f} runs/s  (median {t_base:.2f} s"
+        + (f", rtol {args.baseline_rtol:g})" if args.baseline_rtol else ")")
     )
     print(f"ratio: {r_ours / r_base:.1f}x   (target >= 10x)")
     if full:
