@@ -5,7 +5,7 @@
     powerassist studies                       list the studies and what they reproduce
     powerassist run STUDY|all [--quick] [--out DIR]
     powerassist report [--out DIR]            REPORT.md and report.html from DIR/*/results.json
-    powerassist analyze fspac --apparatus low|high [--out DIR] [--plant native|fmu]
+    powerassist analyze fspac --apparatus low|high [--out DIR] [--plant native|fmu|fmu3]
     powerassist fmu info FMU | fmu simulate FMU [--interface me|cs] [--stop-time T] [--step H]
                                                 [--start NAME=VALUE ...] [--out FILE.csv]
 """
@@ -214,11 +214,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "--plant",
-        choices=["native", "fmu", "multibody"],
+        choices=["native", "fmu", "fmu3", "multibody"],
         default="native",
         help="the plant of fspac_door (native or the door FMU) or of the single runs of "
         "infnorm_dynamic and nlpdc_dynamic (native, the arm FMU, or the MultibodyPlant from URDF); "
-        "FMUs are built on first use",
+        "fmu is the FMI 2.0 build, fmu3 the FMI 3.0 one; FMUs are built on first use",
     )
     r.set_defaults(func=_cmd_run)
 
@@ -251,10 +251,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fs.add_argument(
         "--plant",
-        choices=["native", "fmu"],
+        choices=["native", "fmu", "fmu3"],
         default="native",
-        help="door plant: native DoorPlant or the door FMU (linearised through its FMI "
-        "directional derivatives)",
+        help="door plant: native DoorPlant or the door FMU, FMI 2.0 (fmu) or 3.0 (fmu3), "
+        "linearised through its FMI directional derivatives",
     )
     fs.set_defaults(func=_cmd_analyze_fspac)
 

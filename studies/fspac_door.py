@@ -81,17 +81,16 @@ def _simulate(app_name, gain, user, duration, start_deg, plant="native"):
     from powerassist.diagrams.fspac_door import make_fspac_door_diagram, simulate_fspac
 
     app = door_apparatus(app_name)
-    if plant == "fmu":
+    if plant in ("fmu", "fmu3"):
         from powerassist.fmu_build import ensure_fmu
         from powerassist.systems.fmu_door_plant import FmuDoorPlant
 
-        d = make_fspac_door_diagram(
-            app, gain, user, plant=FmuDoorPlant(app.plant, ensure_fmu("door"))
-        )
+        fmu = ensure_fmu("door", fmi_version="3.0" if plant == "fmu3" else "2.0")
+        d = make_fspac_door_diagram(app, gain, user, plant=FmuDoorPlant(app.plant, fmu))
     elif plant == "native":
         d = make_fspac_door_diagram(app, gain, user)
     else:
-        raise ValueError(f"plant must be 'native' or 'fmu'; got {plant!r}")
+        raise ValueError(f"plant must be 'native', 'fmu' or 'fmu3'; got {plant!r}")
     th0 = np.radians(app.release_angle_deg if user == "weight" else start_deg)
     return simulate_fspac(d, duration, th0)
 
@@ -115,16 +114,17 @@ def run(
     """Simulate the 8 cases (2 apparatus x 2 gains x 2 inputs) and compute the metrics.
 
     The cases run through :func:`powerassist.sweep.run_sweep` (``executor``, ``resume``,
-    ``work_dir/sweep.jsonl``). ``plant="fmu"`` swaps the native door for the door FMU (Model
+    ``work_dir/sweep.jsonl``). ``plant="fmu"`` (``"fmu3"``: its FMI 3.0 build) swaps the native door for the door FMU (Model
     Exchange, built from ``fmus/door`` on first use).
     """
     from powerassist.sweep import run_sweep
 
     cfg = config or (FspacDoorConfig.quick() if quick else FspacDoorConfig())
-    if plant == "fmu":
+    if plant in ("fmu", "fmu3"):
         from powerassist.fmu_build import ensure_fmu
 
-        ensure_fmu("door")  # build once here, not in every worker
+        # build once here, not in every worker
+        ensure_fmu("door", fmi_version="3.0" if plant == "fmu3" else "2.0")
     cases = {}
     for a in APPARATUS:
         for u in INPUTS:

@@ -198,13 +198,13 @@ def _plant_factory(app, plant: str):
     """``None`` (the native DoorPlant) or a maker of door FMU plants (Model Exchange)."""
     if plant == "native":
         return lambda: None
-    if plant == "fmu":
+    if plant in ("fmu", "fmu3"):
         from powerassist.fmu_build import ensure_fmu
         from powerassist.systems.fmu_door_plant import FmuDoorPlant
 
-        path = ensure_fmu("door")
+        path = ensure_fmu("door", fmi_version="3.0" if plant == "fmu3" else "2.0")
         return lambda: FmuDoorPlant(app.plant, path)
-    raise ValueError(f"plant must be 'native' or 'fmu'; got {plant!r}")
+    raise ValueError(f"plant must be 'native', 'fmu' or 'fmu3'; got {plant!r}")
 
 
 def analyze(
@@ -219,8 +219,9 @@ def analyze(
         Operating velocities, log-spaced over ``[v1/20, v3]`` plus 0, v1 and v3.
     validate : bool
         Also run the three non-linear simulations (a few seconds).
-    plant : {"native", "fmu"}
+    plant : {"native", "fmu", "fmu3"}
         The door plant of the linearised and simulated loops: ``DoorPlant`` or the door FMU
+        (FMI 2.0, or its FMI 3.0 build)
         (linearised through its FMI directional derivatives by :func:`powerassist.linearize`).
     """
     from powerassist.diagrams.fspac_linearization import fspac_loop

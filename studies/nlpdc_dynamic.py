@@ -95,12 +95,13 @@ def _plant(name: str):
         from powerassist.systems.multibody_arm_plant import MultibodyArmPlant
 
         return MultibodyArmPlant()
-    if name == "fmu":
+    if name in ("fmu", "fmu3"):
         from powerassist.fmu_build import ensure_fmu
         from powerassist.systems.fmu_arm_plant import FmuArmPlant
 
-        return FmuArmPlant(None, ensure_fmu("two_link_arm"))
-    raise ValueError(f"plant must be 'native', 'multibody' or 'fmu'; got {name!r}")
+        version = "3.0" if name == "fmu3" else "2.0"
+        return FmuArmPlant(None, ensure_fmu("two_link_arm", fmi_version=version))
+    raise ValueError(f"plant must be 'native', 'multibody', 'fmu' or 'fmu3'; got {name!r}")
 
 
 def _single(method, dist, duration, log=None, plant="native"):

@@ -477,22 +477,24 @@ def test_arm_fmu_reproduces_the_native_plant(method, tmp_path):
     assert settling(b, 0.01)[0][0] == pytest.approx(settling(a, 0.01)[0][0], abs=1e-6)
 
 
-def test_nlpdc_single_runs_with_the_arm_fmu():
+@pytest.mark.parametrize("plant", ["fmu", "fmu3"])
+def test_nlpdc_single_runs_with_the_arm_fmu(plant):
     from powerassist.studies import nlpdc_dynamic
 
     cfg = nlpdc_dynamic.NlpdcConfig(theta2_deg=(15,), theta_des_step_deg=90.0)
     a = nlpdc_dynamic.run(cfg)
-    b = nlpdc_dynamic.run(cfg, plant="fmu")
+    b = nlpdc_dynamic.run(cfg, plant=plant)
     for k in ("pdc_st_90", "pdc_errtot_90", "nlpdc_st_90", "nlpdc_errtot_90"):
         assert b.metrics[k] == pytest.approx(a.metrics[k], rel=1e-6)
 
 
-def test_infnorm_time_responses_with_the_arm_fmu():
+@pytest.mark.parametrize("plant", ["fmu", "fmu3"])
+def test_infnorm_time_responses_with_the_arm_fmu(plant):
     from powerassist.studies import infnorm_dynamic
 
     cfg = infnorm_dynamic.InfnormConfig(sweep_configs_deg=(), response_time=0.5)
     a = infnorm_dynamic.run(cfg)
-    b = infnorm_dynamic.run(cfg, plant="fmu")
+    b = infnorm_dynamic.run(cfg, plant=plant)
     for k in (
         "tau_max_2norm",
         "tau_max_infnorm",
@@ -569,12 +571,13 @@ def test_non_finite_values_stop_with_an_error_naming_the_call(tmp_path, fmi):
     assert s._freed
 
 
-def test_fspac_analysis_with_the_door_fmu_equals_the_native_one():
+@pytest.mark.parametrize("plant", ["fmu", "fmu3"])
+def test_fspac_analysis_with_the_door_fmu_equals_the_native_one(plant):
     # issue #5 sec. 2: "The FSPAC analysis uses it with an FMU plant" (analyze fspac --plant fmu)
     from powerassist.studies.fspac_stability import analyze
 
     nat = analyze("high", n_velocities=6, validate=False)
-    fmu = analyze("high", n_velocities=6, validate=False, plant="fmu")
+    fmu = analyze("high", n_velocities=6, validate=False, plant=plant)
     # the plant Jacobians agree to ~1e-9 (test above); K_max(v) is ill-conditioned in the loop
     # matrix near v3 (measured: a random 1e-12 relative perturbation of L.A moves K_max(v3) by up
     # to 8e-4, slow modes near z = 1), so K_max is compared at 1e-3, the margins at 1e-5
