@@ -586,3 +586,13 @@ def test_fspac_analysis_with_the_door_fmu_equals_the_native_one(plant):
     assert fmu.phase_crossover == pytest.approx(nat.phase_crossover, rel=1e-5)
     assert fmu.circle_sector == pytest.approx(nat.circle_sector, rel=1e-5)
     assert fmu.circle_holds == nat.circle_holds
+
+
+def test_directional_derivative_flag_is_read_from_the_xml(ball):
+    # fmpy 0.3.32 reads FMI 3.0's providesDirectionalDerivatives as False; we read the XML
+    md = fmpy.read_model_description(str(ball))
+    s = FmuModelExchangeSystem(ball)
+    assert s.provides_directional_derivative
+    if md.fmiVersion == "3.0":
+        assert not md.modelExchange.providesDirectionalDerivative  # fmpy's misreading, still there
+    s.free()
