@@ -119,26 +119,23 @@ def _rhs(y, xd0, xd1, par, Tv, V, method, out):
         Fy[k] = (-b * Tv[k, 0] + a * Tv[k, 1]) / det
         ang[k] = np.arctan2(Fy[k], Fx[k]) % two_pi
     sg = 1.0 if s2 > 0 else -1.0
-    k_in = -1
-    k_best = 0
+    # the sector holding theta (Tab. 5.2), else the nearest one; its dist and span are kept
+    k = -1
     best = np.inf
-    for k in range(6):
-        kn = (k + 1) % 6
-        dist = (sg * (theta - ang[k])) % two_pi
-        span = (sg * (ang[kn] - ang[k])) % two_pi
+    dist_k = span_k = 0.0
+    for j in range(6):
+        dist = (sg * (theta - ang[j])) % two_pi
+        span = (sg * (ang[(j + 1) % 6] - ang[j])) % two_pi
         if dist < span:
-            k_in = k
+            k, dist_k, span_k = j, dist, span
             break
         if dist - span < best:
             best = dist - span
-            k_best = k
-    k = k_in if k_in >= 0 else k_best
+            k, dist_k, span_k = j, dist, span
     kn = (k + 1) % 6
     act = np.empty(6)
     if method == 0:  # PDC: linear interpolation between the vertices (Tab. I)
-        dist = (sg * (theta - ang[k])) % two_pi
-        span = (sg * (ang[kn] - ang[k])) % two_pi
-        frac = dist / span
+        frac = dist_k / span_k
         for i in range(6):
             act[i] = V[k, i] + (V[kn, i] - V[k, i]) * frac
         Fm0 = Fx[k] + frac * (Fx[kn] - Fx[k])

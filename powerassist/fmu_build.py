@@ -17,7 +17,6 @@ import zipfile
 from pathlib import Path
 
 FRAMEWORK_DIR = Path(__file__).resolve().parent.parent / "fmus" / "framework"
-FRAMEWORK = FRAMEWORK_DIR / "fmi2_framework.c"
 FRAMEWORK_FILES = {
     "2.0": ("fmi2_framework.c", "model_core.h"),
     "3.0": ("fmi3_framework.c", "model_core.h"),

@@ -67,12 +67,13 @@ def fmu_simulate(
     """
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import LogVectorOutput
+    from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
     from powerassist.systems.fmu_co_simulation_system import FmuCoSimulationSystem
     from powerassist.systems.fmu_model_exchange_system import (
         FmuModelExchangeSystem,
         open_model_description,
+        port_name,
     )
 
     md = open_model_description(path)
@@ -102,10 +103,6 @@ def fmu_simulate(
         s = b.AddSystem(FmuCoSimulationSystem(path, h, parameters=start or None))
     else:
         raise ValueError(f"interface must be 'me' or 'cs'; got {interface!r}")
-    from pydrake.systems.primitives import ConstantVectorSource
-
-    from powerassist.systems.fmu_model_exchange_system import port_name
-
     for n, value in held.items():
         src = b.AddSystem(ConstantVectorSource([value]))
         b.Connect(src.get_output_port(0), s.GetInputPort(port_name(n)))

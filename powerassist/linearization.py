@@ -305,9 +305,7 @@ def _node_jacobians(system, context, step) -> _Jacobians:
 def _composed(system, context, u_port, y_port, step):
     import control
 
-    if context.num_discrete_state_groups():
-        raise ValueError(f"{system.get_name()}: linearize handles continuous-time systems")
-    J = _node_jacobians(system, context, step)
+    J = _node_jacobians(system, context, step)  # linearize() has refused discrete states
     cols = (
         np.arange(J.u_off[int(u_port.get_index())], J.u_off[int(u_port.get_index()) + 1])
         if u_port is not None

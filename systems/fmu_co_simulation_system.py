@@ -11,16 +11,16 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from powerassist.systems._ports import eval_input
 from powerassist.systems.fmu_model_exchange_system import (
     FmuError,
+    FmuInstanceOwner,
     interface_attributes,
     load_fmu,
     open_fmi_interface,
     port_name,
-    release_fmu,
     select_variables,
 )
 
 
-class FmuCoSimulationSystem(LeafSystem):
+class FmuCoSimulationSystem(FmuInstanceOwner, LeafSystem):
     """Run an FMI 2.0 or 3.0 Co-Simulation FMU inside a Drake diagram.
 
     Every ``step`` seconds a periodic update sets the inputs and calls ``doStep``; the
@@ -99,14 +99,6 @@ class FmuCoSimulationSystem(LeafSystem):
             context.get_mutable_discrete_state(self._y).SetFromVector(self._read_outputs())
         context.get_mutable_abstract_state(self._fmu_state).set_value(self._save_state())
 
-    def _call(self, fn, *args, variable=None, **kwargs):
-        try:
-            return getattr(self._fmu, fn)(*args, **kwargs)
-        except Exception as err:
-            where = f" (variable {variable!r})" if variable else ""
-            self.free()
-            raise FmuError(f"FMU {self._path.name}: {fn}{where} failed: {err}") from err
-
     def _init_instance(self):
         self._call("instantiate")
         self._call("setupExperiment", startTime=0.0)
@@ -166,13 +158,3 @@ class FmuCoSimulationSystem(LeafSystem):
             state.get_mutable_discrete_state(self._y).SetFromVector(self._read_outputs())
         state.get_mutable_abstract_state(self._fmu_state).set_value(self._save_state())
         return EventStatus.Succeeded()
-
-    def free(self) -> None:
-        """Terminate and free the instance and its unzipped files (safe to call twice)."""
-        if getattr(self, "_freed", True):
-            return
-        self._freed = True
-        release_fmu(self._fmu, self._tmp)
-
-    def __del__(self):
-        self.free()

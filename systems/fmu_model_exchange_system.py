@@ -162,7 +162,34 @@ def _open_model_description(path: Path):
     return md
 
 
-class FmuModelExchangeSystem(LeafSystem):
+class FmuInstanceOwner:
+    """What both FMU wrappers share: FMI calls whose errors name the FMU, and freeing.
+
+    A subclass sets ``_path``, ``_fmu`` (fmpy object), ``_tmp`` (unzip folder) and
+    ``_freed = False`` once the FMU is loaded.
+    """
+
+    def _call(self, fn: str, *args, variable: str | None = None, **kwargs):
+        """Call ``fmu.fn``; on failure free the instance and raise :class:`FmuError` naming the call."""
+        try:
+            return getattr(self._fmu, fn)(*args, **kwargs)
+        except Exception as err:
+            where = f" (variable {variable!r})" if variable else ""
+            self.free()
+            raise FmuError(f"FMU {self._path.name}: {fn}{where} failed: {err}") from err
+
+    def free(self) -> None:
+        """Terminate and free the FMU instance and its unzipped files (safe to call twice)."""
+        if getattr(self, "_freed", True):
+            return
+        self._freed = True
+        release_fmu(self._fmu, self._tmp)
+
+    def __del__(self):
+        self.free()
+
+
+class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
     """Run an FMI 2.0 or 3.0 Model Exchange FMU inside a Drake diagram.
 
     Parameters
@@ -280,15 +307,6 @@ class FmuModelExchangeSystem(LeafSystem):
         self._in_vrs = {n: self._vars[n].valueReference for n in self._inputs}
         self._fast = self._fast_calls(is_fmi3(md))
 
-    # ---- FMI calls with errors that name the FMU, the call and the variable ----------------
-    def _call(self, fn: str, *args, variable: str | None = None, **kwargs):
-        try:
-            return getattr(self._fmu, fn)(*args, **kwargs)
-        except Exception as err:
-            where = f" (variable {variable!r})" if variable else ""
-            self.free()
-            raise FmuError(f"FMU {self._path.name}: {fn}{where} failed: {err}") from err
-
     def _event_iteration(self):
         self._call("enterEventMode")
         while True:
@@ -310,6 +328,10 @@ class FmuModelExchangeSystem(LeafSystem):
             == "true"
         )
 
+    def _require_directional_derivative(self) -> None:
+        if not self.provides_directional_derivative:
+            raise FmuError(f"FMU {self._path.name}: does not provide directional derivatives")
+
     def directional_derivative(self, context, unknowns, knowns, seed) -> np.ndarray:
         """``d(unknowns)/d(knowns) . seed`` from ``fmi2GetDirectionalDerivative`` at ``context``.
 
@@ -320,8 +342,7 @@ class FmuModelExchangeSystem(LeafSystem):
         FmuError
             If the FMU does not provide directional derivatives, or a name is unknown.
         """
-        if not self.provides_directional_derivative:
-            raise FmuError(f"FMU {self._path.name}: does not provide directional derivatives")
+        self._require_directional_derivative()
         for n in [*unknowns, *knowns]:
             if n not in self._vars:
                 raise FmuError(f"FMU {self._path.name}: unknown variable {n!r}")
@@ -344,8 +365,7 @@ class FmuModelExchangeSystem(LeafSystem):
         FmuError
             If the FMU does not provide directional derivatives.
         """
-        if not self.provides_directional_derivative:
-            raise FmuError(f"FMU {self._path.name}: does not provide directional derivatives")
+        self._require_directional_derivative()
         ders = [u.variable for u in self._md.derivatives]
         states = [v.derivative for v in ders]
         if any(s is None for s in states):
@@ -398,16 +418,6 @@ class FmuModelExchangeSystem(LeafSystem):
         buf = (ctypes.c_double * n)()
         self._call(fn, buf, n)
         return np.array(buf[:], dtype=float)
-
-    def free(self) -> None:
-        """Terminate and free the FMU instance and its unzipped files (safe to call twice)."""
-        if getattr(self, "_freed", True):
-            return
-        self._freed = True
-        release_fmu(self._fmu, self._tmp)
-
-    def __del__(self):
-        self.free()
 
     # ---- evaluation --------------------------------------------------------------------
     def _sync(self, context, inputs=None):
