@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test,cluster]'
-	$(PY) -m powerassist.fmu_build > $(VENV)/fmu-build.log 2>&1 || (cat $(VENV)/fmu-build.log; exit 1)
+	$(PY) -m powerassist.fmus.build > $(VENV)/fmu-build.log 2>&1 || (cat $(VENV)/fmu-build.log; exit 1)
 	$(PY) -m powerassist.diagrams.arm_batch  # compile the sweep kernels into numba's cache
 	@touch $@
 

@@ -22,9 +22,9 @@ from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from powerassist.fmu_build import ensure_fmu
-from powerassist.systems.door_apparatus import HIGH_FRICTION
-from powerassist.systems.fmu_door_plant import FmuDoorPlant, door_fmu_parameters
+from powerassist.fmus.build import ensure_fmu
+from powerassist.systems.door.door_apparatus import HIGH_FRICTION
+from powerassist.systems.door.fmu_door_plant import FmuDoorPlant, door_fmu_parameters
 
 FORCE, TORQUE = 20.0, 2.0
 

@@ -20,17 +20,21 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from powerassist.core.sweep import run_sweep
 from powerassist.diagrams.arm_batch import warm_up
 from powerassist.studies.nlpdc_dynamic import NlpdcConfig, _sweep
-from powerassist.sweep import run_sweep
-from powerassist.systems.arm_control import max_force_activations
-from powerassist.systems.arm_controllers import PAPER_GAINS, desired_positions
-from powerassist.systems.arm_dynamics import (
+from powerassist.systems.arm.arm_control import max_force_activations
+from powerassist.systems.arm.arm_controllers import PAPER_GAINS, desired_positions
+from powerassist.systems.arm.arm_dynamics import (
     TwoLinkArmParameters,
     forward_dynamics,
     forward_kinematics,
 )
-from powerassist.systems.redundancy import TRANSMISSION, MuscleLimits, activations_to_torques
+from powerassist.systems.redundancy.resolution import (
+    TRANSMISSION,
+    MuscleLimits,
+    activations_to_torques,
+)
 
 DIST, DURATION = 0.01, 3.0
 FULL_GRID = 2 * 31 * 360

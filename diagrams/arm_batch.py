@@ -31,9 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from powerassist.systems.arm_dynamics import TwoLinkArmParameters
-from powerassist.systems.arm_kinematics import check_in_workspace
-from powerassist.systems.redundancy import TRANSMISSION, MuscleLimits, vertex_activations
+from powerassist.systems.arm.arm_dynamics import TwoLinkArmParameters
+from powerassist.systems.arm.arm_kinematics import check_in_workspace
+from powerassist.systems.redundancy.resolution import TRANSMISSION, MuscleLimits, vertex_activations
 
 METHODS = {"pdc": 0, "nlpdc": 1}
 
@@ -408,8 +408,8 @@ def _rhs_batch(x, Xd, par, Tv, V, method, out):
 
 def _defaults(params, gains, limits):
     from powerassist.diagrams.arm_closed_loop import NONSATURATING_LIMITS
-    from powerassist.systems.arm_control import SINGULAR_MARGIN
-    from powerassist.systems.arm_controllers import PAPER_GAINS
+    from powerassist.systems.arm.arm_control import SINGULAR_MARGIN
+    from powerassist.systems.arm.arm_controllers import PAPER_GAINS
 
     return _pack(
         params or TwoLinkArmParameters(),
@@ -438,7 +438,7 @@ def closed_loop_derivatives(
     The same function the batch integrator steps; exposed for tests and for users' own
     integrators (e.g. a fixed-step reference).
     """
-    from powerassist.systems.arm_control import SINGULAR_MARGIN
+    from powerassist.systems.arm.arm_control import SINGULAR_MARGIN
 
     m = _method(method, "closed_loop_derivatives")
     par, Tv, V = _defaults(params, gains, limits)
@@ -500,7 +500,7 @@ def simulate_settling(
         workspace, or an arm that reaches a singular configuration or diverges (naming the arm,
         its target and the time).
     """
-    from powerassist.systems.arm_control import SINGULAR_MARGIN
+    from powerassist.systems.arm.arm_control import SINGULAR_MARGIN
 
     m = _method(method, "simulate_settling")
     p = params or TwoLinkArmParameters()

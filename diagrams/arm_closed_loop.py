@@ -13,17 +13,17 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
-from powerassist.systems.arm_controllers import (
+from powerassist.systems.arm.arm_controllers import (
     PAPER_GAINS,
     MaxForceArmController,
     OperationalSpacePdController,
 )
-from powerassist.systems.arm_dynamics import TwoLinkArmParameters, forward_kinematics
-from powerassist.systems.arm_kinematics import check_in_workspace
-from powerassist.systems.biarticular_transmission import BiarticularTransmission
-from powerassist.systems.muscle_model import MuscleModel
-from powerassist.systems.redundancy import MuscleLimits
-from powerassist.systems.two_link_arm_plant import TwoLinkArmPlant
+from powerassist.systems.arm.arm_dynamics import TwoLinkArmParameters, forward_kinematics
+from powerassist.systems.arm.arm_kinematics import check_in_workspace
+from powerassist.systems.arm.biarticular_transmission import BiarticularTransmission
+from powerassist.systems.arm.muscle_model import MuscleModel
+from powerassist.systems.arm.two_link_arm_plant import TwoLinkArmPlant
+from powerassist.systems.redundancy.resolution import MuscleLimits
 
 CONTROLLERS = ("two_norm", "infinity_norm", "pdc", "nlpdc")
 
@@ -54,7 +54,7 @@ def make_arm_diagram(
         Ensemble size.
     limit_mode, tau_max
         Actuator limit for the 2-norm / infinity-norm controllers (see
-        :class:`~powerassist.systems.arm_controllers.OperationalSpacePdController`).
+        :class:`~powerassist.systems.arm.arm_controllers.OperationalSpacePdController`).
     limits : MuscleLimits
         Maximum muscle forces for PDC / NLPDC (default :data:`NONSATURATING_LIMITS`).
     plant : System, optional
@@ -123,7 +123,7 @@ def _arm_logger(diagram: Diagram, log, params: TwoLinkArmParameters, X_des: np.n
     """A Simulator monitor writing every step's signals of every arm to ``log`` (an McapLog)."""
     from pydrake.systems.framework import EventStatus
 
-    from powerassist.systems.arm_kinematics import end_effector_force
+    from powerassist.systems.arm.arm_kinematics import end_effector_force
 
     n = X_des.shape[0]
     has_act = diagram.HasOutputPort("muscle_activation")
@@ -192,7 +192,7 @@ def simulate_arms(
     """Simulate from rest at configurations ``q0`` (rad, ``(N, 2)`` or ``(2,)``) towards ``X_des``.
 
     Uses Drake's error-controlled RK3 with dense output (Hermite interpolation between steps).
-    With ``log`` (an open :class:`~powerassist.logs.McapLog`) every step's q, qdot, X, X_des,
+    With ``log`` (an open :class:`~powerassist.core.logs.McapLog`) every step's q, qdot, X, X_des,
     err, T, tau, activations and F of every arm are logged as the run goes, so a run that fails
     keeps what it logged.
 

@@ -23,23 +23,23 @@ from pydrake.systems.primitives import (
     Multiplexer,
 )
 
-from powerassist.systems.disturbance_observer import DisturbanceObserver
-from powerassist.systems.door_apparatus import DoorApparatus
-from powerassist.systems.door_drive import DoorDrive
-from powerassist.systems.door_encoder import DoorEncoder
-from powerassist.systems.door_plant import DoorPlant
-from powerassist.systems.hand_contact_input import (
+from powerassist.systems.door.door_apparatus import DoorApparatus
+from powerassist.systems.door.door_drive import DoorDrive
+from powerassist.systems.door.door_encoder import DoorEncoder
+from powerassist.systems.door.door_plant import DoorPlant
+from powerassist.systems.door.hand_contact_input import (
     HandContactInput,
     HandParameters,
     default_hand_schedule,
 )
-from powerassist.systems.hanging_weight_input import HangingWeightInput
-from powerassist.systems.model_impedance import ModelImpedance
-from powerassist.systems.velocity_dependent_triangular_gain import (
+from powerassist.systems.door.hanging_weight_input import HangingWeightInput
+from powerassist.systems.fspac.disturbance_observer import DisturbanceObserver
+from powerassist.systems.fspac.model_impedance import ModelImpedance
+from powerassist.systems.fspac.velocity_dependent_triangular_gain import (
     ConstantFeedbackGain,
     VelocityDependentTriangularGain,
 )
-from powerassist.systems.velocity_estimator import VelocityEstimator
+from powerassist.systems.fspac.velocity_estimator import VelocityEstimator
 
 GAINS = ("constant", "vdtg")
 INPUTS = ("weight", "hand", "none")

@@ -9,7 +9,7 @@ equilibrium):
   continuous, then discretised with a zero-order hold at the controller's period (the drive
   holds the force between samples, so this is exact for the linear part);
 - the controller, discrete at its own period, with the loop broken at the feedback gain, by
-  AutoDiffXd through Drake's discrete update (:mod:`powerassist.linearization`; Drake's
+  AutoDiffXd through Drake's discrete update (:mod:`powerassist.analysis.linearization`; Drake's
   ``Linearize`` rejects a diagram whose discrete state is in several groups).
 
 python-control joins them into ``L(z)``, the loop the gain sees: with ``y = -(v_m - v_a)`` the
@@ -30,13 +30,13 @@ from pydrake.systems.primitives import (
     Multiplexer,
 )
 
+from powerassist.analysis.linearization import discrete_taylor_approximation, linearize
+from powerassist.analysis.stability import remove_fixed_modes
 from powerassist.diagrams.fspac_door import make_fspac_controller
-from powerassist.linearization import discrete_taylor_approximation, linearize
-from powerassist.stability import remove_fixed_modes
-from powerassist.systems.door_apparatus import DoorApparatus
-from powerassist.systems.door_encoder import DoorEncoder
-from powerassist.systems.door_plant import DoorPlant, friction_force
-from powerassist.systems.velocity_dependent_triangular_gain import vdtg_gain
+from powerassist.systems.door.door_apparatus import DoorApparatus
+from powerassist.systems.door.door_encoder import DoorEncoder
+from powerassist.systems.door.door_plant import DoorPlant, friction_force
+from powerassist.systems.fspac.velocity_dependent_triangular_gain import vdtg_gain
 
 
 @dataclass(frozen=True)
@@ -88,7 +88,7 @@ def linearize_plant(
     ``freeze_angle`` drops the dependence of the dynamics on the door angle (the transmission
     ``h(theta)`` varies slowly as the door moves): a frozen-parameter analysis of the velocity
     loop. The angle itself is then a pure integrator that the velocity loop cannot see, which
-    :func:`powerassist.stability.fixed_modes` recognises.
+    :func:`powerassist.analysis.stability.fixed_modes` recognises.
     """
     b = DiagramBuilder()
     pl = b.AddNamedSystem("plant", plant if plant is not None else DoorPlant(apparatus.plant))

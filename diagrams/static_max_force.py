@@ -8,11 +8,11 @@ from __future__ import annotations
 
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
-from powerassist.systems.end_effector_statics import EndEffectorStatics
-from powerassist.systems.lp_resolver import LinearProgrammingResolver
-from powerassist.systems.nlpdc_resolver import NlpdcResolver
-from powerassist.systems.pdc_resolver import PdcResolver
-from powerassist.systems.redundancy import METHODS, MuscleLimits
+from powerassist.systems.redundancy.end_effector_statics import EndEffectorStatics
+from powerassist.systems.redundancy.lp_resolver import LinearProgrammingResolver
+from powerassist.systems.redundancy.nlpdc_resolver import NlpdcResolver
+from powerassist.systems.redundancy.pdc_resolver import PdcResolver
+from powerassist.systems.redundancy.resolution import METHODS, MuscleLimits
 
 _MAX_FORCE_RESOLVERS = {
     "pdc": PdcResolver,

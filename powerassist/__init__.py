@@ -24,7 +24,7 @@ __all__ = ["__version__", "linearize"]
 
 def __getattr__(name):  # lazy: importing powerassist does not import pydrake
     if name == "linearize":
-        from powerassist.linearization import linearize
+        from powerassist.analysis.linearization import linearize
 
         return linearize
     raise AttributeError(f"module 'powerassist' has no attribute {name!r}")

@@ -2,6 +2,6 @@
 
 import sys
 
-from powerassist.cli import main
+from powerassist.app.cli import main
 
 sys.exit(main())

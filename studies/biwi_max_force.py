@@ -38,9 +38,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from powerassist.results import Check, Results
-from powerassist.systems import redundancy as rr
-from powerassist.systems.arm_kinematics import direction_vector
+from powerassist.core.results import Check, Results
+from powerassist.systems.arm.arm_kinematics import direction_vector
+from powerassist.systems.redundancy import resolution as rr
 
 NAME = "biwi_max_force"
 TITLE = "BiWi static maximum force: PDC, 2-norm, LP, infinity norm, NLPDC"
@@ -405,7 +405,7 @@ _LABELS = {
 
 def plot(results: Results, out_dir: Path) -> list[str]:
     """Write the study's PNG figures into ``out_dir``; return their file names."""
-    from powerassist.plotting import pyplot, save
+    from powerassist.core.plotting import pyplot, save
 
     plt = pyplot()
 
@@ -523,7 +523,7 @@ def plot(results: Results, out_dir: Path) -> list[str]:
 
 
 def _plot_example(results: Results, out_dir: Path, plt) -> str:
-    from powerassist.plotting import save
+    from powerassist.core.plotting import save
 
     p = results.parameters
     q = np.radians(p["example_q_deg"])

@@ -15,7 +15,7 @@ Fig. 4.12, Sec. 4.2.2        weight_home_time_vdtg_high          ~1.3 s      ~1.
 ===========================  ==================================  ==========  =========  ================
 
 The real plants (inertia, friction, drive geometry, encoder) are not in the thesis; they are
-assumptions documented in :mod:`powerassist.systems.door_apparatus`. The experiments' numbers
+assumptions documented in :mod:`powerassist.systems.door.door_apparatus`. The experiments' numbers
 are read off plots of measurements, so the study checks the claims they support (VD-TG gives
 more torque early, reaches the home limit sooner) and reports the values beside the documents'.
 
@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from powerassist.results import Check, Results
-from powerassist.systems.door_apparatus import door_apparatus
-from powerassist.systems.velocity_dependent_triangular_gain import vdtg_crossings, vdtg_gain
+from powerassist.core.results import Check, Results
+from powerassist.systems.door.door_apparatus import door_apparatus
+from powerassist.systems.fspac.velocity_dependent_triangular_gain import vdtg_crossings, vdtg_gain
 
 NAME = "fspac_door"
 TITLE = "FSPAC door: constant impedance vs VD-TG on the low- and high-friction apparatus"
@@ -82,8 +82,8 @@ def _simulate(app_name, gain, user, duration, start_deg, plant="native"):
 
     app = door_apparatus(app_name)
     if plant in ("fmu", "fmu3"):
-        from powerassist.fmu_build import ensure_fmu
-        from powerassist.systems.fmu_door_plant import FmuDoorPlant
+        from powerassist.fmus.build import ensure_fmu
+        from powerassist.systems.door.fmu_door_plant import FmuDoorPlant
 
         fmu = ensure_fmu("door", fmi_version="3.0" if plant == "fmu3" else "2.0")
         d = make_fspac_door_diagram(app, gain, user, plant=FmuDoorPlant(app.plant, fmu))
@@ -113,15 +113,15 @@ def run(
 ) -> Results:
     """Simulate the 8 cases (2 apparatus x 2 gains x 2 inputs) and compute the metrics.
 
-    The cases run through :func:`powerassist.sweep.run_sweep` (``executor``, ``resume``,
+    The cases run through :func:`powerassist.core.sweep.run_sweep` (``executor``, ``resume``,
     ``work_dir/sweep.jsonl``). ``plant="fmu"`` (``"fmu3"``: its FMI 3.0 build) swaps the native door for the door FMU (Model
     Exchange, built from ``fmus/door`` on first use).
     """
-    from powerassist.sweep import run_sweep
+    from powerassist.core.sweep import run_sweep
 
     cfg = config or (FspacDoorConfig.quick() if quick else FspacDoorConfig())
     if plant in ("fmu", "fmu3"):
-        from powerassist.fmu_build import ensure_fmu
+        from powerassist.fmus.build import ensure_fmu
 
         # build once here, not in every worker
         ensure_fmu("door", fmi_version="3.0" if plant == "fmu3" else "2.0")
@@ -280,7 +280,7 @@ def run(
     )
     notes = [
         "The plants' inertia, friction, linkage, encoders and the pulley are assumptions "
-        "(systems/door_apparatus.py); the controller parameters are the thesis' Tabs. 4.3-4.6.",
+        "(systems/door/door_apparatus.py); the controller parameters are the thesis' Tabs. 4.3-4.6.",
         "With the thesis' gains (0.6 and 1.7 N m s/rad against B_n = 4.4 and 29.15 N m s/rad) the "
         "assist is a small fraction of the input torque: the steady-state door admittance rises by "
         "about 2 % (low friction); most assistance comes in transients, where v_m leads v_a.",
@@ -301,7 +301,7 @@ def run(
 
 def plot(results: Results, out_dir: Path) -> list[str]:
     """Figures like thesis Figs. 4.7-4.12 (time plots) and 4.13 (gains)."""
-    from powerassist.plotting import pyplot, save
+    from powerassist.core.plotting import pyplot, save
 
     plt = pyplot()
 

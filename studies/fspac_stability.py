@@ -35,10 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
-from powerassist import stability as st
-from powerassist.results import Check, Results
-from powerassist.systems.door_apparatus import door_apparatus
-from powerassist.systems.velocity_dependent_triangular_gain import vdtg_gain
+from powerassist.analysis import stability as st
+from powerassist.core.results import Check, Results
+from powerassist.systems.door.door_apparatus import door_apparatus
+from powerassist.systems.fspac.velocity_dependent_triangular_gain import vdtg_gain
 
 NAME = "fspac_stability"
 TITLE = "FSPAC with VD-TG: margins, K_max(v), circle criterion, describing function, validated by simulation"
@@ -153,7 +153,7 @@ def validate_by_simulation(
     """
     from powerassist.diagrams.fspac_door import make_fspac_door_diagram, simulate_fspac
     from powerassist.diagrams.fspac_linearization import operating_point, set_controller_state
-    from powerassist.systems.velocity_dependent_triangular_gain import ConstantFeedbackGain
+    from powerassist.systems.fspac.velocity_dependent_triangular_gain import ConstantFeedbackGain
 
     app = door_apparatus(apparatus_name)
     if gain == "vdtg":
@@ -199,8 +199,8 @@ def _plant_factory(app, plant: str):
     if plant == "native":
         return lambda: None
     if plant in ("fmu", "fmu3"):
-        from powerassist.fmu_build import ensure_fmu
-        from powerassist.systems.fmu_door_plant import FmuDoorPlant
+        from powerassist.fmus.build import ensure_fmu
+        from powerassist.systems.door.fmu_door_plant import FmuDoorPlant
 
         path = ensure_fmu("door", fmi_version="3.0" if plant == "fmu3" else "2.0")
         return lambda: FmuDoorPlant(app.plant, path)
@@ -302,7 +302,7 @@ def analyze(
 
 def write_analysis(res: FspacAnalysis, out_dir: Path, suffix: str = "") -> list[str]:
     """bode.png, nyquist.png, gain_vs_margin.png and margins.json (names get ``suffix``)."""
-    from powerassist.plotting import pyplot, save
+    from powerassist.core.plotting import pyplot, save
 
     plt = pyplot()
 
@@ -393,7 +393,7 @@ def write_analysis(res: FspacAnalysis, out_dir: Path, suffix: str = "") -> list[
     fig, ax = plt.subplots(figsize=(8, 5))
     vs = res.velocities
     vv = np.linspace(0, res.v3 * 1.05, 600)
-    from powerassist.systems.velocity_dependent_triangular_gain import VdtgParameters
+    from powerassist.systems.fspac.velocity_dependent_triangular_gain import VdtgParameters
 
     p = door_apparatus(res.apparatus).controller.vdtg
     assert isinstance(p, VdtgParameters)

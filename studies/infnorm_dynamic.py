@@ -24,17 +24,17 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from powerassist.core.results import Check, Results
 from powerassist.diagrams.arm_closed_loop import make_arm_diagram, simulate_arms
-from powerassist.results import Check, Results
-from powerassist.systems.arm_control import operational_space_pd, resolve_with_limit
-from powerassist.systems.arm_controllers import PAPER_GAINS, desired_positions
-from powerassist.systems.arm_dynamics import (
+from powerassist.systems.arm.arm_control import operational_space_pd, resolve_with_limit
+from powerassist.systems.arm.arm_controllers import PAPER_GAINS, desired_positions
+from powerassist.systems.arm.arm_dynamics import (
     TwoLinkArmParameters,
     forward_dynamics,
     forward_kinematics,
     jacobian_dot_qdot,
 )
-from powerassist.systems.arm_kinematics import TRANSMISSION, jacobian
+from powerassist.systems.arm.arm_kinematics import TRANSMISSION, jacobian
 
 NAME = "infnorm_dynamic"
 TITLE = "Infinity norm vs 2-norm in closed loop: actuator torque and end-effector acceleration"
@@ -90,7 +90,7 @@ def special_directions(q0, p: TwoLinkArmParameters, dist: float) -> tuple[np.nda
     where the 2-norm solution is also the infinity-norm one: ``T1 = -T2``, ``T2 = T1/2`` or
     ``T1 = T2/2`` (equal limits).
     """
-    from powerassist.systems.arm_dynamics import mass_matrix
+    from powerassist.systems.arm.arm_dynamics import mass_matrix
 
     q0 = np.asarray(q0, dtype=float)
     K = PAPER_GAINS[0] * dist * mass_matrix(q0, p) @ np.linalg.inv(jacobian(q0, p.lengths))
@@ -249,7 +249,7 @@ def run(
 
 
 def plot(results: Results, out_dir: Path) -> list[str]:
-    from powerassist.plotting import pyplot, save
+    from powerassist.core.plotting import pyplot, save
 
     plt = pyplot()
 

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from powerassist.results import Check, Results
+from powerassist.core.results import Check, Results
 
 NAME = "nlpdc_dynamic"
 TITLE = "NLPDC vs PDC in closed loop: settling time and position error"
@@ -67,7 +67,7 @@ class NlpdcConfig:
 def _sweep(args):
     """One theta2 of the grid: all directions of one method as one batch (or one Drake ensemble)."""
     method, theta2_deg, step_deg, dist, duration, tol, engine = args
-    from powerassist.systems.arm_controllers import desired_positions
+    from powerassist.systems.arm.arm_controllers import desired_positions
 
     th = np.radians(np.arange(0.0, 360.0, step_deg))
     q0 = np.tile(np.radians([0.0, theta2_deg]), (len(th), 1))
@@ -92,12 +92,12 @@ def _plant(name: str):
     if name == "native":
         return None
     if name == "multibody":
-        from powerassist.systems.multibody_arm_plant import MultibodyArmPlant
+        from powerassist.systems.arm.multibody_arm_plant import MultibodyArmPlant
 
         return MultibodyArmPlant()
     if name in ("fmu", "fmu3"):
-        from powerassist.fmu_build import ensure_fmu
-        from powerassist.systems.fmu_arm_plant import FmuArmPlant
+        from powerassist.fmus.build import ensure_fmu
+        from powerassist.systems.arm.fmu_arm_plant import FmuArmPlant
 
         version = "3.0" if name == "fmu3" else "2.0"
         return FmuArmPlant(None, ensure_fmu("two_link_arm", fmi_version=version))
@@ -106,8 +106,8 @@ def _plant(name: str):
 
 def _single(method, dist, duration, log=None, plant="native"):
     from powerassist.diagrams.arm_closed_loop import make_arm_diagram, simulate_arms
-    from powerassist.systems.arm_controllers import desired_positions
-    from powerassist.systems.arm_dynamics import forward_kinematics
+    from powerassist.systems.arm.arm_controllers import desired_positions
+    from powerassist.systems.arm.arm_dynamics import forward_kinematics
 
     q0 = np.radians([0.0, 15.0])
     Xd = desired_positions(q0, np.radians(90.0), dist)
@@ -131,11 +131,11 @@ def run(
 ) -> Results:
     """The step runs, the theta2 = 15 deg sweep and the full grid.
 
-    ``executor``, ``resume`` and ``work_dir`` go to :func:`powerassist.sweep.run_sweep` (the grid
+    ``executor``, ``resume`` and ``work_dir`` go to :func:`powerassist.core.sweep.run_sweep` (the grid
     is stored in ``work_dir/sweep.jsonl``); ``log`` (an open McapLog) records the two step runs.
     """
+    from powerassist.core.sweep import run_sweep
     from powerassist.diagrams.arm_closed_loop import settling
-    from powerassist.sweep import run_sweep
 
     cfg = config or (NlpdcConfig.quick() if quick else NlpdcConfig())
     if plant is not None:
@@ -265,7 +265,7 @@ def run(
 
 
 def plot(results: Results, out_dir: Path) -> list[str]:
-    from powerassist.plotting import pyplot, save
+    from powerassist.core.plotting import pyplot, save
 
     plt = pyplot()
 

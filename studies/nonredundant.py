@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from powerassist.results import Check, Results
-from powerassist.systems.arm_kinematics import joint_torque_direction
+from powerassist.core.results import Check, Results
+from powerassist.systems.arm.arm_kinematics import joint_torque_direction
 
 NAME = "nonredundant"
 TITLE = "Non-redundant arms: mono-mono vs mono-bi, statics and tracking with a disturbance"
@@ -70,14 +70,14 @@ def simulate_tracking(configuration: str, cfg: NonredundantConfig):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import Adder, LogVectorOutput
 
-    from powerassist.systems.arm_dynamics import TwoLinkArmParameters
-    from powerassist.systems.nonredundant_arm import (
+    from powerassist.systems.arm.arm_dynamics import TwoLinkArmParameters
+    from powerassist.systems.arm.nonredundant_arm import (
         CartesianCubicPathSource,
         NonRedundantSaturation,
         TipForceDisturbance,
         inverse_kinematics,
     )
-    from powerassist.systems.two_link_arm_plant import TwoLinkArmPlant
+    from powerassist.systems.arm.two_link_arm_plant import TwoLinkArmPlant
 
     p = TwoLinkArmParameters(inertias=(cfg.inertia,) * 2, joint_damping=(cfg.damping,) * 2)
     kp, ki, kd = cfg.pid
@@ -179,8 +179,8 @@ def run(config: NonredundantConfig | None = None, quick: bool = False) -> Result
         None,
         "|theta1 error| at the end of the run",
     )
-    from powerassist.systems.arm_kinematics import jacobian
-    from powerassist.systems.nonredundant_arm import cubic_path, inverse_kinematics
+    from powerassist.systems.arm.arm_kinematics import jacobian
+    from powerassist.systems.arm.nonredundant_arm import cubic_path, inverse_kinematics
 
     x3 = cubic_path(cfg.disturbance_window[0], 1.0, 1.8, 5.0)[0]
     q3 = inverse_kinematics(np.array([x3, 0.0]), (1.0, 1.0))
@@ -214,7 +214,7 @@ def run(config: NonredundantConfig | None = None, quick: bool = False) -> Result
 
 
 def plot(results: Results, out_dir: Path) -> list[str]:
-    from powerassist.plotting import pyplot, save
+    from powerassist.core.plotting import pyplot, save
 
     plt = pyplot()
 

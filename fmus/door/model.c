@@ -4,7 +4,7 @@
  *   M = J_door + m h^2,  h = ds/dtheta (slider position s along the rail)
  *   F_f(v) = b v + (F_c + (F_s - F_c) exp(-(v/v_s)^2)) tanh(v / v_eps)
  *
- * Sources: thesis Sec. 4.1, eqs. (4.2)-(4.3); parameters from systems/door_apparatus.py. */
+ * Sources: thesis Sec. 4.1, eqs. (4.2)-(4.3); parameters from systems/door/door_apparatus.py. */
 #include <math.h>
 
 #include "model.h"
@@ -54,7 +54,7 @@ static double friction(const double *r, double v) {
 }
 
 void model_defaults(double *r) {
-    /* the low-friction apparatus of systems/door_apparatus.py */
+    /* the low-friction apparatus of systems/door/door_apparatus.py */
     r[THETA] = 1.0908307824964558; r[OMEGA] = 0; r[FORCE] = 0; r[TAU_EXT] = 0;
     r[J_DOOR] = 5.0; r[B_HINGE] = 0.5; r[MASS] = 3.0;
     r[VISCOUS] = 20.0; r[COULOMB] = 4.0; r[STATIC] = 6.0; r[V_STRIBECK] = 5e-4; r[V_EPS] = 5e-5;

@@ -3,7 +3,7 @@
  * The FMI 3.0 twin of fmi2_framework.c, with the same model callbacks (model.h, model.c) and the
  * same version-independent parts (model_core.h). All variables are Float64, addressed by value
  * reference = index; event indicator k is the local variable with value reference NR + k (FMI 3
- * declares event indicators as variables) and the independent variable time has NR + NZ. The build (powerassist.fmu_build) writes the FMI 3.0
+ * declares event indicators as variables) and the independent variable time has NR + NZ. The build (powerassist.fmus.build) writes the FMI 3.0
  * modelDescription.xml and buildDescription.xml from the model's FMI 2.0 description.
  * Functions for types and features the models do not have (integers, strings, clocks, ...)
  * exist and return fmi3Error with a log message, so every importer can load the binary.

@@ -1,5 +1,5 @@
 /* Two-link planar arm of the infinity-norm and NLPDC papers (horizontal plane, no gravity).
- * The same equations as powerassist.systems.two_link_arm_plant (tested to agree). */
+ * The same equations as powerassist.systems.arm.two_link_arm_plant (tested to agree). */
 #define MODEL_GUID "{a3f1c2d4-7b6e-4e2a-8c19-52d0b7e6f300}"
 #define NR 24
 #define NX 4

@@ -1,0 +1,240 @@
+"""Build the project's FMUs from their C sources (FMI 2.0 and 3.0, Model Exchange and Co-Simulation).
+
+A model folder holds ``modelDescription.xml`` (FMI 2.0), ``model.h`` and ``model.c``; the FMI
+functions come from ``fmus/framework/fmi2_framework.c`` or ``fmi3_framework.c`` (sharing
+``model_core.h``). For FMI 3.0 the build writes the FMI 3.0 ``modelDescription.xml`` and
+``sources/buildDescription.xml`` from the FMI 2.0 description (:func:`fmi3_model_description`),
+so one model source gives both versions. :func:`build_fmu` lays out a source FMU, compiles the
+platform binary with ``fmpy.build.build_platform_binary`` (cmake and a C compiler), and zips the
+result. Binaries are built, never committed.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+
+FRAMEWORK_DIR = Path(__file__).resolve().parent / "framework"
+FRAMEWORK_FILES = {
+    "2.0": ("fmi2_framework.c", "model_core.h"),
+    "3.0": ("fmi3_framework.c", "model_core.h"),
+}
+
+#: Where built FMUs are cached (never committed; see .gitignore).
+FMU_CACHE = Path(__file__).resolve().parent.parent / "build" / "fmus"
+
+
+def model_source(name: str) -> Path:
+    """The source folder of one of the project's FMUs (``fmus/NAME``)."""
+    here = Path(__file__).resolve().parent / name
+    if (here / "modelDescription.xml").exists():
+        return here
+    from importlib.resources import files
+
+    return Path(str(files("powerassist.fmus") / name))
+
+
+def ensure_fmu(name: str, cache: Path | None = None, fmi_version: str = "2.0") -> Path:
+    """The binary FMU of the project's model ``name``, built on first use (or when sources change).
+
+    ``fmi_version`` ``"2.0"`` gives ``build/fmus/NAME.fmu``, ``"3.0"`` ``build/fmus/NAME_fmi3.fmu``.
+    """
+    src = model_source(name)
+    suffix = "" if fmi_version == "2.0" else "_fmi3"
+    out = Path(cache or FMU_CACHE) / f"{name}{suffix}.fmu"
+    sources = [*src.iterdir(), *(_framework_source(f) for f in _framework_files(fmi_version))]
+    newest = max(f.stat().st_mtime for f in sources if f.is_file())
+    if not out.exists() or out.stat().st_mtime < newest:
+        build_fmu(src, out, fmi_version)
+    return out
+
+
+def _framework_files(fmi_version: str):
+    if fmi_version not in FRAMEWORK_FILES:
+        raise ValueError(f"fmi_version must be '2.0' or '3.0'; got {fmi_version!r}")
+    return FRAMEWORK_FILES[fmi_version]
+
+
+def _framework_source(name: str = "fmi2_framework.c") -> Path:
+    if (FRAMEWORK_DIR / name).exists():
+        return FRAMEWORK_DIR / name
+    from importlib.resources import files
+
+    return Path(str(files("powerassist.fmus") / "framework" / name))
+
+
+def fmi3_model_description(fmi2_xml: bytes | str) -> tuple[str, str]:
+    """``(modelDescription.xml, buildDescription.xml)`` of FMI 3.0 from one of our FMI 2.0 descriptions.
+
+    Our models address every variable by value reference = index and are all Reals. FMI 3.0
+    declares event indicators as variables: indicator ``k`` becomes the local Float64 ``z[k]``
+    with value reference ``NR + k``, and the independent variable ``time`` has ``NR + NZ`` (what
+    ``fmi3_framework.c`` serves). ``derivative`` and the
+    ModelStructure's dependencies change from 1-based indices to value references, and
+    ``completedIntegratorStepNotNeeded`` becomes ``needsCompletedIntegratorStep``.
+    """
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(fmi2_xml)
+    svs = root.findall("ModelVariables/ScalarVariable")
+    vr_of = {i + 1: sv.get("valueReference") for i, sv in enumerate(svs)}
+    nr = len(svs)
+    nz = int(root.get("numberOfEventIndicators", "0"))
+    md = ET.Element(
+        "fmiModelDescription",
+        {
+            "fmiVersion": "3.0",
+            "modelName": root.get("modelName"),
+            "instantiationToken": root.get("guid"),
+            "description": root.get("description", "") + " (FMI 3.0 build)",
+            "generationTool": "powerassist (FMI 3.0 from the FMI 2.0 description)",
+        },
+    )
+    ident = None
+    for tag in ("ModelExchange", "CoSimulation"):
+        node = root.find(tag)
+        if node is None:
+            continue
+        ident = node.get("modelIdentifier")
+        attrs = {"modelIdentifier": ident}
+        for k2, k3 in (
+            ("canGetAndSetFMUstate", "canGetAndSetFMUState"),
+            ("canSerializeFMUstate", "canSerializeFMUState"),
+            ("providesDirectionalDerivative", "providesDirectionalDerivatives"),
+            ("canHandleVariableCommunicationStepSize", "canHandleVariableCommunicationStepSize"),
+        ):
+            if node.get(k2) is not None:
+                attrs[k3] = node.get(k2)
+        if tag == "ModelExchange":
+            not_needed = node.get("completedIntegratorStepNotNeeded", "false") == "true"
+            attrs["needsCompletedIntegratorStep"] = "false" if not_needed else "true"
+        ET.SubElement(md, tag, attrs)
+    for tag in ("UnitDefinitions", "DefaultExperiment"):
+        if root.find(tag) is not None:
+            md.append(root.find(tag))
+    mv = ET.SubElement(md, "ModelVariables")
+    for sv in svs:
+        real = sv.find("Real")
+        if real is None:
+            raise ValueError(f"fmi3_model_description: {sv.get('name')!r} is not a Real")
+        attrs = {
+            k: v
+            for k, v in sv.attrib.items()
+            if k in ("name", "valueReference", "description", "causality", "variability", "initial")
+        }
+        for k, v in real.attrib.items():
+            attrs[k] = vr_of[int(v)] if k == "derivative" else v
+        ET.SubElement(mv, "Float64", attrs)
+    for k in range(nz):
+        ET.SubElement(
+            mv,
+            "Float64",
+            {
+                "name": f"z[{k}]",
+                "valueReference": str(nr + k),
+                "causality": "local",
+                "variability": "continuous",
+                "description": f"event indicator {k}",
+            },
+        )
+    ET.SubElement(
+        mv,
+        "Float64",
+        {
+            "name": "time",
+            "valueReference": str(nr + nz),
+            "causality": "independent",
+            "variability": "continuous",
+            "description": "time in s",
+        },
+    )
+    ms = ET.SubElement(md, "ModelStructure")
+    for tag2, tag3 in (
+        ("Outputs", "Output"),
+        ("Derivatives", "ContinuousStateDerivative"),
+        ("InitialUnknowns", "InitialUnknown"),
+    ):
+        for u in root.findall(f"ModelStructure/{tag2}/Unknown"):
+            attrs = {"valueReference": vr_of[int(u.get("index"))]}
+            if u.get("dependencies") is not None:
+                attrs["dependencies"] = " ".join(
+                    vr_of[int(i)] for i in u.get("dependencies").split()
+                )
+                if u.get("dependenciesKind") is not None:
+                    attrs["dependenciesKind"] = u.get("dependenciesKind")
+            ET.SubElement(ms, tag3, attrs)
+    for k in range(nz):
+        ET.SubElement(ms, "EventIndicator", {"valueReference": str(nr + k)})
+    ET.indent(md)
+    build = ET.Element("fmiBuildDescription", {"fmiVersion": "3.0"})
+    cfg = ET.SubElement(build, "BuildConfiguration", {"modelIdentifier": ident})
+    files = ET.SubElement(cfg, "SourceFileSet", {"language": "C99"})
+    for name in ("model.c", "fmi3_framework.c"):
+        ET.SubElement(files, "SourceFile", {"name": name})
+    ET.indent(build)
+    head = '<?xml version="1.0" encoding="UTF-8"?>\n'
+    return head + ET.tostring(md, encoding="unicode"), head + ET.tostring(build, encoding="unicode")
+
+
+def build_fmu(model_dir: Path, out_path: Path, fmi_version: str = "2.0") -> Path:
+    """Compile ``model_dir`` into the binary FMU ``out_path`` (returned), FMI 2.0 or 3.0.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the model folder lacks ``modelDescription.xml``, ``model.c`` or ``model.h``.
+    RuntimeError
+        If the compiler fails (the message names the model and the step).
+    """
+    from fmpy.build import build_platform_binary
+
+    model_dir, out_path = Path(model_dir), Path(out_path)
+    framework = _framework_files(fmi_version)
+    for name in ("modelDescription.xml", "model.c", "model.h"):
+        if not (model_dir / name).exists():
+            raise FileNotFoundError(f"build_fmu: {model_dir} has no {name}")
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp) / "fmu"
+        (root / "sources").mkdir(parents=True)
+        if fmi_version == "2.0":
+            shutil.copy(model_dir / "modelDescription.xml", root / "modelDescription.xml")
+        else:
+            md, bd = fmi3_model_description((model_dir / "modelDescription.xml").read_bytes())
+            (root / "modelDescription.xml").write_text(md, encoding="utf-8")
+            (root / "sources" / "buildDescription.xml").write_text(bd, encoding="utf-8")
+        for name in ("model.c", "model.h"):
+            shutil.copy(model_dir / name, root / "sources" / name)
+        for name in framework:
+            shutil.copy(_framework_source(name), root / "sources" / name)
+        (Path(tmp) / "build").mkdir()
+        try:
+            build_platform_binary(root, build_dir=Path(tmp) / "build")
+        except Exception as err:  # subprocess errors from cmake or the compiler
+            raise RuntimeError(
+                f"build_fmu: compiling {model_dir.name} (FMI {fmi_version}) failed: {err}"
+            ) from err
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        with zipfile.ZipFile(out_path, "w", zipfile.ZIP_DEFLATED) as zf:
+            for f in sorted(root.rglob("*")):
+                if f.is_file():
+                    zf.write(f, f.relative_to(root).as_posix())
+    return out_path
+
+
+#: The project's own FMU models (folders of ``fmus/``).
+PROJECT_FMUS = ("door", "two_link_arm")
+
+
+def main(argv=None) -> int:
+    """``python -m powerassist.fmus.build``: build every project FMU into ``build/fmus``."""
+    for name in PROJECT_FMUS:
+        for version in ("2.0", "3.0"):
+            path = ensure_fmu(name, fmi_version=version)
+            print(f"built {path} (FMI {version})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

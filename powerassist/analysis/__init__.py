@@ -1,0 +1,1 @@
+"""Linearization of Drake diagrams (native or FMU) and the stability tools that use it."""

@@ -1,0 +1,279 @@
+"""The ``powerassist`` command line.
+
+::
+
+    powerassist studies                       list the studies and what they reproduce
+    powerassist run STUDY|all [--quick] [--out DIR]
+    powerassist report [--out DIR]            REPORT.md and report.html from DIR/*/results.json
+    powerassist analyze fspac --apparatus low|high [--out DIR] [--plant native|fmu|fmu3]
+    powerassist fmu info FMU | fmu simulate FMU [--interface me|cs] [--stop-time T] [--step H]
+                                                [--start NAME=VALUE ...] [--out FILE.csv]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from powerassist import __version__
+
+
+def _cmd_studies(args) -> int:
+    from powerassist.studies import all_studies
+
+    for name, mod in all_studies().items():
+        print(f"{name}: {mod.TITLE}")
+        for art in mod.ARTEFACTS:
+            print(f"    - {art}")
+    return 0
+
+
+def run_study(
+    name: str,
+    out: Path,
+    quick: bool = False,
+    executor: str | None = None,
+    resume: bool = False,
+    log: bool = False,
+    plant: str = "native",
+) -> dict[str, str]:
+    """Run one study, write its results and figures under ``out/NAME``; return the verdicts.
+
+    Studies that sweep take ``executor``, ``resume`` and a ``work_dir`` for their sweep store;
+    studies that log take ``log`` (an open McapLog on ``out/NAME/runs.mcap``).
+    """
+    import inspect
+
+    from powerassist.core.logs import McapLog
+    from powerassist.studies import get_study
+
+    mod = get_study(name)
+    t0 = time.perf_counter()
+    study_dir = Path(out) / name
+    params = inspect.signature(mod.run).parameters
+    kwargs = {}
+    if "executor" in params:
+        kwargs.update(executor=executor, resume=resume, work_dir=study_dir)
+    if plant != "native":
+        if "plant" not in params:
+            raise SystemExit(f"powerassist run: study {name!r} has no --plant option (only native)")
+        kwargs["plant"] = plant
+    if log and "log" in params:
+        with McapLog(study_dir / "runs.mcap") as mlog:
+            results = mod.run(quick=quick, log=mlog, **kwargs)
+        print(f"{name}: {mlog.count} log messages -> {study_dir}/runs.mcap")
+    else:
+        if log:
+            print(
+                f"{name}: this study has no single runs to log (--log applies to nlpdc_dynamic)",
+                file=sys.stderr,
+            )
+        results = mod.run(quick=quick, **kwargs)
+    results.save(study_dir)  # results first: a failing plot loses no numbers
+    results.figures = mod.plot(results, study_dir)
+    results.save(study_dir)
+    verdicts = results.verdicts()
+    n_fail = sum(v == "fail" for v in verdicts.values())
+    n_pass = sum(v == "pass" for v in verdicts.values())
+    print(
+        f"{name}: {n_pass} pass, {n_fail} fail, {len(verdicts) - n_pass - n_fail} reported "
+        f"({time.perf_counter() - t0:.1f} s) -> {study_dir}/results.json"
+    )
+    for k, v in verdicts.items():
+        if v == "fail":
+            print(
+                f"    FAIL {k}: reproduced {results.metrics[k]!r}, document {results.checks[k].document!r}"
+            )
+    return verdicts
+
+
+def _cmd_run(args) -> int:
+    from powerassist.app.report import write_report
+    from powerassist.studies import STUDY_MODULES
+
+    names = list(STUDY_MODULES) if args.study == "all" else [args.study]
+    unknown = [n for n in names if n not in STUDY_MODULES]
+    if unknown:
+        print(
+            f"powerassist run: unknown study {unknown[0]!r}; known: all, {', '.join(STUDY_MODULES)}",
+            file=sys.stderr,
+        )
+        return 2
+    failed = False
+    if args.plant != "native" and args.study == "all":
+        print(
+            "powerassist run: --plant applies to one study (fspac_door, infnorm_dynamic or nlpdc_dynamic), not to all",
+            file=sys.stderr,
+        )
+        return 2
+    for name in names:
+        verdicts = run_study(
+            name,
+            args.out,
+            quick=args.quick,
+            executor=args.executor,
+            resume=args.resume,
+            log=args.log,
+            plant=args.plant,
+        )
+        failed |= any(v == "fail" for v in verdicts.values())
+    if args.study == "all":
+        md, html = write_report(args.out)
+        print(f"report: {md} and {html}")
+    return 1 if (failed and args.strict) else 0
+
+
+def _cmd_report(args) -> int:
+    from powerassist.app.report import write_report
+
+    try:
+        md, html = write_report(args.out)
+    except FileNotFoundError as err:
+        print(f"powerassist report: {err}", file=sys.stderr)
+        return 2
+    print(f"report: {md} and {html}")
+    return 0
+
+
+def _cmd_analyze_fspac(args) -> int:
+    from powerassist.studies.fspac_stability import analyze, write_analysis
+
+    out = args.out or Path("out") / f"analyze_fspac_{args.apparatus}"
+    t0 = time.perf_counter()
+    res = analyze(
+        args.apparatus,
+        n_velocities=args.velocities,
+        validate=not args.no_validate,
+        plant=args.plant,
+    )
+    files = write_analysis(res, out)
+    m = res.margins_json()
+    print(
+        f"FSPAC {args.apparatus} friction, loop broken at the feedback gain ({time.perf_counter() - t0:.1f} s):"
+    )
+    print(
+        f"  constant gain {res.constant_gain:g} N m s/rad at v = {res.nominal_velocity:g} rad/s: "
+        f"gain margin {res.gain_margin:.4g} ({m['gain_margin_dB']:.1f} dB), phase margin "
+        f"{'none (|K L| < 1)' if not np.isfinite(res.phase_margin_deg) else f'{res.phase_margin_deg:.1f} deg'}"
+    )
+    active = res.velocities >= res.v1
+    print(
+        f"  K_max over [v1, v3] = [{res.v1:g}, {res.v3:g}] rad/s: min {np.min(res.k_max[active]):.4g} N m s/rad "
+        f"(VGmax = {res.vg_max:g})"
+    )
+    print(
+        f"  circle criterion, sector [0, {res.vg_max:g}]: {'holds' if res.circle_holds else 'does not hold'} "
+        f"(certifies up to {res.circle_sector:.4g})"
+    )
+    print(f"  describing function: {len(res.df_intersections)} limit cycle(s) predicted")
+    for k, v in res.validation.items():
+        if isinstance(v, dict):
+            print(f"  simulation, {k} (K = {v['gain']:.4g}): {v['verdict']}")
+    print(f"  wrote {', '.join(files)} and margins.json to {out}/")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="powerassist",
+        description="Reproduce and extend the power-assist and bi-articular arm studies "
+        "(Drake diagrams, redundancy resolvers, FSPAC).",
+    )
+    p.add_argument("--version", action="version", version=f"powerassist {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    s = sub.add_parser("studies", help="list every study and the document artefacts it reproduces")
+    s.set_defaults(func=_cmd_studies)
+
+    r = sub.add_parser("run", help="run one study, or all of them (then also write the report)")
+    r.add_argument("study", help="a study name from `powerassist studies`, or `all`")
+    r.add_argument("--quick", action="store_true", help="reduced sweep, for smoke tests")
+    r.add_argument("--out", type=Path, default=Path("out"), help="output folder (default: out/)")
+    r.add_argument(
+        "--strict", action="store_true", help="exit with status 1 if any document check fails"
+    )
+    r.add_argument(
+        "--executor",
+        default="local",
+        help="where sweep cases run: local (a process pool over all cores, default), dask-local "
+        "(a dask LocalCluster), or dask://HOST:PORT (needs powerassist[cluster])",
+    )
+    r.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted sweep from out/STUDY/sweep.jsonl",
+    )
+    r.add_argument(
+        "--log",
+        action="store_true",
+        help="write the single runs' signals to out/STUDY/runs.mcap (Foxglove)",
+    )
+    r.add_argument(
+        "--plant",
+        choices=["native", "fmu", "fmu3", "multibody"],
+        default="native",
+        help="the plant of fspac_door (native or the door FMU) or of the single runs of "
+        "infnorm_dynamic and nlpdc_dynamic (native, the arm FMU, or the MultibodyPlant from URDF); "
+        "fmu is the FMI 2.0 build, fmu3 the FMI 3.0 one; FMUs are built on first use",
+    )
+    r.set_defaults(func=_cmd_run)
+
+    an = sub.add_parser("analyze", help="frequency-domain stability analyses")
+    an_sub = an.add_subparsers(dest="what", required=True, metavar="WHAT")
+    fs = an_sub.add_parser(
+        "fspac",
+        help="FSPAC door: Bode, Nyquist, margins, K_max(v), circle criterion, describing function",
+        description="Linearise the FSPAC closed loop from its Drake diagram at operating velocities "
+        "across [0, v3], break it at the feedback gain, and write bode.png, nyquist.png, "
+        "gain_vs_margin.png and margins.json. Gains in N m s/rad, velocities in rad/s.",
+    )
+    fs.add_argument(
+        "--apparatus",
+        choices=["low", "high"],
+        required=True,
+        help="low: linear motor (low friction); high: ballscrew (high friction)",
+    )
+    fs.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: out/analyze_fspac_APPARATUS)",
+    )
+    fs.add_argument(
+        "--velocities", type=int, default=40, help="number of operating velocities (default 40)"
+    )
+    fs.add_argument(
+        "--no-validate", action="store_true", help="skip the validating non-linear simulations"
+    )
+    fs.add_argument(
+        "--plant",
+        choices=["native", "fmu", "fmu3"],
+        default="native",
+        help="door plant: native DoorPlant or the door FMU, FMI 2.0 (fmu) or 3.0 (fmu3), "
+        "linearised through its FMI directional derivatives",
+    )
+    fs.set_defaults(func=_cmd_analyze_fspac)
+
+    from powerassist.app.fmu_cli import add_parser as add_fmu_parser
+
+    add_fmu_parser(sub)
+
+    rep = sub.add_parser(
+        "report", help="write DIR/REPORT.md and DIR/report.html from DIR/*/results.json"
+    )
+    rep.add_argument("--out", type=Path, default=Path("out"), help="results folder (default: out/)")
+    rep.set_defaults(func=_cmd_report)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

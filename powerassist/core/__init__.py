@@ -1,0 +1,1 @@
+"""What every part of powerassist uses: results, input validation, sweeps, MCAP logs, plotting."""

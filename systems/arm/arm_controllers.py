@@ -1,0 +1,142 @@
+"""The two papers' arm controllers as Drake systems, vectorised over an ensemble of arms."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from powerassist.systems.arm.arm_control import (
+    max_force_activations,
+    operational_space_pd,
+    resolve_with_limit,
+)
+from powerassist.systems.arm.arm_dynamics import TwoLinkArmParameters
+from powerassist.systems.ports import errors_named, eval_input
+from powerassist.systems.redundancy.resolution import MuscleLimits
+
+#: P and D gains of both papers (Tab. I/II; zeta = D / (2 sqrt(P)) = 0.708, ERRATA 1).
+PAPER_GAINS = (39.5, 8.9)
+
+
+class OperationalSpacePdController(LeafSystem):
+    """Infinity-norm paper eq. (17) with a redundancy resolver and the actuator limit.
+
+    ``T = I(q) J^-1 (P (X_des - X) - D Xdot - Jdot qdot)``, resolved into three actuator
+    torques by the 2-norm or the infinity norm, and limited to ``tau_max`` (Nm; a scalar or one
+    per arm): ``limit_mode="none"``
+    (actuator_lim = 1), ``"loop"`` (actuator_lim = 2, the paper's ``T (1 - 0.001 j)`` loop) or
+    ``"exact"`` (the exact largest scaling).
+
+    Ports
+    -----
+    Input ``state``: arm states (per arm: q, qdot), rad, rad/s.
+    Input ``desired_position``: ``X_des`` per arm, m.
+    Output ``actuator_torque``: per arm, Nm.
+    Output ``desired_joint_torque``: ``T`` of eq. (17) before the limit, per arm, Nm.
+    """
+
+    def __init__(
+        self,
+        method: str,
+        params: TwoLinkArmParameters | None = None,
+        gains=PAPER_GAINS,
+        tau_max: float = 0.5760,
+        limit_mode: str = "none",
+        num_arms: int = 1,
+    ):
+        super().__init__()
+        if method not in ("two_norm", "infinity_norm"):
+            raise ValueError(
+                f"OperationalSpacePdController: method must be 'two_norm' or 'infinity_norm'; got {method!r}"
+            )
+        if limit_mode not in ("none", "loop", "exact"):
+            raise ValueError(
+                f"OperationalSpacePdController: limit_mode must be 'none', 'loop' or 'exact'; got {limit_mode!r}"
+            )
+        self._method, self._mode = method, limit_mode
+        self._tau_max = np.broadcast_to(np.asarray(tau_max, dtype=float), (int(num_arms),)).copy()
+        self._p = params or TwoLinkArmParameters()
+        self._P, self._D = (float(g) for g in gains)
+        self._n = int(num_arms)
+        self._x = self.DeclareVectorInputPort("state", 4 * self._n)
+        self._xd = self.DeclareVectorInputPort("desired_position", 2 * self._n)
+        self.DeclareVectorOutputPort("actuator_torque", 3 * self._n, self._calc_tau)
+        self.DeclareVectorOutputPort("desired_joint_torque", 2 * self._n, self._calc_T)
+
+    def _T(self, context):
+        x = eval_input(self, self._x, context).reshape(self._n, 4)
+        Xd = eval_input(self, self._xd, context).reshape(self._n, 2)
+        with errors_named(self, context, "computing eq. (17)"):
+            return operational_space_pd(x, Xd, self._p, self._P, self._D)
+
+    def _calc_T(self, context, output):
+        output.SetFromVector(self._T(context).ravel())
+
+    def _calc_tau(self, context, output):
+        tau = resolve_with_limit(self._T(context), self._method, self._tau_max, self._mode)
+        output.SetFromVector(tau.ravel())
+
+
+class MaxForceArmController(LeafSystem):
+    """NLPDC paper controller: PD virtual force, equivalent force direction, PDC or NLPDC.
+
+    Eq. (19) gives ``F^v``; with the inertia compensation of Fig. 6 the equivalent force is
+    ``F_eq = J^-T I J^-1 (F^v - Jdot qdot)`` (ERRATA); the maximum-force activations for its
+    direction (PDC Tab. I / NLPDC) are scaled by ``|F_eq| / |F^max|`` (eq. (20)).
+
+    Ports
+    -----
+    Input ``state``, ``desired_position`` as :class:`OperationalSpacePdController`.
+    Output ``muscle_activation``: per arm, N.
+    Output ``equivalent_force``: ``F_eq`` per arm, N.
+    """
+
+    def __init__(
+        self,
+        method: str,
+        params: TwoLinkArmParameters | None = None,
+        limits: MuscleLimits | None = None,
+        gains=PAPER_GAINS,
+        num_arms: int = 1,
+    ):
+        super().__init__()
+        if method not in ("pdc", "nlpdc"):
+            raise ValueError(
+                f"MaxForceArmController: method must be 'pdc' or 'nlpdc'; got {method!r}"
+            )
+        self._method = method
+        self._p = params or TwoLinkArmParameters()
+        self._limits = limits or MuscleLimits.symmetric()
+        self._P, self._D = (float(g) for g in gains)
+        self._n = int(num_arms)
+        self._x = self.DeclareVectorInputPort("state", 4 * self._n)
+        self._xd = self.DeclareVectorInputPort("desired_position", 2 * self._n)
+        self.DeclareVectorOutputPort(
+            "muscle_activation",
+            6 * self._n,
+            lambda c, o: o.SetFromVector(self._solve(c)[0].ravel()),
+        )
+        self.DeclareVectorOutputPort(
+            "equivalent_force", 2 * self._n, lambda c, o: o.SetFromVector(self._solve(c)[1].ravel())
+        )
+
+    def _solve(self, context):
+        x = eval_input(self, self._x, context).reshape(self._n, 4)
+        Xd = eval_input(self, self._xd, context).reshape(self._n, 2)
+        with errors_named(self, context, f"computing the {self._method} activations"):
+            return max_force_activations(
+                x, Xd, self._p, self._P, self._D, self._method, self._limits
+            )
+
+
+def desired_positions(
+    q0, theta_des, dist: float, params: TwoLinkArmParameters | None = None
+) -> np.ndarray:
+    """``X_des = X_ini + dist (cos theta_des, sin theta_des)`` (papers' eq. (14)/(18)), per arm."""
+    from powerassist.systems.arm.arm_dynamics import forward_kinematics
+
+    p = params or TwoLinkArmParameters()
+    q0 = np.atleast_2d(q0)
+    th = np.atleast_1d(theta_des)
+    X0 = forward_kinematics(q0, p.lengths)
+    return X0 + dist * np.stack([np.cos(th), np.sin(th)], -1)

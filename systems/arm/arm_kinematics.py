@@ -1,0 +1,153 @@
+"""Planar two-link arm kinematics and statics (thesis eqs. (5.9)-(5.12), (5.28)-(5.30)).
+
+Plain, vectorised numpy functions: every function accepts arrays of float or of AutoDiffXd,
+with any leading batch shape.
+
+References
+----------
+Salvucci, "Power Assist Robot Design Inspired by Biological Control and Actuation Mechanisms",
+PhD thesis, Univ. of Tokyo, 2011, Sec. 5.3, eqs. (5.9)-(5.12) and (5.28)-(5.30).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from powerassist.core.validation import as_array, positive, values_of
+
+#: Transmission matrix ``A`` of eq. (5.30): joint torques ``T = A tau``.
+TRANSMISSION = np.array([[1.0, 0.0, 1.0], [0.0, 1.0, 1.0]])
+
+#: Null-space direction of ``TRANSMISSION``: ``A @ NULL_DIRECTION == 0``.
+NULL_DIRECTION = np.array([-1.0, -1.0, 1.0])
+
+#: A configuration with ``|sin(theta2)|`` below this is treated as singular (``det J = l1 l2 sin
+#: theta2``); there the end-effector force is not determined by the joint torques.
+SINGULAR_SIN_TOL = 1e-9
+
+
+def check_lengths(lengths) -> np.ndarray:
+    """Return the link lengths ``(l1, l2)`` in m as a float array, checked positive."""
+    return positive(lengths, "link lengths (l1, l2) [m]", size=2)
+
+
+def check_in_workspace(X, lengths=(1.0, 1.0), where: str = "") -> None:
+    """Raise ``ValueError`` naming the first target ``X`` (``(N, 2)``, m) outside the workspace.
+
+    The workspace of the two-link arm is the annulus ``|l1 - l2| <= |X| <= l1 + l2``.
+    """
+    X = np.atleast_2d(np.asarray(X, dtype=float))
+    l1, l2 = lengths
+    r = np.hypot(X[:, 0], X[:, 1])
+    bad = (r > l1 + l2) | (r < abs(l1 - l2))
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise ValueError(
+            f"{where}: target {k} at ({X[k, 0]:.4g}, {X[k, 1]:.4g}) m is outside the workspace "
+            f"({abs(l1 - l2):g} <= |X| <= {l1 + l2:g} m)"
+        )
+
+
+def check_nonsingular(
+    q, lengths=(1.0, 1.0), where: str = "", tol: float = SINGULAR_SIN_TOL
+) -> np.ndarray:
+    """Raise ``ValueError`` if any configuration ``q`` is singular (theta2 = 0 or 180 deg).
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 2)
+        Joint angles (theta1, theta2) in rad.
+    lengths : array_like, shape (2,)
+        Link lengths (l1, l2) in m.
+    where : str
+        Context for the error message (e.g. ``"PDC resolver"``).
+    tol : float
+        Threshold on ``|sin theta2|`` (default :data:`SINGULAR_SIN_TOL`).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``q`` as an array.
+    """
+    q = as_array(q, "joint_position (theta1, theta2) [rad]", last_dim=2)
+    check_lengths(lengths)
+    s2 = np.sin(values_of(q)[..., 1])
+    bad = np.abs(s2) < tol
+    if bad.any():
+        qv = values_of(q).reshape(-1, 2)[int(np.argmax(bad.ravel()))]
+        prefix = f"{where}: " if where else ""
+        raise ValueError(
+            f"{prefix}singular arm configuration theta = ({np.degrees(qv[0]):.6g}, "
+            f"{np.degrees(qv[1]):.6g}) deg: theta2 = 0 or 180 deg makes the Jacobian singular "
+            f"(|sin theta2| = {abs(np.sin(qv[1])):.3g} < {tol:.3g}), so the "
+            "end-effector force is not determined by the joint torques"
+        )
+    return q
+
+
+def jacobian(q, lengths=(1.0, 1.0)) -> np.ndarray:
+    """Jacobian ``J(q)`` of the end-effector position, eq. (5.12).
+
+    Parameters
+    ----------
+    q : array_like, shape (..., 2)
+        Joint angles (theta1, theta2) in rad.
+    lengths : array_like, shape (2,)
+        Link lengths (l1, l2) in m.
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., 2, 2)
+        ``[[a, b], [c, d]]`` in m.
+    """
+    q = as_array(q, "joint_position (theta1, theta2) [rad]", last_dim=2)
+    l1, l2 = check_lengths(lengths)
+    t1 = q[..., 0]
+    t12 = q[..., 0] + q[..., 1]
+    a = -l1 * np.sin(t1) - l2 * np.sin(t12)
+    b = -l2 * np.sin(t12)
+    c = l1 * np.cos(t1) + l2 * np.cos(t12)
+    d = l2 * np.cos(t12)
+    return np.stack([np.stack([a, b], axis=-1), np.stack([c, d], axis=-1)], axis=-2)
+
+
+def direction_vector(theta_f) -> np.ndarray:
+    """Unit vector ``(cos theta_f, sin theta_f)``, shape ``(..., 2)``, for angles in rad."""
+    theta_f = as_array(theta_f, "force_direction theta_f [rad]")
+    return np.stack([np.cos(theta_f), np.sin(theta_f)], axis=-1)
+
+
+def joint_torque_direction(theta_f, q, lengths=(1.0, 1.0)) -> np.ndarray:
+    """``b(theta_f, q) = J(q)^T (cos theta_f, sin theta_f)``, eq. (5.36), shape ``(..., 2)``.
+
+    The joint torques that produce a force of magnitude ``F`` in direction ``theta_f`` are
+    ``T = F b``.
+    """
+    J = jacobian(q, lengths)
+    u = direction_vector(theta_f)
+    return np.einsum("...ji,...j->...i", J, u)
+
+
+def end_effector_force(joint_torque, q, lengths=(1.0, 1.0)) -> np.ndarray:
+    """End-effector force ``F = J(q)^-T T`` (eq. (5.11)) in N for joint torques ``T`` in Nm.
+
+    Raises
+    ------
+    ValueError
+        If ``q`` is singular, or the inputs are not finite or mis-shaped.
+    """
+    T = as_array(joint_torque, "joint_torque (T1, T2) [Nm]", last_dim=2)
+    q = check_nonsingular(q, lengths, where="end_effector_force")
+    J = jacobian(q, lengths)
+    a, b, c, d = J[..., 0, 0], J[..., 0, 1], J[..., 1, 0], J[..., 1, 1]
+    det = a * d - b * c
+    # J^T = [[a, c], [b, d]];  (J^T)^-1 = 1/det [[d, -c], [-b, a]]
+    fx = (d * T[..., 0] - c * T[..., 1]) / det
+    fy = (-b * T[..., 0] + a * T[..., 1]) / det
+    return np.stack([fx, fy], axis=-1)
+
+
+def joint_torque_from_actuators(actuator_torque) -> np.ndarray:
+    """Joint torques ``T = A tau`` (eqs. (5.9)-(5.10)) for actuator torques ``(tau1, tau2, tau3)``."""
+    tau = as_array(actuator_torque, "actuator_torque (tau1, tau2, tau3) [Nm]", last_dim=3)
+    return np.stack([tau[..., 0] + tau[..., 2], tau[..., 1] + tau[..., 2]], axis=-1)

@@ -1,0 +1,42 @@
+"""The six-muscle model: activations to actuator torques, tau_i = (f_i - e_i) r."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from powerassist.systems.ports import eval_input
+from powerassist.systems.redundancy.resolution import MuscleLimits, activations_to_torques
+
+
+class MuscleModel(LeafSystem):
+    """Three antagonistic pairs per arm; activations are clipped to ``[0, e_i^m]``, ``[0, f_i^m]``.
+
+    Ports
+    -----
+    Input ``muscle_activation``: ``(e1, f1, e2, f2, e3, f3)`` per arm, N.
+    Output ``actuator_torque``: ``(tau1, tau2, tau3)`` per arm, Nm (thesis eqs. (5.1)-(5.3)).
+    Output ``saturated``: 1 per arm where an activation hit its limit, else 0.
+    """
+
+    def __init__(self, limits: MuscleLimits, num_arms: int = 1):
+        super().__init__()
+        self._limits = limits
+        self._n = int(num_arms)
+        self._upper = np.tile(np.ravel(np.column_stack([limits.e, limits.f])), (self._n, 1))
+        self._act = self.DeclareVectorInputPort("muscle_activation", 6 * self._n)
+        self.DeclareVectorOutputPort("actuator_torque", 3 * self._n, self._calc)
+        self.DeclareVectorOutputPort("saturated", self._n, self._calc_sat)
+
+    def _activations(self, context):
+        return eval_input(self, self._act, context).reshape(self._n, 6)
+
+    def _calc(self, context, output):
+        a = np.clip(self._activations(context), 0.0, self._upper)
+        output.SetFromVector(activations_to_torques(a, self._limits.moment_arm).ravel())
+
+    def _calc_sat(self, context, output):
+        a = self._activations(context)
+        output.SetFromVector(
+            np.any((a < 0) | (a > self._upper * (1 + 1e-12)), axis=1).astype(float)
+        )

@@ -1,0 +1,115 @@
+"""Systems of the non-redundant arm study (thesis appendix E): saturation, path, disturbance."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from powerassist.systems.arm.arm_kinematics import jacobian
+from powerassist.systems.ports import eval_input
+
+CONFIGURATIONS = ("mono-mono", "mono-bi")
+
+
+def saturate(T_des, configuration: str, tau_max=(1.0, 1.0)):
+    """Actuator torques and the joint torques they give, thesis eqs. (E.11)-(E.12).
+
+    mono-mono: ``tau_i = sat(T_i)``, ``T = (tau1, tau2)`` (E.1)-(E.2). mono-bi:
+    ``tau3 = sat(T2)``, ``tau1 = sat(T1 - tau3)``, ``T = (tau1 + tau3, tau3)`` (E.3)-(E.4).
+    ``tau_max`` is the pair of limits of the two actuators (Nm).
+    """
+    T_des = np.asarray(T_des, dtype=float)
+    m_a, m_b = tau_max
+    if configuration == "mono-mono":
+        tau = np.stack([np.clip(T_des[..., 0], -m_a, m_a), np.clip(T_des[..., 1], -m_b, m_b)], -1)
+        return tau, tau
+    if configuration == "mono-bi":
+        t3 = np.clip(T_des[..., 1], -m_b, m_b)
+        t1 = np.clip(T_des[..., 0] - t3, -m_a, m_a)
+        return np.stack([t1, t3], -1), np.stack([t1 + t3, t3], -1)
+    raise ValueError(f"configuration must be one of {CONFIGURATIONS}; got {configuration!r}")
+
+
+class NonRedundantSaturation(LeafSystem):
+    """Two actuators, mono-mono or mono-bi, with the saturation algorithms (E.11)/(E.12).
+
+    Ports
+    -----
+    Input ``desired_joint_torque`` ``(T1*, T2*)``, Nm.
+    Output ``actuator_torque`` ``(tau1, tau2)`` or ``(tau1, tau3)``, Nm; ``joint_torque``, Nm.
+    """
+
+    def __init__(self, configuration: str, tau_max=(1.0, 1.0)):
+        super().__init__()
+        saturate(np.zeros(2), configuration, tau_max)  # validates the configuration
+        self._cfg, self._lim = configuration, tuple(float(v) for v in tau_max)
+        self._T = self.DeclareVectorInputPort("desired_joint_torque", 2)
+        self.DeclareVectorOutputPort(
+            "actuator_torque", 2, lambda c, o: o.SetFromVector(self._sat(c)[0])
+        )
+        self.DeclareVectorOutputPort(
+            "joint_torque", 2, lambda c, o: o.SetFromVector(self._sat(c)[1])
+        )
+
+    def _sat(self, context):
+        return saturate(eval_input(self, self._T, context), self._cfg, self._lim)
+
+
+def cubic_path(t, x0, xf, tf):
+    """Thesis eq. (E.13): position, velocity and acceleration along x (m, m/s, m/s^2)."""
+    t = np.clip(t, 0.0, tf)
+    d = xf - x0
+    return (
+        x0 + 3 * d * t**2 / tf**2 - 2 * d * t**3 / tf**3,
+        6 * d * t / tf**2 - 6 * d * t**2 / tf**3,
+        6 * d / tf**2 - 12 * d * t / tf**3,
+    )
+
+
+def inverse_kinematics(X, lengths, elbow: float = 1.0):
+    """Joint angles (rad) for end-effector ``X`` (m); ``elbow`` +1 or -1 picks the branch."""
+    l1, l2 = lengths
+    x, y = X[..., 0], X[..., 1]
+    c2 = (x * x + y * y - l1 * l1 - l2 * l2) / (2 * l1 * l2)
+    if np.any(np.abs(c2) > 1):
+        raise ValueError(f"inverse_kinematics: target {X} is outside the workspace")
+    t2 = elbow * np.arccos(c2)
+    t1 = np.arctan2(y, x) - np.arctan2(l2 * np.sin(t2), l1 + l2 * np.cos(t2))
+    return np.stack([t1, t2], -1)
+
+
+class CartesianCubicPathSource(LeafSystem):
+    """Desired joint state ``(q*, qdot*)`` along the straight cubic path of eq. (E.13), y = 0."""
+
+    def __init__(self, x0: float, xf: float, tf: float, lengths, elbow: float = 1.0):
+        super().__init__()
+        self._args = (x0, xf, tf)
+        self._lengths, self._elbow = tuple(lengths), elbow
+        self.DeclareVectorOutputPort("desired_state", 4, self._calc)
+
+    def _calc(self, context, output):
+        x, xd, _ = cubic_path(context.get_time(), *self._args)
+        q = inverse_kinematics(np.array([x, 0.0]), self._lengths, self._elbow)
+        J = jacobian(q, self._lengths)
+        qd = np.linalg.solve(J, [xd, 0.0])
+        output.SetFromVector(np.r_[q, qd])
+
+
+class TipForceDisturbance(LeafSystem):
+    """Joint torques ``J^T F`` of a force ``F`` (N) at the end effector during ``[t_on, t_off)``."""
+
+    def __init__(self, force, t_on: float, t_off: float, lengths):
+        super().__init__()
+        self._F = np.asarray(force, dtype=float)
+        self._t = (t_on, t_off)
+        self._lengths = tuple(lengths)
+        self._x = self.DeclareVectorInputPort("state", 4)
+        self.DeclareVectorOutputPort("joint_torque", 2, self._calc)
+
+    def _calc(self, context, output):
+        t = context.get_time()
+        if self._t[0] <= t < self._t[1]:
+            q = eval_input(self, self._x, context)[:2]
+            output.SetFromVector(jacobian(q, self._lengths).T @ self._F)
+        else:
+            output.SetFromVector(np.zeros(2))

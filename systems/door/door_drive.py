@@ -1,0 +1,53 @@
+"""The drive amplifier: door torque reference to rail force, with the force limit."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from powerassist.core.validation import values_of
+from powerassist.systems.door.door_apparatus import DoorPlantParameters
+from powerassist.systems.ports import errors_named, eval_input
+
+
+@TemplateSystem.define("DoorDrive_", T_list=[float, AutoDiffXd])
+def DoorDrive_(T):
+    """Rail force that realises a door torque: ``F = sat(T1_ref / h(theta1_measured))``.
+
+    Inverse of eqs. (4.2)-(4.3) at the measured angle; saturated at the drive's peak force
+    (220 N for the linear motor, Tab. 4.1).
+
+    Ports
+    -----
+    Input ``torque_reference``: door torque reference T1, N m.
+    Input ``measured_door_angle``: rad.
+    Output ``actuator_force``: N.
+    """
+
+    class Impl(LeafSystem_[T]):
+        def _construct(self, params: DoorPlantParameters, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._p = params
+            self._torque = self.DeclareVectorInputPort("torque_reference", 1)
+            self._angle = self.DeclareVectorInputPort("measured_door_angle", 1)
+            self.DeclareVectorOutputPort("actuator_force", 1, self._calc)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._p, converter=converter)
+
+        def _calc(self, context, output):
+            tau = eval_input(self, self._torque, context)[0]
+            th = eval_input(self, self._angle, context)[0]
+            with errors_named(self, context, "converting torque_reference to actuator_force"):
+                F = tau / self._p.linkage.transmission_ratio(th)
+            lim = self._p.force_limit
+            fv = float(values_of(F))
+            output.SetAtIndex(0, F if abs(fv) <= lim else np.sign(fv) * lim + 0.0 * F)
+
+    return Impl
+
+
+#: The float instantiation.
+DoorDrive = DoorDrive_[None]

@@ -1,0 +1,150 @@
+"""The door of the FSPAC apparatus, driven through a link by a slider (linear motor or ballscrew)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from powerassist.core.validation import values_of
+from powerassist.systems.door.door_apparatus import DoorPlantParameters, FrictionParameters
+from powerassist.systems.ports import eval_input
+
+
+def friction_force(slider_velocity, f: FrictionParameters):
+    """Drive friction (N) at slider velocity ``v`` (m/s): viscous + Coulomb + Stribeck.
+
+    ``b v + (F_c + (F_s - F_c) exp(-(v/v_s)^2)) tanh(v / v_eps)``; float or AutoDiffXd.
+    """
+    v = slider_velocity
+    # exp(-x^2) -> 0 and tanh(x) -> +-1 (derivative -> 0) far from zero velocity, as meant
+    with np.errstate(over="ignore", under="ignore"):
+        stribeck = np.exp(-((v / f.stribeck_velocity) ** 2))
+        return f.viscous * v + (f.coulomb + (f.static - f.coulomb) * stribeck) * np.tanh(
+            v / f.smoothing_velocity
+        )
+
+
+def door_acceleration(theta, omega, force, external_torque, p: DoorPlantParameters):
+    """Door angular acceleration (rad/s^2) from the Lagrangian of door + reflected drive mass.
+
+    ``M(theta) omega' + m h h' omega^2 = h (F - F_f(h omega)) + tau_ext - B_h omega`` with
+    ``M = J_door + m h^2`` and ``h = ds/dtheta`` (thesis eqs. (4.2)-(4.3), see door_linkage).
+    """
+    h = p.linkage.transmission_ratio(theta)
+    dh = p.linkage.transmission_ratio_derivative(theta)
+    M = p.door_inertia + p.moving_mass * h * h
+    rhs = (
+        h * (force - friction_force(h * omega, p.friction))
+        + external_torque
+        - p.hinge_damping * omega
+    )
+    return (rhs - p.moving_mass * h * dh * omega * omega) / M
+
+
+@TemplateSystem.define("DoorPlant_", T_list=[float, AutoDiffXd])
+def DoorPlant_(T):
+    """One-degree-of-freedom door about a vertical axis (no gravity), thesis Sec. 4.1.
+
+    State ``(theta1, omega1)``: door angle (rad) and velocity (rad/s).
+
+    Ports
+    -----
+    Input ``actuator_force``: rail force of the linear motor or ballscrew nut, N.
+    Input ``external_torque``: user or weight torque about the hinge, N m.
+    Output ``door_angle`` (rad), ``door_velocity`` (rad/s), ``slider_position`` (m along the
+    rail), ``drive_torque`` (``T1 = h(theta1) F``, N m) and ``state``.
+
+    Parameters
+    ----------
+    params : DoorPlantParameters
+        The real plant (it differs from the controller's nominal ``J_n, B_n`` on purpose).
+
+    References
+    ----------
+    Salvucci thesis (2011), Sec. 4.1, Figs. 4.2 and 4.4, eqs. (4.2)-(4.3).
+    """
+
+    class Impl(LeafSystem_[T]):
+        def _construct(self, params: DoorPlantParameters, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if not isinstance(params, DoorPlantParameters):
+                raise TypeError(
+                    f"DoorPlant: params must be DoorPlantParameters; got {type(params).__name__}"
+                )
+            self._p = params
+            th0 = np.radians(np.mean(params.angle_range_deg))
+            self._state_index = self.DeclareContinuousState(BasicVector_[T]([th0, 0.0]), 1, 1, 0)
+            self._force = self.DeclareVectorInputPort("actuator_force", 1)
+            self._torque = self.DeclareVectorInputPort("external_torque", 1)
+            state = {self.all_state_ticket()}
+            self.DeclareVectorOutputPort(
+                "door_angle",
+                1,
+                lambda c, o: o.SetAtIndex(0, self._x(c)[0]),
+                prerequisites_of_calc=state,
+            )
+            self.DeclareVectorOutputPort(
+                "door_velocity",
+                1,
+                lambda c, o: o.SetAtIndex(0, self._x(c)[1]),
+                prerequisites_of_calc=state,
+            )
+            self.DeclareVectorOutputPort(
+                "slider_position", 1, self._calc_slider, prerequisites_of_calc=state
+            )
+            self.DeclareVectorOutputPort("drive_torque", 1, self._calc_drive_torque)
+            self.DeclareStateOutputPort("state", self._state_index)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._p, converter=converter)
+
+        @property
+        def params(self) -> DoorPlantParameters:
+            return self._p
+
+        def _x(self, context):
+            return context.get_continuous_state_vector().CopyToVector()
+
+        def _calc_slider(self, context, output):
+            output.SetAtIndex(0, self._p.linkage.slider_position(self._x(context)[0]))
+
+        def _calc_drive_torque(self, context, output):
+            F = eval_input(self, self._force, context)[0]
+            output.SetAtIndex(0, self._p.linkage.transmission_ratio(self._x(context)[0]) * F)
+
+        def set_door_state(self, context, angle: float, velocity: float = 0.0) -> None:
+            """Set the door angle (rad) and velocity (rad/s), checked inside the workspace."""
+            lo, hi = np.radians(self._p.angle_range_deg)
+            a = float(values_of(angle))
+            if not (np.isfinite(a) and np.isfinite(velocity)):
+                raise ValueError(
+                    f"DoorPlant.set_door_state: angle and velocity must be finite; got {angle}, {velocity}"
+                )
+            if not lo <= a <= hi:
+                raise ValueError(
+                    f"DoorPlant.set_door_state: door angle {np.degrees(a):.4g} deg is outside the usable range "
+                    f"{self._p.angle_range_deg} deg"
+                )
+            context.get_mutable_continuous_state_vector().SetFromVector([angle, velocity])
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            theta, omega = self._x(context)
+            F = eval_input(self, self._force, context)[0]
+            tau = eval_input(self, self._torque, context)[0]
+            lo, hi = np.radians(self._p.angle_range_deg)
+            th = float(values_of(theta))
+            if not lo - 0.2 <= th <= hi + 0.2:
+                raise ValueError(
+                    f"DoorPlant at t = {float(values_of(context.get_time())):.4g} s: door angle "
+                    f"{np.degrees(th):.4g} deg has left the drive's workspace {self._p.angle_range_deg} deg"
+                )
+            acc = door_acceleration(theta, omega, F, tau, self._p)
+            derivatives.get_mutable_vector().SetFromVector([omega, acc])
+
+    return Impl
+
+
+#: The float instantiation.
+DoorPlant = DoorPlant_[None]

@@ -1,0 +1,226 @@
+"""The closed-loop arm: plant vs MultibodyPlant, controllers, ensembles, settling (both papers)."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from powerassist.diagrams.arm_closed_loop import make_arm_diagram, settling, simulate_arms
+from powerassist.systems.arm.arm_control import operational_space_pd, resolve_with_limit
+from powerassist.systems.arm.arm_controllers import desired_positions
+from powerassist.systems.arm.arm_dynamics import (
+    TwoLinkArmParameters,
+    bias_torque,
+    forward_dynamics,
+    mass_matrix,
+)
+from powerassist.systems.arm.biarticular_transmission import BiarticularTransmission
+from powerassist.systems.arm.multibody_arm_plant import MODEL_FILE, MultibodyArmPlant, arm_urdf
+from powerassist.systems.arm.muscle_model import MuscleModel
+from powerassist.systems.arm.two_link_arm_plant import TwoLinkArmPlant
+from powerassist.systems.redundancy.resolution import MuscleLimits, two_norm_torques
+
+P = TwoLinkArmParameters()
+STATES = [
+    np.array([0.3, 1.1, 0.7, -0.4]),
+    np.array([-2.0, 0.2, -1.5, 3.0]),
+    np.array([1.0, -2.5, 0.0, 0.9]),
+]
+
+
+def test_shipped_model_file_is_the_generated_one():
+    assert MODEL_FILE.read_text() == arm_urdf(P)
+
+
+@pytest.mark.parametrize("x", STATES, ids=["a", "b", "c"])
+def test_mass_matrix_and_bias_match_multibody_plant(x):
+    m = MultibodyArmPlant(model_file=MODEL_FILE)
+    mbp = m.multibody_plant
+    ctx = mbp.CreateDefaultContext()
+    mbp.SetPositionsAndVelocities(ctx, x)
+    np.testing.assert_allclose(mass_matrix(x[:2], P), mbp.CalcMassMatrix(ctx), atol=1e-12)
+    np.testing.assert_allclose(bias_torque(x[:2], x[2:], P), mbp.CalcBiasTerm(ctx), atol=1e-12)
+
+
+def _simulate_plant(plant, x0, torque, t_end):
+    ctx = plant.CreateDefaultContext()
+    plant.set_arm_states(ctx, x0)
+    plant.GetInputPort("joint_torque").FixValue(ctx, torque)
+    sim = Simulator(plant, ctx)
+    sim.get_mutable_integrator().set_target_accuracy(1e-12)
+    sim.AdvanceTo(t_end)
+    return plant.GetOutputPort("state").Eval(ctx).copy()
+
+
+def test_trajectories_match_multibody_plant():
+    x0 = STATES[0]
+    a = _simulate_plant(TwoLinkArmPlant(P), x0, [0.4, -0.2], 1.0)
+    b = _simulate_plant(MultibodyArmPlant(P), x0, [0.4, -0.2], 1.0)
+    np.testing.assert_allclose(a, b, atol=1e-9)
+
+
+def test_plant_structure_and_ensemble():
+    s = TwoLinkArmPlant(P, num_arms=3)
+    assert s.num_continuous_states() == 12
+    assert s.GetInputPort("joint_torque").size() == 6
+    assert [s.get_output_port(i).get_name() for i in range(3)] == [
+        "state",
+        "end_effector_position",
+        "end_effector_velocity",
+    ]
+    ctx = s.CreateDefaultContext()
+    s.set_arm_states(ctx, np.array(STATES))
+    s.GetInputPort("joint_torque").FixValue(ctx, np.ravel([[0.1, 0.2], [0.0, 0.0], [-1.0, 0.5]]))
+    d = s.EvalTimeDerivatives(ctx).CopyToVector().reshape(3, 4)
+    for k, x in enumerate(STATES):
+        np.testing.assert_allclose(
+            d[k, 2:], forward_dynamics(x[:2], x[2:], [[0.1, 0.2], [0.0, 0.0], [-1.0, 0.5]][k], P)
+        )
+
+
+def test_negative_inertia_raises():
+    with pytest.raises(ValueError, match=r"inertias .* must be > 0; got -1"):
+        TwoLinkArmParameters(inertias=(-1.0, 1.0))
+
+
+def test_transmission_and_muscles():
+    t = BiarticularTransmission(2)
+    ctx = t.CreateDefaultContext()
+    t.GetInputPort("actuator_torque").FixValue(ctx, [1, 2, 3, -1, 0, 1])
+    np.testing.assert_array_equal(t.GetOutputPort("joint_torque").Eval(ctx), [4, 5, 0, 1])
+    m = MuscleModel(MuscleLimits.symmetric((1.0, 1.0, 1.0), moment_arm=0.5))
+    c = m.CreateDefaultContext()
+    m.GetInputPort("muscle_activation").FixValue(
+        c, [0.0, 1.0, 3.0, 0.0, 0.5, 0.25]
+    )  # e2 above its 2 N limit
+    np.testing.assert_allclose(m.GetOutputPort("actuator_torque").Eval(c), [0.5, -1.0, -0.125])
+    assert m.GetOutputPort("saturated").Eval(c)[0] == 1.0
+
+
+def test_eq_17_peak_torques_infinity_norm_paper():
+    # infinity-norm paper Sec. VI.A: tau_max 0.7681 (2-norm) and 0.5760 (infinity norm) at the step
+    q = np.radians([0.0, 90.0])
+    T = operational_space_pd(np.array([*q, 0, 0]), desired_positions(q, 0.0, 0.01)[0], P, 39.5, 8.9)
+    assert np.max(np.abs(two_norm_torques(T))) == pytest.approx(0.7681, abs=5e-5)
+    assert np.max(np.abs(resolve_with_limit(T, "infinity_norm", 1.0, "none"))) == pytest.approx(
+        0.5760, abs=5e-5
+    )
+
+
+@pytest.mark.parametrize("mode", ["loop", "exact"])
+def test_limit_modes_respect_the_limit(mode):
+    T = np.array([[-1.152, -1.152], [0.3, -2.0]])
+    tau = resolve_with_limit(T, "two_norm", 0.576, mode)
+    assert np.all(np.abs(tau) <= 0.576 + 1e-12)
+    if mode == "exact":
+        assert np.max(np.abs(tau[0])) == pytest.approx(0.576)
+
+
+@pytest.mark.parametrize(
+    ("method", "st", "errtot"),
+    [
+        ("pdc", 1.22, 0.0045),
+        ("nlpdc", 0.95, 0.0025),
+    ],  # NLPDC paper Fig. 7 (theta_des = 90 deg, ERRATA 9)
+)
+def test_nlpdc_paper_fig7(method, st, errtot):
+    q0 = np.radians([0.0, 15.0])
+    r = simulate_arms(
+        make_arm_diagram(method, 1), q0, desired_positions(q0, np.radians(90.0), 0.01), 3.0
+    )
+    s, e = settling(r, 0.01)
+    assert s[0] == pytest.approx(st, abs=5e-3)
+    assert e[0] == pytest.approx(errtot, abs=5e-5)
+
+
+def test_ensemble_equals_single_runs():
+    q0 = np.radians([0.0, 45.0])
+    th = np.radians([10.0, 130.0, 250.0])
+    Xd = desired_positions(np.tile(q0, (3, 1)), th, 0.01)
+    ens = settling(simulate_arms(make_arm_diagram("pdc", 3), q0, Xd, 3.0), 0.01)[0]
+    for k in range(3):
+        one = settling(simulate_arms(make_arm_diagram("pdc", 1), q0, Xd[k], 3.0), 0.01)[0][0]
+        assert ens[k] == pytest.approx(one, abs=1e-3)  # 1 ms: the settling-time accuracy target
+
+
+def test_settling_time_against_fine_fixed_step_reference():
+    # dense output + interpolation vs a fixed-step RK4 at 0.1 ms with 0.1 ms evaluation
+    from scipy.integrate import solve_ivp
+
+    from powerassist.systems.arm.arm_control import max_force_activations
+    from powerassist.systems.redundancy.resolution import TRANSMISSION, activations_to_torques
+
+    q0 = np.radians([0.0, 60.0])
+    Xd = desired_positions(q0, np.radians(200.0), 0.01)
+    lim = MuscleLimits.symmetric((1000.0, 1000.0, 1000.0))
+    s_dense = settling(simulate_arms(make_arm_diagram("pdc", 1), q0, Xd, 3.0, accuracy=1e-6), 0.01)[
+        0
+    ][0]
+
+    def f(t, y):
+        act, _ = max_force_activations(y[None], Xd, P, 39.5, 8.9, "pdc", lim)
+        T = activations_to_torques(act) @ TRANSMISSION.T
+        return np.r_[y[2:], forward_dynamics(y[None, :2], y[None, 2:], T, P)[0]]
+
+    ts = np.arange(0, 3.0, 1e-4)
+    sol = solve_ivp(
+        f, (0, 3.0), np.r_[q0, 0, 0], t_eval=ts, rtol=1e-10, atol=1e-12, method="DOP853"
+    )
+    from powerassist.systems.arm.arm_dynamics import forward_kinematics
+
+    err = np.hypot(*(Xd[0] - forward_kinematics(sol.y[:2].T, P.lengths)).T)
+    out = np.nonzero(err > 0.02 * 0.01)[0]
+    s_ref = ts[out[-1] + 1]
+    assert s_dense == pytest.approx(s_ref, abs=1e-3)
+
+
+def test_target_outside_workspace_raises():
+    q0 = np.radians([0.0, 20.0])
+    with pytest.raises(ValueError, match="outside the workspace"):
+        simulate_arms(make_arm_diagram("two_norm", 1), q0, [[2.5, 0.0]], 1.0)
+
+
+def test_path_through_singularity_stops_clearly(tmp_path):
+    from powerassist.core.logs import McapLog, read_mcap
+    from powerassist.systems.arm.arm_dynamics import forward_kinematics
+
+    q0 = np.radians([0.0, 20.0])
+    X0 = forward_kinematics(q0, P.lengths)
+    Xd = 2.0 * X0 / np.linalg.norm(X0)  # on the boundary: reaching it needs theta2 = 0
+    path = tmp_path / "fail.mcap"
+    with pytest.raises(RuntimeError, match="singular arm configuration"):
+        with McapLog(path) as log:
+            simulate_arms(make_arm_diagram("two_norm", 1), q0, Xd[None], 3.0, log=log)
+    logged = read_mcap(path)  # a valid file holding what was logged before the stop
+    assert logged["/arm0/joint"]["time"][-1] > 0.1
+    assert np.all(np.isfinite(logged["/arm0/torque"]["T1"]))
+
+
+def test_multibody_plant_selectable_for_a_single_run():
+    q0 = np.radians([0.0, 15.0])
+    Xd = desired_positions(q0, np.radians(90.0), 0.01)
+    a = settling(simulate_arms(make_arm_diagram("nlpdc", 1), q0, Xd, 3.0), 0.01)[0][0]
+    b = settling(
+        simulate_arms(make_arm_diagram("nlpdc", 1, plant=MultibodyArmPlant(P)), q0, Xd, 3.0), 0.01
+    )[0][0]
+    assert a == pytest.approx(b, abs=1e-6)
+
+
+@pytest.mark.parametrize("method", ["pdc", "nlpdc"])
+def test_ensemble_fast_path_equals_the_general_resolvers(method):
+    # arm_control._ray_activations is the ensemble's fast path of Tab. 5.2 / Tab. 5.3
+    from powerassist.systems.arm.arm_control import _ray_activations
+    from powerassist.systems.redundancy import resolution as rr
+
+    rng = np.random.default_rng(7)
+    n = 400
+    q = np.column_stack(
+        [rng.uniform(-np.pi, np.pi, n), rng.choice([-1, 1], n) * rng.uniform(0.05, np.pi - 0.05, n)]
+    )
+    th = rng.uniform(0, 2 * np.pi, n)
+    lim = rr.MuscleLimits((1.0, 2.0, 1.5), (1.2, 2.0, 0.5), 0.5)
+    act, F = _ray_activations(th, q, (1.0, 0.8), lim, method)
+    fn = rr.pdc_activations if method == "pdc" else rr.nlpdc_activations
+    ref = np.array([fn(th[i], q[i], lim, (1.0, 0.8)) for i in range(n)])
+    np.testing.assert_allclose(act, ref, atol=1e-10)
+    Fref = rr.max_force(method, th, q, lim, (1.0, 0.8)).force
+    np.testing.assert_allclose(F, Fref, rtol=1e-9, atol=1e-9)
