@@ -1,0 +1,113 @@
+"""The project's Drake systems, by domain, and their parameters.
+
+Every public system is importable from here, ``from powerassist.systems import TwoNormResolver``,
+and from its own module (the table below). The names load on first use, so ``import
+powerassist.systems`` stays cheap (it imports neither pydrake nor fmpy).
+
+``help(SYSTEM)`` shows its ports and their units. Systems written as templates (for
+linearisation through AutoDiffXd) are also exported with a trailing underscore,
+``DoorPlant_[AutoDiffXd]``; ``DoorPlant`` is the float instantiation.
+
+========================  ======================================================================
+sub-package               systems
+========================  ======================================================================
+``redundancy``            resolvers (2-norm, infinity norm, PDC, NLPDC, LP), end-effector statics;
+                          the numpy math in :mod:`powerassist.systems.redundancy.resolution`
+``arm``                   the two-link arm: plants (native, MultibodyPlant, FMU), transmission,
+                          muscles, the papers' controllers, appendix E's non-redundant arm
+``door``                  the FSPAC door apparatus: plants (native, FMU), drive, encoder, inputs
+``fspac``                 the FSPAC controller: velocity estimator, observers, model impedance,
+                          feedback gains (constant, VD-TG)
+``fmi``                   any FMU as a Drake system (Model Exchange, Co-Simulation; FMI 2.0, 3.0)
+========================  ======================================================================
+"""
+
+from __future__ import annotations
+
+import importlib
+
+#: Public name -> the module (under ``powerassist.systems``) that defines it.
+_EXPORTS = {
+    # redundancy resolution
+    "TwoNormResolver": "redundancy.two_norm_resolver",
+    "TwoNormResolver_": "redundancy.two_norm_resolver",
+    "InfinityNormResolver": "redundancy.infinity_norm_resolver",
+    "InfinityNormResolver_": "redundancy.infinity_norm_resolver",
+    "PdcResolver": "redundancy.pdc_resolver",
+    "PdcResolver_": "redundancy.pdc_resolver",
+    "NlpdcResolver": "redundancy.nlpdc_resolver",
+    "NlpdcResolver_": "redundancy.nlpdc_resolver",
+    "LinearProgrammingResolver": "redundancy.lp_resolver",
+    "LinearProgrammingResolver_": "redundancy.lp_resolver",
+    "EndEffectorStatics": "redundancy.end_effector_statics",
+    "EndEffectorStatics_": "redundancy.end_effector_statics",
+    "MuscleLimits": "redundancy.resolution",
+    # the arm
+    "TwoLinkArmParameters": "arm.arm_dynamics",
+    "TwoLinkArmPlant": "arm.two_link_arm_plant",
+    "MultibodyArmPlant": "arm.multibody_arm_plant",
+    "FmuArmPlant": "arm.fmu_arm_plant",
+    "BiarticularTransmission": "arm.biarticular_transmission",
+    "MuscleModel": "arm.muscle_model",
+    "OperationalSpacePdController": "arm.arm_controllers",
+    "MaxForceArmController": "arm.arm_controllers",
+    "NonRedundantSaturation": "arm.nonredundant_arm",
+    "CartesianCubicPathSource": "arm.nonredundant_arm",
+    "TipForceDisturbance": "arm.nonredundant_arm",
+    # the door
+    "DoorApparatus": "door.door_apparatus",
+    "DoorPlantParameters": "door.door_apparatus",
+    "LOW_FRICTION": "door.door_apparatus",
+    "HIGH_FRICTION": "door.door_apparatus",
+    "door_apparatus": "door.door_apparatus",
+    "DoorPlant": "door.door_plant",
+    "DoorPlant_": "door.door_plant",
+    "FmuDoorPlant": "door.fmu_door_plant",
+    "FmuDoorPlantCoSimulation": "door.fmu_door_plant",
+    "DoorDrive": "door.door_drive",
+    "DoorDrive_": "door.door_drive",
+    "DoorEncoder": "door.door_encoder",
+    "DoorEncoder_": "door.door_encoder",
+    "HangingWeightInput": "door.hanging_weight_input",
+    "HandContactInput": "door.hand_contact_input",
+    "HandParameters": "door.hand_contact_input",
+    # the FSPAC controller
+    "VelocityEstimator": "fspac.velocity_estimator",
+    "VelocityEstimator_": "fspac.velocity_estimator",
+    "DisturbanceObserver": "fspac.disturbance_observer",
+    "DisturbanceObserver_": "fspac.disturbance_observer",
+    "ForceObserver": "fspac.force_observer",
+    "ForceObserver_": "fspac.force_observer",
+    "ModelImpedance": "fspac.model_impedance",
+    "ModelImpedance_": "fspac.model_impedance",
+    "VdtgParameters": "fspac.velocity_dependent_triangular_gain",
+    "VelocityDependentTriangularGain": "fspac.velocity_dependent_triangular_gain",
+    "VelocityDependentTriangularGain_": "fspac.velocity_dependent_triangular_gain",
+    "ConstantFeedbackGain": "fspac.velocity_dependent_triangular_gain",
+    "ConstantFeedbackGain_": "fspac.velocity_dependent_triangular_gain",
+    # FMUs
+    "FmuModelExchangeSystem": "fmi.fmu_model_exchange_system",
+    "FmuCoSimulationSystem": "fmi.fmu_co_simulation_system",
+    "FmuError": "fmi.fmu_model_exchange_system",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        # sub-packages (``powerassist.systems.arm``) and modules load as usual
+        try:
+            return importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as err:
+            if err.name != f"{__name__}.{name}":
+                raise
+            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value  # later look-ups skip __getattr__
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))

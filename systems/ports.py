@@ -2,11 +2,67 @@
 
 from __future__ import annotations
 
+import inspect
 from contextlib import contextmanager
 
 import numpy as np
+from pydrake.common.cpp_template import _get_module_from_stack
+from pydrake.systems.scalar_conversion import TemplateSystem
 
 from powerassist.core.validation import values_of
+
+
+class SystemTemplate(TemplateSystem):
+    """Drake's ``TemplateSystem`` whose instantiations read well in ``help()`` and errors.
+
+    Drake names an instantiation ``DoorPlant_𝓣float𝓤``, leaves its docstring empty and its
+    constructor as ``(*args, **kwargs)``. Defined through this class instead, every
+    instantiation gets
+
+    - the name ``DoorPlant`` for the first (default, float) scalar type and the Python
+      expression ``DoorPlant_[AutoDiffXd]`` for the others;
+    - the docstring of the function the template is defined with (ports and units);
+    - the signature of its ``_construct`` without ``converter``.
+
+    Use it exactly like ``TemplateSystem``::
+
+        @SystemTemplate.define("DoorPlant_", T_list=[float, AutoDiffXd])
+        def DoorPlant_(T):
+            \"\"\"Docstring with Ports and units.\"\"\"
+            ...
+
+        DoorPlant = DoorPlant_[None]
+    """
+
+    @classmethod
+    def define(cls, name, T_list=None, T_pairs=None, *args, scope=None, **kwargs):
+        if scope is None:
+            scope = _get_module_from_stack()
+        decorate = super().define(name, T_list, T_pairs, *args, scope=scope, **kwargs)
+
+        def decorator(instantiation_func):
+            template = decorate(instantiation_func)
+            template.__doc__ = inspect.getdoc(instantiation_func) or ""
+            return template
+
+        return decorator
+
+    def _on_add(self, param, cls, skip_rename):
+        cls = super()._on_add(param, cls, skip_rename)
+        (T,) = param
+        base = self.name[:-1] if self.name.endswith("_") else self.name
+        default = T is self.param_list[0][0]
+        readable = base if default else f"{self.name}[{getattr(T, '__name__', T)}]"
+        cls.__name__ = cls.__qualname__ = readable
+        if not cls.__doc__:
+            cls.__doc__ = self.__doc__
+        construct = inspect.signature(cls._construct)
+        cls.__signature__ = construct.replace(
+            parameters=[
+                p for name, p in construct.parameters.items() if name not in ("self", "converter")
+            ]
+        )
+        return cls
 
 
 def system_label(system) -> str:

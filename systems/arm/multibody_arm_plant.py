@@ -98,7 +98,14 @@ class _EndEffector(LeafSystem):
 
 
 class MultibodyArmPlant(Diagram):
-    """MultibodyPlant of the arm from its URDF, with the ports of ``TwoLinkArmPlant``."""
+    """MultibodyPlant of the arm from its URDF, with the ports of ``TwoLinkArmPlant``.
+
+    Ports
+    -----
+    Input ``joint_torque``: ``(T1, T2)``, N m.
+    Output ``state`` (``theta1, theta2`` in rad, their rates in rad/s),
+    ``end_effector_position`` (m, 2) and ``end_effector_velocity`` (m/s, 2).
+    """
 
     def __init__(self, params: TwoLinkArmParameters | None = None, model_file: Path | None = None):
         super().__init__()

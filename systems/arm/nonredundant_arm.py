@@ -79,7 +79,23 @@ def inverse_kinematics(X, lengths, elbow: float = 1.0):
 
 
 class CartesianCubicPathSource(LeafSystem):
-    """Desired joint state ``(q*, qdot*)`` along the straight cubic path of eq. (E.13), y = 0."""
+    """Desired joint state ``(q*, qdot*)`` along the straight cubic path of eq. (E.13), y = 0.
+
+    Ports
+    -----
+    Output ``desired_state``: ``(theta1*, theta2*, theta1_dot*, theta2_dot*)``, rad and rad/s.
+
+    Parameters
+    ----------
+    x0, xf : float
+        Start and end of the path along x, m.
+    tf : float
+        Duration of the path, s.
+    lengths : (float, float)
+        Link lengths, m.
+    elbow : float
+        +1 or -1, the inverse-kinematics branch.
+    """
 
     def __init__(self, x0: float, xf: float, tf: float, lengths, elbow: float = 1.0):
         super().__init__()
@@ -96,7 +112,13 @@ class CartesianCubicPathSource(LeafSystem):
 
 
 class TipForceDisturbance(LeafSystem):
-    """Joint torques ``J^T F`` of a force ``F`` (N) at the end effector during ``[t_on, t_off)``."""
+    """Joint torques ``J^T F`` of a force ``F`` (N) at the end effector during ``[t_on, t_off)``.
+
+    Ports
+    -----
+    Input ``state``: the arm's ``(theta1, theta2, theta1_dot, theta2_dot)``, rad and rad/s.
+    Output ``joint_torque``: ``(T1, T2)``, N m (zero outside ``[t_on, t_off)``, s).
+    """
 
     def __init__(self, force, t_on: float, t_off: float, lengths):
         super().__init__()

@@ -5,14 +5,13 @@ from __future__ import annotations
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from powerassist.core.validation import values_of
 from powerassist.systems.door.door_apparatus import DoorPlantParameters
-from powerassist.systems.ports import errors_named, eval_input
+from powerassist.systems.ports import SystemTemplate, errors_named, eval_input
 
 
-@TemplateSystem.define("DoorDrive_", T_list=[float, AutoDiffXd])
+@SystemTemplate.define("DoorDrive_", T_list=[float, AutoDiffXd])
 def DoorDrive_(T):
     """Rail force that realises a door torque: ``F = sat(T1_ref / h(theta1_measured))``.
 

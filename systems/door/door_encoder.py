@@ -5,14 +5,13 @@ from __future__ import annotations
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from powerassist.core.validation import values_of
 from powerassist.systems.door.door_apparatus import DoorPlantParameters
-from powerassist.systems.ports import errors_named, eval_input
+from powerassist.systems.ports import SystemTemplate, errors_named, eval_input
 
 
-@TemplateSystem.define("DoorEncoder_", T_list=[float, AutoDiffXd])
+@SystemTemplate.define("DoorEncoder_", T_list=[float, AutoDiffXd])
 def DoorEncoder_(T):
     """Encoder-only sensing (thesis Sec. 4.1): the linear scale or motor encoder, as a door angle.
 

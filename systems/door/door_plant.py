@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from powerassist.core.validation import values_of
 from powerassist.systems.door.door_apparatus import DoorPlantParameters, FrictionParameters
-from powerassist.systems.ports import eval_input
+from powerassist.systems.ports import SystemTemplate, eval_input
 
 
 def friction_force(slider_velocity, f: FrictionParameters):
@@ -43,7 +42,7 @@ def door_acceleration(theta, omega, force, external_torque, p: DoorPlantParamete
     return (rhs - p.moving_mass * h * dh * omega * omega) / M
 
 
-@TemplateSystem.define("DoorPlant_", T_list=[float, AutoDiffXd])
+@SystemTemplate.define("DoorPlant_", T_list=[float, AutoDiffXd])
 def DoorPlant_(T):
     """One-degree-of-freedom door about a vertical axis (no gravity), thesis Sec. 4.1.
 

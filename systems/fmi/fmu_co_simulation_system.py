@@ -23,6 +23,11 @@ from powerassist.systems.ports import eval_input
 class FmuCoSimulationSystem(FmuInstanceOwner, LeafSystem):
     """Run an FMI 2.0 or 3.0 Co-Simulation FMU inside a Drake diagram.
 
+    Ports
+    -----
+    One input port per FMU input and one output port per FMU output, named after the variable,
+    in the units the FMU declares (``powerassist fmu info FMU`` lists them).
+
     Every ``step`` seconds a periodic update sets the inputs and calls ``doStep``; the
     outputs are held between communication points (named ports of size 1).
 

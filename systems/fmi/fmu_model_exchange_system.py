@@ -192,6 +192,11 @@ class FmuInstanceOwner:
 class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
     """Run an FMI 2.0 or 3.0 Model Exchange FMU inside a Drake diagram.
 
+    Ports
+    -----
+    One input port per FMU input and one output port per FMU output, named after the variable,
+    in the units the FMU declares (``powerassist fmu info FMU`` lists them).
+
     Parameters
     ----------
     fmu_path : path-like

@@ -10,10 +10,9 @@ from __future__ import annotations
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, EventStatus, LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from powerassist.core.validation import positive
-from powerassist.systems.ports import eval_input
+from powerassist.systems.ports import SystemTemplate, eval_input
 
 SCALARS = [float, AutoDiffXd]
 
@@ -75,4 +74,4 @@ def observer_template(name: str, output_name: str, doc: str):
 
     template.__doc__ = doc
     template.__name__ = template.__qualname__ = f"{name}_"
-    return TemplateSystem.define(f"{name}_", T_list=SCALARS)(template)
+    return SystemTemplate.define(f"{name}_", T_list=SCALARS)(template)

@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.systems.framework import BasicVector_, EventStatus, LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from powerassist.core.validation import positive
 from powerassist.systems.fspac.discrete_filters import SCALARS
-from powerassist.systems.ports import eval_input
+from powerassist.systems.ports import SystemTemplate, eval_input
 
 
-@TemplateSystem.define("ModelImpedance_", T_list=SCALARS)
+@SystemTemplate.define("ModelImpedance_", T_list=SCALARS)
 def ModelImpedance_(T):
     """Desired door dynamics: ``model_velocity = estimated_force / (J_M s + B_M)``.
 

@@ -13,10 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from powerassist.core.validation import as_array, values_of
-from powerassist.systems.ports import eval_input
+from powerassist.systems.ports import SystemTemplate, eval_input
 
 
 @dataclass(frozen=True)
@@ -125,7 +124,7 @@ def _gain_template(name: str, doc: str, gain_of):
 
     template.__doc__ = doc
     template.__name__ = template.__qualname__ = f"{name}_"
-    return TemplateSystem.define(f"{name}_", T_list=[float, AutoDiffXd])(template)
+    return SystemTemplate.define(f"{name}_", T_list=[float, AutoDiffXd])(template)
 
 
 VelocityDependentTriangularGain_ = _gain_template(
@@ -167,7 +166,13 @@ VelocityDependentTriangularGain = VelocityDependentTriangularGain_[None]
 
 
 def ConstantFeedbackGain(gain: float):
-    """The float instance of :data:`ConstantFeedbackGain_` with gain ``gain`` (N m s/rad, >= 0)."""
+    """The float instance of :data:`ConstantFeedbackGain_` with gain ``gain`` (N m s/rad, >= 0).
+
+    Ports
+    -----
+    Input ``door_velocity`` (rad/s) and ``velocity_error`` (``v_m - v_a``, rad/s).
+    Output ``feedback_torque`` (N m) and ``feedback_gain`` (the constant K, N m s/rad).
+    """
     g = float(as_array([gain], "ConstantFeedbackGain gain [N m s/rad]")[0])
     if g < 0:
         raise ValueError(f"ConstantFeedbackGain: gain must be >= 0 N m s/rad; got {g}")

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 from pydrake.systems.framework import BasicVector_, EventStatus, LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from powerassist.systems.fspac.discrete_filters import SCALARS, lowpass_pole
-from powerassist.systems.ports import eval_input
+from powerassist.systems.ports import SystemTemplate, eval_input
 
 
-@TemplateSystem.define("VelocityEstimator_", T_list=SCALARS)
+@SystemTemplate.define("VelocityEstimator_", T_list=SCALARS)
 def VelocityEstimator_(T):
     """``v[k] = a v[k-1] + (1 - a) (theta[k] - theta[k-1]) / Ts`` from the measured angle.
 

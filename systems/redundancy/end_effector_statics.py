@@ -4,18 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from powerassist.systems.arm.arm_kinematics import (
     check_lengths,
     end_effector_force,
     joint_torque_from_actuators,
 )
-from powerassist.systems.ports import errors_named, eval_input
+from powerassist.systems.ports import SystemTemplate, errors_named, eval_input
 from powerassist.systems.redundancy.resolver_templates import SCALARS
 
 
-@TemplateSystem.define("EndEffectorStatics_", T_list=list(SCALARS))
+@SystemTemplate.define("EndEffectorStatics_", T_list=list(SCALARS))
 def EndEffectorStatics_(T):
     """Joint torques and end-effector force produced by the three actuator torques (statics).
 

@@ -18,11 +18,10 @@ from collections.abc import Callable
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from powerassist.core.validation import positive
 from powerassist.systems.arm.arm_kinematics import check_lengths
-from powerassist.systems.ports import errors_named, eval_input
+from powerassist.systems.ports import SystemTemplate, errors_named, eval_input
 from powerassist.systems.redundancy.resolution import MuscleLimits, activations_to_torques
 
 #: Scalar types of the templates. Symbolic Expression is left out on purpose: the math branches
@@ -64,7 +63,7 @@ def joint_torque_resolver(name: str, resolve: Callable, doc: str, T_list=SCALARS
 
     template.__doc__ = doc
     template.__name__ = template.__qualname__ = f"{name}_"
-    return TemplateSystem.define(f"{name}_", T_list=list(T_list))(template)
+    return SystemTemplate.define(f"{name}_", T_list=list(T_list))(template)
 
 
 def max_force_resolver(name: str, activations: Callable, doc: str, T_list=SCALARS, sigma=False):
@@ -143,7 +142,7 @@ def max_force_resolver(name: str, activations: Callable, doc: str, T_list=SCALAR
 
     template.__doc__ = doc
     template.__name__ = template.__qualname__ = f"{name}_"
-    return TemplateSystem.define(f"{name}_", T_list=list(T_list))(template)
+    return SystemTemplate.define(f"{name}_", T_list=list(T_list))(template)
 
 
 def _basic_vector(T, value):
