@@ -1,19 +1,21 @@
 """An FMI 2.0 or 3.0 Model Exchange FMU as a Drake system (fmpy underneath).
 
-Continuous states, named input and output ports, parameters by name, state events through event
-indicators as Drake witness functions with the FMU's event update, time events, and
-completedIntegratorStep where the FMU needs it. Helpers shared with the Co-Simulation wrapper
-(model description checks, variable selection, loading and freeing) live here too.
+The FMI state machine as the standards define it (and fmpy's ``simulation.py`` follows):
+instantiate; start values settable after instantiation; Initialization Mode with the other
+start values and the inputs; ``exitInitializationMode`` leaves the FMU in Event Mode (FMI 2.0
+and 3.0 alike), where the event iteration runs; then Continuous-Time Mode. Time, states and
+continuous Float inputs are set there; discrete-time inputs (any non-Float input, or a Float
+with ``variability="discrete"``) only in Event Mode, so a change of one enters an event.
+A termination request ends the simulation with Drake's termination status.
+
+The shared helpers (model description, typed variables, start values, loading) are in
+:mod:`powerassist.systems.fmi.fmu_common`; they are re-exported here.
 """
 
 from __future__ import annotations
 
 import ctypes
 import math
-import re
-import shutil
-import tempfile
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -26,250 +28,134 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
+from powerassist.systems.fmi.fmu_common import (  # noqa: F401  (re-exported API)
+    FmuError,
+    FmuInstanceOwner,
+    FmuLog,
+    instantiate,
+    interface_attributes,
+    is_fmi3,
+    load_fmu,
+    open_fmi_interface,
+    open_model_description,
+    port_name,
+    port_variable,
+    select_variables,
+    set_start_value,
+    start_value_phases,
+)
 from powerassist.systems.ports import eval_input
 
-
-class FmuError(RuntimeError):
-    """An FMU failed: the message names the FMU, the call and the variable where known."""
-
-
-def interface_attributes(path: Path, interface: str) -> dict[str, str]:
-    """Attributes of ``<ModelExchange>`` or ``<CoSimulation>`` read from the XML ourselves.
-
-    fmpy does not parse every capability flag (e.g. ``completedIntegratorStepNotNeeded``) and
-    misreads FMI 3's ``providesDirectionalDerivatives``.
-    """
-    import xml.etree.ElementTree as ET
-
-    with zipfile.ZipFile(path) as zf:
-        root = ET.fromstring(zf.read("modelDescription.xml"))
-    node = root.find(interface)
-    return dict(node.attrib) if node is not None else {}
-
-
-def port_name(var: str) -> str:
-    """The Drake port name of an FMU variable (non-identifier characters become ``_``)."""
-    return _port_name(var)
-
-
-def open_model_description(path: Path):
-    """Checked model description of an FMU (FMI version read from the XML ourselves)."""
-    return _open_model_description(Path(path))
-
-
-def open_fmi_interface(path: Path, interface: str, who: str):
-    """The checked model description of an FMI 2.0 or 3.0 FMU that has ``interface``.
-
-    ``interface`` is ``"modelExchange"`` or ``"coSimulation"``; ``who`` names the wrapper in
-    the error raised otherwise.
-    """
-    md = _open_model_description(path)
-    if getattr(md, interface) is None:
-        label = "Model Exchange" if interface == "modelExchange" else "Co-Simulation"
-        raise FmuError(f"FMU {path.name}: has no {label} interface (needed by {who})")
-    return md
-
-
-def is_fmi3(md) -> bool:
-    """Whether a model description is FMI 3.0."""
-    return str(md.fmiVersion).startswith("3.")
-
-
-def select_variables(path: Path, md, inputs, outputs, parameters):
-    """``(variables_by_name, inputs, outputs)`` with the defaults (every input / output) and checks.
-
-    Raises :class:`FmuError` naming the FMU for an unknown name or a non-input used as input.
-    """
-    by_name = {v.name: v for v in md.modelVariables}
-    ins = list(
-        [v.name for v in md.modelVariables if v.causality == "input"] if inputs is None else inputs
-    )
-    outs = list(
-        [v.name for v in md.modelVariables if v.causality == "output"]
-        if outputs is None
-        else outputs
-    )
-    for n in ins + outs + list(parameters or {}):
-        if n not in by_name:
-            raise FmuError(f"FMU {path.name}: unknown variable {n!r}; known: {sorted(by_name)}")
-    for n in ins:
-        if by_name[n].causality != "input":
-            raise FmuError(
-                f"FMU {path.name}: {n!r} is not an input (causality {by_name[n].causality})"
-            )
-    return by_name, ins, outs
-
-
-def load_fmu(path: Path, md, fmu_class, model_identifier: str):
-    """Unzip ``path`` into a temporary folder and load its binary with ``fmu_class`` (fmpy).
-
-    Returns ``(fmu, folder)``; on failure the folder is removed and :class:`FmuError` names
-    the FMU.
-    """
-    tmp = tempfile.mkdtemp(prefix="powerassist_fmu_")
-    try:
-        with zipfile.ZipFile(path) as zf:
-            zf.extractall(tmp)
-        fmu = fmu_class(
-            guid=md.guid,
-            unzipDirectory=tmp,
-            modelIdentifier=model_identifier,
-            instanceName=path.stem,
-        )
-    except Exception as err:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise FmuError(f"FMU {path.name}: cannot load the binary for this platform: {err}") from err
-    return fmu, tmp
-
-
-def release_fmu(fmu, folder: str) -> None:
-    """Terminate, free and unload an fmpy FMU and remove its folder, ignoring further errors.
-
-    Used after an error too, where the first error is the one reported.
-    """
-    for fn in ("terminate", "freeInstance", "freeLibrary"):  # freeLibrary unloads the .so
-        try:
-            getattr(fmu, fn)()
-        except Exception:
-            pass
-    shutil.rmtree(folder, ignore_errors=True)
-
-
-def _port_name(var: str) -> str:
-    return re.sub(r"[^0-9a-zA-Z_]", "_", var)
-
-
-def _open_model_description(path: Path):
-    from fmpy import read_model_description
-
-    if not path.exists():
-        raise FileNotFoundError(f"FMU {path} does not exist")
-    if not zipfile.is_zipfile(path):
-        raise FmuError(f"FMU {path.name}: not a zip archive (corrupt or not an FMU)")
-    import xml.etree.ElementTree as ET
-
-    try:
-        with zipfile.ZipFile(path) as zf:
-            version = ET.fromstring(zf.read("modelDescription.xml")).get("fmiVersion", "?")
-    except (KeyError, ET.ParseError) as err:
-        raise FmuError(f"FMU {path.name}: no readable modelDescription.xml: {err}") from err
-    if not version.startswith(("2.", "3.")):
-        raise FmuError(f"FMU {path.name}: FMI {version} is not supported (FMI 2.0 and 3.0 are)")
-    try:
-        md = read_model_description(str(path), validate=False)
-    except Exception as err:
-        raise FmuError(f"FMU {path.name}: cannot read modelDescription.xml: {err}") from err
-    return md
-
-
-class FmuInstanceOwner:
-    """What both FMU wrappers share: FMI calls whose errors name the FMU, and freeing.
-
-    A subclass sets ``_path``, ``_fmu`` (fmpy object), ``_tmp`` (unzip folder) and
-    ``_freed = False`` once the FMU is loaded.
-    """
-
-    def _call(self, fn: str, *args, variable: str | None = None, **kwargs):
-        """Call ``fmu.fn``; on failure free the instance and raise :class:`FmuError` naming the call."""
-        try:
-            return getattr(self._fmu, fn)(*args, **kwargs)
-        except Exception as err:
-            where = f" (variable {variable!r})" if variable else ""
-            self.free()
-            raise FmuError(f"FMU {self._path.name}: {fn}{where} failed: {err}") from err
-
-    def free(self) -> None:
-        """Terminate and free the FMU instance and its unzipped files (safe to call twice)."""
-        if getattr(self, "_freed", True):
-            return
-        self._freed = True
-        release_fmu(self._fmu, self._tmp)
-
-    def __del__(self):
-        self.free()
+_port_name = port_name  # the old private name
 
 
 class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
     """Run an FMI 2.0 or 3.0 Model Exchange FMU inside a Drake diagram.
-
-    Ports
-    -----
-    One input port per FMU input and one output port per FMU output, named after the variable,
-    in the units the FMU declares (``powerassist fmu info FMU`` lists them).
 
     Parameters
     ----------
     fmu_path : path-like
         The ``.fmu`` file.
     inputs, outputs : list of str, optional
-        Variable names to expose as input / output ports (default: every input / output). Each
-        becomes a vector port of size 1 named after the variable (non-identifier characters
-        replaced by ``_``).
+        Variable names to expose as input / output ports (default: every numeric input /
+        output). Each becomes a vector port named after the variable (non-identifier characters
+        replaced by ``_``) of the variable's size (FMI 3.0 arrays: all elements, row-major).
+        Integer, Boolean (0/1) and Enumeration values travel as float64. String and Binary
+        variables are left out (``skipped_variables``).
     parameters : dict, optional
-        ``{name: value}`` set before initialisation.
+        ``{name: value}`` start values (parameters, inputs' and states' start values), set in
+        the phase the standard allows (fmpy's rule); a variable that may not be set is refused.
+    fast : bool
+        Call the FMU's C functions of the derivative evaluation directly through fmpy's private
+        ``_functions`` table (tested fmpy range pinned in pyproject.toml); ``False`` uses
+        fmpy's public, checked calls only. Both give identical results (tested).
 
     Notes
     -----
-    State events: each event indicator is a witness function (crossing zero either way); when it
-    triggers, the FMU's event mode updates its states (``fmi2NewDiscreteStates``) and the new
-    continuous states are written back into the Context. Every non-OK FMI status raises
-    :class:`FmuError` naming the FMU and the call. The instance is freed when the system is
-    garbage-collected or :meth:`free` is called.
+    The FMU is initialised when the system is built (for the default Context) and again by an
+    initialization event at ``Simulator.Initialize()``, at the Context's time and with the
+    input ports' values, as fmpy initialises with its inputs. Continuous states set in the
+    Context before that (e.g. ``set_continuous_state``) are kept; a Context left at the
+    default takes the FMU's initial states.
 
-    Time events (``nextEventTime`` from the event iteration) trigger a witness on the next
-    event time; an FMU that announces none at initialisation is treated as having none.
-    Witness functions need the context's accuracy: ``context.SetAccuracy(...)``. The output
-    ``fmu_state`` gives the continuous states in the FMU's order.
+    State events: each event indicator is a witness function (crossing zero either way); time
+    events: a witness on the next event time the FMU announced (an FMU announcing none at
+    initialisation is treated as having none). Witness functions need the context's accuracy:
+    ``context.SetAccuracy(...)``. Both run the FMU's event iteration and write the new states
+    into the Context. A discrete-time input takes effect through an event at the start of the
+    first step that sees its new value. ``completedIntegratorStep`` runs after every step
+    unless the FMU says it is not needed (read from the XML).
+
+    A termination request (event iteration or ``completedIntegratorStep``) ends the simulation
+    with ``EventStatus.ReachedTermination``; ``terminated_at`` gives the time. The FMU's
+    discrete states live in the FMU instance, not in the Context (one simulation at a time).
+    Every failing FMI call raises :class:`FmuError` naming the FMU, the call, the variable and
+    the FMU's log. The instance is freed by :meth:`free` (or at garbage collection); its
+    unzipped folder is removed then, or at exit.
     """
 
-    def __init__(self, fmu_path, inputs=None, outputs=None, parameters=None):
+    def __init__(self, fmu_path, inputs=None, outputs=None, parameters=None, fast=True):
         super().__init__()
         from powerassist.systems.fmi.fmi_versions import fmpy_class
 
         self._path = Path(fmu_path)
         md = open_fmi_interface(self._path, "modelExchange", "FmuModelExchangeSystem")
         self._md = md
-        self._vars, self._inputs, self._outputs = select_variables(
+        self._fmi3 = is_fmi3(md)
+        self._vars, self._inputs, self._outputs, self.skipped_variables = select_variables(
             self._path, md, inputs, outputs, parameters
         )
+        self._start = start_value_phases(self._path, md, parameters or {})
+        self._pin = {n: port_variable(md, self._vars[n]) for n in self._inputs}
+        self._pout = {n: port_variable(md, self._vars[n]) for n in self._outputs}
+        self._cont_in = [n for n in self._inputs if self._pin[n].continuous]
+        self._disc_in = [n for n in self._inputs if not self._pin[n].continuous]
         self._fmu, self._tmp = load_fmu(
             self._path,
             md,
             fmpy_class(md.fmiVersion, "modelExchange"),
             md.modelExchange.modelIdentifier,
         )
+        self._log = FmuLog()
         self._freed = False
-        self._call("instantiate")
-        self._call("setupExperiment", startTime=0.0)
-        for name, value in (parameters or {}).items():
-            self._call("setReal", [self._vars[name].valueReference], [float(value)], variable=name)
-        self._call("enterInitializationMode")
-        self._call("exitInitializationMode")
-        info = self._event_iteration()
-        self._call("enterContinuousTimeMode")
-        t_next = float(info[5]) if info[4] else float("inf")
+        self._mode = "none"
+        self.terminated_at = None
+        try:
+            instantiate(self._fmu, self._fmi3, self._log)
+        except Exception as err:
+            raise self._error("instantiate", err) from err
+        self._mode = "instantiated"
         self._nx = md.numberOfContinuousStates
         self._nz = md.numberOfEventIndicators
-        x0 = self._get_states() if self._nx else np.zeros(0)
+        self._xbuf = (ctypes.c_double * max(self._nx, 1))()
+        self._dxbuf = (ctypes.c_double * max(self._nx, 1))()
+        self._zbuf = (ctypes.c_double * max(self._nz, 1))()
+        info = self._initialize(0.0, None)
+        t_next = float(info[5]) if info[4] else float("inf")
+        self._x_default = self._get_states() if self._nx else np.zeros(0)
         self._state = (
-            self.DeclareContinuousState(BasicVector(x0), 0, 0, self._nx) if self._nx else None
+            self.DeclareContinuousState(BasicVector(self._x_default), 0, 0, self._nx)
+            if self._nx
+            else None
         )
-        # the next time event (s; inf if none), kept in the Context
+        # the next time event (s; inf if none) and the discrete inputs applied, in the Context
         self._t_next = self.DeclareAbstractState(AbstractValue.Make(t_next))
-        self._in_ports = {n: self.DeclareVectorInputPort(_port_name(n), 1) for n in self._inputs}
+        self._applied = self.DeclareAbstractState(AbstractValue.Make(self._discrete_values()))
+        self._in_ports = {
+            n: self.DeclareVectorInputPort(port_name(n), self._pin[n].size) for n in self._inputs
+        }
         deps = self._output_dependencies()
         self._deps = {
             n: [i for i in deps.get(n, self._inputs) if i in self._in_ports] for n in self._outputs
         }
         for n in self._outputs:
             tickets = {self.time_ticket(), self.all_state_ticket()}
-            for i in deps.get(n, self._inputs):  # no dependency list: every input (conservative)
-                if i in self._in_ports:
-                    tickets.add(self.input_port_ticket(self._in_ports[i].get_index()))
+            for i in self._deps[n]:  # no dependency list: every input (conservative)
+                tickets.add(self.input_port_ticket(self._in_ports[i].get_index()))
             self.DeclareVectorOutputPort(
-                _port_name(n),
-                1,
-                lambda c, o, n=n: o.SetAtIndex(0, self._get(c, n)),
+                port_name(n),
+                self._pout[n].size,
+                lambda c, o, n=n: o.SetFromVector(self._get(c, n)),
                 prerequisites_of_calc=tickets,
             )
         self._witnesses = [
@@ -281,9 +167,8 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
             )
             for i in range(self._nz)
         ]
-        if np.isfinite(t_next):
-            # time events: a witness on the next event time kept in the Context (an FMU that
-            # announces no time event at initialisation gets none; see Notes)
+        if np.isfinite(t_next) or self._disc_in:
+            # time events: a witness on the next event time kept in the Context (see Notes)
             self._witnesses.append(
                 self.MakeWitnessFunction(
                     f"{self._path.stem} time event",
@@ -296,34 +181,105 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
             )
         if self._nx:
             self.DeclareStateOutputPort("fmu_state", self._state)
-        # completedIntegratorStep after every step (it may ask for an event iteration), unless
-        # the FMU does not need it (FMI 2.0: completedIntegratorStepNotNeeded; FMI 3.0:
-        # needsCompletedIntegratorStep; both read from the XML ourselves)
+        # completedIntegratorStep after every step unless the FMU does not need it (FMI 2.0:
+        # completedIntegratorStepNotNeeded; FMI 3.0: needsCompletedIntegratorStep; from the XML)
         flags = interface_attributes(self._path, "ModelExchange")
-        if is_fmi3(md):  # FMI 3.0 says it positively, default false
+        if self._fmi3:  # FMI 3.0 says it positively, default false
             needed = flags.get("needsCompletedIntegratorStep", "false").lower() == "true"
         else:
             needed = flags.get("completedIntegratorStepNotNeeded", "false").lower() != "true"
         self.needs_completed_integrator_step = needed
-        if needed:
+        if needed or self._disc_in:
             self.DeclarePerStepUnrestrictedUpdateEvent(self._on_step)
-        self._xbuf = (ctypes.c_double * max(self._nx, 1))()
-        self._dxbuf = (ctypes.c_double * max(self._nx, 1))()
-        self._in_vrs = {n: self._vars[n].valueReference for n in self._inputs}
-        self._fast = self._fast_calls(is_fmi3(md))
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._on_initialize)
+        self._fast = self._fast_calls() if fast else None
 
-    def _event_iteration(self):
-        self._call("enterEventMode")
+    # ---- the FMI life cycle ------------------------------------------------------------------
+    def _initialize(self, t0: float, context):
+        """(Re-)initialise the FMU at ``t0`` with the start values and, given a Context, its inputs.
+
+        Returns the last event info of the initial event iteration; leaves Continuous-Time Mode.
+        """
+        if self._mode != "instantiated":
+            self._call("reset")
+            self._mode = "instantiated"
+            self.terminated_at = None
+        self._call("setupExperiment", startTime=float(t0))
+        first, second = self._start
+        for v, value in first:
+            self._set_start(v, value)
+        self._call("enterInitializationMode")
+        self._mode = "init"
+        for v, value in second:
+            self._set_start(v, value)
+        if context is not None:
+            for n in self._inputs:
+                self._set_input(n, self._input_value(context, n))
+        self._call("exitInitializationMode")
+        self._mode = "event"  # FMI 2.0 and 3.0 ME: Event Mode after exitInitializationMode
+        info = self._iterate()
+        if info[1]:
+            self.free()
+            raise FmuError(
+                f"FMU {self._path.name}: requested termination during initialisation (t = {t0:g} s)"
+            )
+        self._call("enterContinuousTimeMode")
+        self._mode = "continuous"
+        self._t_init = float(t0)
+        return info
+
+    def _set_start(self, v, value):
+        try:
+            set_start_value(self._fmu, self._md, v, value, self._path.name)
+        except ValueError as err:
+            self.free()
+            raise FmuError(str(err)) from err
+        except Exception as err:
+            raise self._error(f"set start value ({v.type})", err, v.name) from err
+
+    def _set_input(self, n, value):
+        try:
+            self._pin[n].set(self._fmu, value, self._path.name)
+        except ValueError:
+            raise
+        except Exception as err:
+            raise self._error(self._pin[n].setter, err, n) from err
+
+    def _iterate(self):
+        """The event iteration (the FMU in Event Mode): ``newDiscreteStates`` until converged."""
         while True:
             info = self._call("newDiscreteStates")
-            if info[1]:  # terminateSimulation
-                raise FmuError(f"FMU {self._path.name}: requested termination in event mode")
-            if not info[0]:  # newDiscreteStatesNeeded
+            if info[1] or not info[0]:  # terminateSimulation, or no newDiscreteStatesNeeded
                 return info
 
+    def _terminate(self, t: float):
+        self.terminated_at = float(t)
+        self._call("terminate")
+        self._mode = "terminated"
+
+    def _discrete_values(self, context=None) -> tuple:
+        if context is None:
+            return tuple()
+        return tuple(
+            tuple(np.asarray(self._input_value(context, n), dtype=float)) for n in self._disc_in
+        )
+
+    def _input_value(self, context, n) -> np.ndarray:
+        port = self._in_ports[n]
+        try:
+            v = np.asarray(port.Eval(context), dtype=float)
+        except RuntimeError:  # unconnected: let eval_input say so clearly
+            v = np.asarray(eval_input(self, port, context), dtype=float)
+        if not np.all(np.isfinite(v)):
+            raise ValueError(
+                f"FMU {self._path.name}: input {n!r} is not finite at t = {context.get_time():.6g} s: {v}"
+            )
+        return v
+
+    # ---- directional derivatives (used by powerassist.linearize) ------------------------------
     @property
     def provides_directional_derivative(self) -> bool:
-        """``providesDirectionalDerivative`` of the ME interface, read from the XML ourselves."""
+        """``providesDirectionalDerivative(s)`` of the ME interface, read from the XML ourselves."""
         flags = interface_attributes(self._path, "ModelExchange")
         return (
             flags.get(
@@ -336,9 +292,16 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
     def _require_directional_derivative(self) -> None:
         if not self.provides_directional_derivative:
             raise FmuError(f"FMU {self._path.name}: does not provide directional derivatives")
+        for n in [*self._inputs, *self._outputs]:
+            p = self._pin.get(n) or self._pout[n]
+            if not p.is_float or p.size != 1:
+                raise FmuError(
+                    f"FMU {self._path.name}: directional derivatives need scalar Float ports; "
+                    f"{n!r} is {p.type}[{p.size}]"
+                )
 
     def directional_derivative(self, context, unknowns, knowns, seed) -> np.ndarray:
-        """``d(unknowns)/d(knowns) . seed`` from ``fmi2GetDirectionalDerivative`` at ``context``.
+        """``d(unknowns)/d(knowns) . seed`` from ``getDirectionalDerivative`` at ``context``.
 
         Variables by name (e.g. ``["der(v)"]`` with respect to ``["v"]``).
 
@@ -415,58 +378,55 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         context.get_mutable_continuous_state_vector().SetFromVector(x)
 
     def _get_states(self) -> np.ndarray:
-        buf = (ctypes.c_double * self._nx)()
-        self._call("getContinuousStates", buf, self._nx)
-        return np.array(buf[:], dtype=float)
+        self._call("getContinuousStates", self._xbuf, self._nx)
+        return np.array(self._xbuf[: self._nx], dtype=float)
 
-    def _array_call(self, fn: str, n: int) -> np.ndarray:
-        buf = (ctypes.c_double * n)()
-        self._call(fn, buf, n)
-        return np.array(buf[:], dtype=float)
-
-    # ---- evaluation --------------------------------------------------------------------
+    # ---- evaluation --------------------------------------------------------------------------
     def _sync(self, context, inputs=None):
-        """Push time, states and ``inputs`` (default: all) of ``context`` into the FMU."""
+        """Push time, states and continuous ``inputs`` (default: all) of ``context`` into the FMU.
+
+        Only in Continuous-Time Mode (what the standard allows there); in Event Mode only the
+        time; after termination nothing (the FMU keeps its final values).
+        """
+        if self._mode != "continuous":
+            if self._mode == "event":
+                self._call("setTime", float(context.get_time()))
+            return
         self._call("setTime", float(context.get_time()))
         if self._nx:
             x = context.get_continuous_state_vector().CopyToVector()
             self._xbuf[: self._nx] = x.tolist()
             self._call("setContinuousStates", self._xbuf, self._nx)
-        names = self._inputs if inputs is None else inputs
-        if names:
-            vrs = [self._in_vrs[n] for n in names]
-            vals = []
-            for n in names:
-                port = self._in_ports[n]
-                try:
-                    v = float(port.Eval(context)[0])
-                except RuntimeError:  # unconnected: let eval_input say so clearly
-                    v = float(eval_input(self, port, context)[0])
-                if not math.isfinite(v):
-                    raise ValueError(
-                        f"FMU {self._path.name}: input {n!r} is not finite at t = {context.get_time():.6g} s: {v}"
-                    )
-                vals.append(v)
-            self._call("setReal", vrs, vals)
+        for n in self._cont_in if inputs is None else [i for i in inputs if i in self._cont_in]:
+            self._set_input(n, self._input_value(context, n))
 
     def _get(self, context, name):
         self._sync(context, self._deps[name])  # only the inputs this output depends on
-        v = self._call("getReal", [self._vars[name].valueReference], variable=name)[0]
-        if not np.isfinite(v):
+        p = self._pout[name]
+        try:
+            v = p.get(self._fmu)
+        except Exception as err:
+            raise self._error(p.getter, err, name) from err
+        if p.is_float and not np.all(np.isfinite(v)):
             raise FmuError(
                 f"FMU {self._path.name}: output {name!r} is not finite at t = {context.get_time():.6g} s"
             )
         return v
 
     def _indicators(self, context):
-        self._sync(context)
-        return self._array_call("getEventIndicators", self._nz)
+        if self._fast is None or not self._push_fast(context):
+            self._sync(context)
+            self._call("getEventIndicators", self._zbuf, self._nz)
+        elif self._fast[5](self._fmu.component, self._zbuf, self._nz) > 1:
+            self._call("getEventIndicators", self._zbuf, self._nz)  # names the error
+        return np.array(self._zbuf[: self._nz], dtype=float)
 
-    def _fast_calls(self, fmi3: bool):
+    def _fast_calls(self):
         """The raw FMI functions of the derivative evaluation (fmpy's ctypes pointers), or None.
 
         The hot path of a simulation calls them directly, without fmpy's Python wrappers; any
         status above warning falls back to the wrapped calls, which raise the named error.
+        Used only where every continuous input is Float64.
         """
         names = (
             (
@@ -474,22 +434,35 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
                 "fmi3SetContinuousStates",
                 "fmi3SetFloat64",
                 "fmi3GetContinuousStateDerivatives",
+                "fmi3GetEventIndicators",
             )
-            if fmi3
-            else ("fmi2SetTime", "fmi2SetContinuousStates", "fmi2SetReal", "fmi2GetDerivatives")
+            if self._fmi3
+            else (
+                "fmi2SetTime",
+                "fmi2SetContinuousStates",
+                "fmi2SetReal",
+                "fmi2GetDerivatives",
+                "fmi2GetEventIndicators",
+            )
         )
-        funcs = getattr(self._fmu, "_functions", {})
-        if not all(n in funcs for n in names):
+        funcs = getattr(self._fmu, "_functions", None)  # private fmpy attribute (pinned range)
+        if not isinstance(funcs, dict) or not all(n in funcs for n in names):
             return None
-        n_in = len(self._inputs)
-        self._in_vr_buf = (ctypes.c_uint * max(n_in, 1))(*[self._in_vrs[n] for n in self._inputs])
-        self._in_buf = (ctypes.c_double * max(n_in, 1))()
+        if any(self._pin[n].type not in ("Real", "Float64") for n in self._cont_in):
+            return None
+        sizes = [self._pin[n].size for n in self._cont_in]
+        self._in_vr_buf = (ctypes.c_uint * max(len(sizes), 1))(
+            *[self._pin[n].value_reference for n in self._cont_in]
+        )
+        self._n_in_values = sum(sizes)
+        self._in_buf = (ctypes.c_double * max(self._n_in_values, 1))()
         self._xview = np.ctypeslib.as_array(self._xbuf)
-        self._dxview = np.ctypeslib.as_array(self._dxbuf)
-        return (fmi3, *(funcs[n] for n in names))
+        return (self._fmi3, *(funcs[n] for n in names))
 
-    def _derivatives_fast(self, context) -> bool:
-        fmi3, set_time, set_x, set_real, get_dx = self._fast
+    def _push_fast(self, context) -> bool:
+        if self._mode != "continuous":
+            return False
+        fmi3, set_time, set_x, set_real, _, _ = self._fast
         c = self._fmu.component
         if set_time(c, float(context.get_time())) > 1:
             return False
@@ -497,23 +470,33 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
             self._xview[: self._nx] = context.get_continuous_state_vector().CopyToVector()
             if set_x(c, self._xbuf, self._nx) > 1:
                 return False
-        if self._inputs:
-            for k, n in enumerate(self._inputs):
+        if self._cont_in:
+            k = 0
+            for n in self._cont_in:
                 try:
-                    v = float(self._in_ports[n].Eval(context)[0])
+                    v = self._in_ports[n].Eval(context)
                 except RuntimeError:  # unconnected: the slow path says so clearly
                     return False
-                if not math.isfinite(v):
-                    return False  # the slow path names the input
-                self._in_buf[k] = v
-            n_in = len(self._inputs)
-            args = (c, self._in_vr_buf, n_in, self._in_buf) + ((n_in,) if fmi3 else ())
+                for x in v:
+                    if not math.isfinite(x):
+                        return False  # the slow path names the input
+                    self._in_buf[k] = x
+                    k += 1
+            nvr = len(self._cont_in)
+            args = (c, self._in_vr_buf, nvr, self._in_buf) + ((k,) if fmi3 else ())
             if set_real(*args) > 1:
                 return False
-        return get_dx(c, self._dxbuf, self._nx) <= 1
+        return True
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        if self._fast is None or not self._derivatives_fast(context):
+        if self._mode == "terminated":
+            derivatives.get_mutable_vector().SetZero()  # the FMU has stopped
+            return
+        if (
+            self._fast is None
+            or not self._push_fast(context)
+            or self._fast[4](self._fmu.component, self._dxbuf, self._nx) > 1
+        ):
             self._sync(context)  # the wrapped calls: they raise errors naming the call
             self._call("getDerivatives", self._dxbuf, self._nx)
         dx = np.array(self._dxbuf[: self._nx], dtype=float)
@@ -524,30 +507,72 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         derivatives.get_mutable_vector().SetFromVector(dx)
 
     def DoGetWitnessFunctions(self, context):
-        return self._witnesses
+        return self._witnesses if self._mode == "continuous" else []
 
-    def _on_event(self, context, event, state):
-        self._sync(context)
-        info = self._event_iteration()
-        self._call("enterContinuousTimeMode")
-        if self._nx:
+    # ---- events --------------------------------------------------------------------------------
+    def _write_back(self, state, info, context):
+        if self._nx and self._mode != "terminated":
             state.get_mutable_continuous_state().get_mutable_vector().SetFromVector(
                 self._get_states()
             )
         state.get_mutable_abstract_state(self._t_next).set_value(
             float(info[5]) if info[4] else float("inf")
         )
+        state.get_mutable_abstract_state(self._applied).set_value(self._discrete_values(context))
+
+    def _event(self, context, state):
+        """Event Mode at the Context's time: discrete inputs set, the event iteration, back."""
+        if self._mode != "continuous":
+            return EventStatus.DidNothing()
+        t = float(context.get_time())
+        self._sync(context)
+        self._call("enterEventMode")
+        self._mode = "event"
+        for n in self._disc_in:
+            self._set_input(n, self._input_value(context, n))
+        info = self._iterate()
+        if info[1]:
+            self._terminate(t)
+            self._write_back(state, info, context)
+            return EventStatus.ReachedTermination(
+                self, f"FMU {self._path.name} requested termination at t = {t:g} s"
+            )
+        self._call("enterContinuousTimeMode")
+        self._mode = "continuous"
+        self._write_back(state, info, context)
+        return EventStatus.Succeeded()
+
+    def _on_event(self, context, event, state):
+        return self._event(context, state)
+
+    def _on_initialize(self, context, state):
+        info = self._initialize(context.get_time(), context)
+        x = context.get_continuous_state_vector().CopyToVector() if self._nx else None
+        user_set = self._nx and not np.array_equal(x, self._x_default)
+        self._write_back(state, info, context)
+        if user_set:  # keep states set in the Context before Initialize
+            state.get_mutable_continuous_state().get_mutable_vector().SetFromVector(x)
         return EventStatus.Succeeded()
 
     def _on_step(self, context, state):
-        if context.get_time() <= 0.0:
+        if self._mode != "continuous":
+            return EventStatus.DidNothing()
+        if (
+            self._disc_in
+            and self._discrete_values(context)
+            != context.get_abstract_state(self._applied).get_value()
+        ):
+            return self._event(context, state)  # a discrete input changed: an event
+        if not self.needs_completed_integrator_step or context.get_time() <= self._t_init:
             return EventStatus.DidNothing()
         self._sync(context)
         enter, terminate = self._call("completedIntegratorStep")
         if terminate:
-            raise FmuError(
-                f"FMU {self._path.name}: requested termination at t = {context.get_time():.6g} s"
+            t = float(context.get_time())
+            self._terminate(t)
+            return EventStatus.ReachedTermination(
+                self, f"FMU {self._path.name} requested termination at t = {t:g} s"
             )
         if enter:
-            return self._on_event(context, None, state)
+            return self._event(context, state)
         return EventStatus.DidNothing()

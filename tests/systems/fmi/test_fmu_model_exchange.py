@@ -562,11 +562,14 @@ def test_directional_derivatives_of_the_door_fmu(tmp_path, fmi):
 
 @pytest.mark.parametrize("fmi", ["2.0", "3.0"], ids=["fmi2", "fmi3"])
 def test_non_finite_values_stop_with_an_error_naming_the_call(tmp_path, fmi):
-    # a NaN parameter makes the derivative NaN: the FMU returns fmi2Error from fmi2GetDerivatives,
-    # which the wrapper reports naming the FMU and the call, and frees the instance
+    # a NaN start value is refused before the FMU sees it, naming the variable
     fmu = build_fmu(HERE / "fmus" / "reset_decay", tmp_path / "reset_decay.fmu", fmi)
-    s = FmuModelExchangeSystem(fmu, parameters={"k": float("nan")})
-    with pytest.raises(FmuError, match=r"reset_decay\.fmu: getDerivatives failed"):
+    with pytest.raises(FmuError, match=r"reset_decay\.fmu: variable 'k' \(\w+\) must be finite"):
+        FmuModelExchangeSystem(fmu, parameters={"k": float("nan")})
+    # x' = 1e308 x overflows: the FMU returns an error from its get-derivatives function, which
+    # the wrapper reports naming the FMU, the call and what the FMU logged, and frees the instance
+    s = FmuModelExchangeSystem(fmu, parameters={"k": -1e308})
+    with pytest.raises(FmuError, match=r"reset_decay\.fmu: getDerivatives failed.*not finite"):
         _simulate(s, "x", 0.1)
     assert s._freed
 
