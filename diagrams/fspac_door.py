@@ -44,6 +44,22 @@ from powerassist.systems.fspac.velocity_estimator import VelocityEstimator
 GAINS = ("constant", "vdtg")
 INPUTS = ("weight", "hand", "none")
 
+
+def _gain_label(where: str, gain: str | None, feedback_gain) -> str:
+    """The gain's name for the diagram's name, checking ``gain`` against ``feedback_gain``."""
+    if feedback_gain is not None:
+        if gain is not None:
+            raise ValueError(
+                f"{where}: give gain={gain!r} or feedback_gain=..., not both (your feedback_gain "
+                "replaces the named gain)"
+            )
+        return feedback_gain.get_name() or type(feedback_gain).__name__
+    gain = "vdtg" if gain is None else gain
+    if gain not in GAINS:
+        raise ValueError(f"{where}: gain must be one of {GAINS}; got {gain!r}")
+    return gain
+
+
 #: Outputs of the closed-loop diagram, in the order :func:`log_signals` logs them.
 SIGNALS = (
     "door_angle",
@@ -61,7 +77,7 @@ SIGNALS = (
 
 def make_fspac_controller(
     apparatus: DoorApparatus,
-    gain: str = "vdtg",
+    gain: str | None = None,
     *,
     break_loop: bool = False,
     feedback_gain=None,
@@ -73,15 +89,16 @@ def make_fspac_controller(
     ----------
     apparatus : DoorApparatus
         Controller parameters (Tabs. 4.3-4.6) and the drive (force limit, linkage).
-    gain : {"constant", "vdtg"}
-        The feedback gain.
+    gain : {"constant", "vdtg"}, optional
+        The feedback gain (default ``"vdtg"``); not together with ``feedback_gain``.
     break_loop : bool
         Leave the gain out: the diagram then has the input ``feedback_torque`` (N m) and the
         output ``velocity_error`` (rad/s), the two ends of the loop broken at the gain, for
         linear analysis.
     feedback_gain : System, optional
         A system with the gain's ports (``door_velocity``, ``velocity_error`` ->
-        ``feedback_torque``, ``feedback_gain``) to use instead of the default.
+        ``feedback_torque``, ``feedback_gain``) to use instead of a named ``gain``; the
+        diagram's name then carries the system's name (or its type's).
     separate_drive_angle : bool
         Give the drive its own input ``drive_door_angle`` (rad) instead of sharing
         ``measured_door_angle``; used to freeze the angle in a linearisation.
@@ -94,8 +111,7 @@ def make_fspac_controller(
         ``estimated_disturbance`` (N m), ``model_velocity`` (rad/s), ``velocity_error``
         (rad/s) and, unless ``break_loop``, ``feedback_gain`` (N m s/rad).
     """
-    if gain not in GAINS:
-        raise ValueError(f"make_fspac_controller: gain must be one of {GAINS}; got {gain!r}")
+    gain = _gain_label("make_fspac_controller", gain, feedback_gain)
     c = apparatus.controller
     Ts = c.sample_period
     b = DiagramBuilder()
@@ -162,7 +178,7 @@ def make_fspac_controller(
 
 def make_fspac_door_diagram(
     apparatus: DoorApparatus,
-    gain: str = "vdtg",
+    gain: str | None = None,
     user: str = "weight",
     *,
     hand: HandParameters | None = None,
@@ -176,8 +192,9 @@ def make_fspac_door_diagram(
     ----------
     apparatus : DoorApparatus
         ``LOW_FRICTION`` or ``HIGH_FRICTION`` (or your own).
-    gain : {"constant", "vdtg"}
-        FSPAC with constant impedance or with the VD-TG.
+    gain : {"constant", "vdtg"}, optional
+        FSPAC with constant impedance or with the VD-TG (default ``"vdtg"``); not together
+        with ``feedback_gain``.
     user : {"weight", "hand", "none"}
         The constant-magnitude-force input (Fig. 4.5), a user's hand (Figs. 4.8, 4.11), or
         none: the plant's ``external_torque`` (N m) is then an input of the diagram.
@@ -188,21 +205,38 @@ def make_fspac_door_diagram(
     plant : System, optional
         A plant with the ports of :class:`DoorPlant` to use instead (a swappable part).
     feedback_gain : System, optional
-        Passed to :func:`make_fspac_controller`.
+        Your own gain law instead of ``gain``, passed to :func:`make_fspac_controller`.
 
     Returns
     -------
     Diagram
         Outputs :data:`SIGNALS` (plus ``hand_contact`` and ``hand_force`` with a hand).
-        Subsystems: ``plant``, ``encoder``, ``controller``, ``user``.
+        Subsystems: ``plant``, ``encoder``, ``controller``, ``user``. Named
+        ``fspac_door_APPARATUS_GAIN_USER``, GAIN the gain's name or your system's.
+
+    Notes
+    -----
+    Signs: angles, velocities and every torque about the hinge (``drive_torque``,
+    ``torque_reference``, ``external_torque``, ``estimated_disturbance``) are positive in the
+    direction of increasing door angle. ``actuator_force`` is the force along the rail, and
+    ``drive_torque = h(theta) * actuator_force`` with ``h = ds/dtheta``: on the low-friction
+    door (linear motor along x) ``h < 0`` over the whole range (-0.14 to -0.44 m/rad), so the
+    rail force has the opposite sign to the torque it makes; on the high-friction door
+    (ballscrew along y) ``h > 0``. The drive inverts ``h`` (``F = T_ref / h``), so the
+    controller works with torques only. The weight pulls the door towards
+    ``apparatus.home_angle_deg`` (a negative torque from the release angle).
     """
+    gain = _gain_label("make_fspac_door_diagram", gain, feedback_gain)
     if user not in INPUTS:
         raise ValueError(f"make_fspac_door_diagram: user must be one of {INPUTS}; got {user!r}")
     b = DiagramBuilder()
     p = b.AddNamedSystem("plant", plant if plant is not None else DoorPlant(apparatus.plant))
     enc = b.AddNamedSystem("encoder", DoorEncoder(apparatus.plant, quantize))
     ctl = b.AddNamedSystem(
-        "controller", make_fspac_controller(apparatus, gain, feedback_gain=feedback_gain)
+        "controller",
+        make_fspac_controller(
+            apparatus, None if feedback_gain is not None else gain, feedback_gain=feedback_gain
+        ),
     )
     b.Connect(p.GetOutputPort("slider_position"), enc.GetInputPort("slider_position"))
     b.Connect(enc.GetOutputPort("measured_door_angle"), ctl.GetInputPort("measured_door_angle"))
@@ -252,19 +286,21 @@ def make_fspac_door_diagram(
         b.ExportOutput(ext, "external_torque")
     d = b.Build()
     d.set_name(f"fspac_door_{apparatus.name}_{gain}_{user}")
+    d.apparatus = apparatus  # for simulate_fspac's defaults (the release angle)
     return d
 
 
 def simulate_fspac(
     diagram: Diagram,
     duration: float,
-    initial_angle: float,
+    initial_angle: float | None = None,
     *,
     initial_velocity: float = 0.0,
     external_torque: float | None = None,
     log_period: float = 1e-3,
     accuracy: float = 1e-6,
     initialize=None,
+    log=None,
 ) -> dict[str, np.ndarray]:
     """Simulate a closed-loop door diagram from rest and return its logged signals.
 
@@ -274,8 +310,10 @@ def simulate_fspac(
         From :func:`make_fspac_door_diagram`.
     duration : float
         Simulated time, s.
-    initial_angle : float
-        Door angle at t = 0, rad (the door is released there).
+    initial_angle : float, optional
+        Door angle at t = 0, rad (the door is released there). Default: the apparatus'
+        release angle (``apparatus.release_angle_deg``, 67 deg, thesis Sec. 4.1.3) of a
+        diagram from :func:`make_fspac_door_diagram`.
     initial_velocity : float
         Door velocity at t = 0, rad/s.
     external_torque : float, optional
@@ -287,6 +325,10 @@ def simulate_fspac(
     initialize : callable, optional
         ``initialize(diagram, root_context)`` after the default initial state is set, e.g. to
         start the controller at a steady state.
+    log : McapLog, optional
+        An open :class:`~powerassist.core.logs.McapLog`: the signals are written to it, one
+        channel per part (:data:`LOG_CHANNELS`, fields with their units), also when the run
+        fails (what was simulated until then).
 
     Returns
     -------
@@ -301,6 +343,14 @@ def simulate_fspac(
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.primitives import LogVectorOutput
 
+    if initial_angle is None:
+        apparatus = getattr(diagram, "apparatus", None)
+        if apparatus is None:
+            raise ValueError(
+                f"simulate_fspac: give initial_angle (rad) for {diagram.get_name()!r}, which "
+                "make_fspac_door_diagram did not build (no apparatus to take the release angle from)"
+            )
+        initial_angle = float(np.radians(apparatus.release_angle_deg))
     b = DiagramBuilder()
     d = b.AddNamedSystem("closed_loop", diagram)
     if diagram.HasInputPort("external_torque"):
@@ -330,9 +380,13 @@ def simulate_fspac(
     try:
         sim.AdvanceTo(duration)
     except (RuntimeError, ValueError) as err:
+        if log is not None:
+            write_fspac_log(log, _logged(loggers, ctx))
         raise RuntimeError(
             f"{diagram.get_name()}: simulation failed at t = {ctx.get_time():.4f} s: {err}"
         ) from err
+    if log is not None:
+        write_fspac_log(log, _logged(loggers, ctx))
     out = {"time": None}
     for n, lg in loggers.items():
         log = lg.FindLog(ctx)
@@ -347,3 +401,68 @@ def simulate_fspac(
             )
         out[n] = data
     return out
+
+
+#: Units of the closed loop's signals (SI; torques about the hinge).
+SIGNAL_UNITS = {
+    "door_angle": "rad",
+    "door_velocity": "rad/s",
+    "drive_torque": "N m",
+    "torque_reference": "N m",
+    "estimated_disturbance": "N m",
+    "model_velocity": "rad/s",
+    "feedback_gain": "N m s/rad",
+    "measured_velocity": "rad/s",
+    "external_torque": "N m",
+    "actuator_force": "N",
+    "hand_contact": "1 in contact, 0 not",
+    "hand_force": "N",
+    "hand_stroke_active": "1 during a stroke, 0 not",
+}
+
+#: MCAP channels of :func:`simulate_fspac` (``log=``): topic -> signals (fields).
+LOG_CHANNELS = {
+    "/door/plant": ("door_angle", "door_velocity", "drive_torque", "actuator_force"),
+    "/door/controller": (
+        "measured_velocity",
+        "model_velocity",
+        "estimated_disturbance",
+        "feedback_gain",
+        "torque_reference",
+    ),
+    "/door/user": ("external_torque", "hand_contact", "hand_force", "hand_stroke_active"),
+}
+
+
+def _logged(loggers, context) -> dict[str, np.ndarray]:
+    """What the vector-log sinks hold: ``{"time": ..., signal: ...}``."""
+    out = {}
+    for n, lg in loggers.items():
+        log = lg.FindLog(context)
+        out.setdefault("time", log.sample_times().copy())
+        out[n] = log.data()[0].copy()
+    return out
+
+
+def write_fspac_log(log, signals: dict[str, np.ndarray], units: dict | None = None) -> None:
+    """Write a door run's signals (``{"time": s, name: values}``) to an open ``McapLog``.
+
+    One channel per part (:data:`LOG_CHANNELS`); signals the diagram lacks are left out, others
+    go to ``/door/other``. ``units`` overrides :data:`SIGNAL_UNITS` (e.g. an FMU's declared
+    units).
+    """
+    units = {**SIGNAL_UNITS, **(units or {})}
+    t = signals["time"]
+    names = [n for n in signals if n != "time"]
+    known = {n for fields in LOG_CHANNELS.values() for n in fields}
+    channels = {
+        topic: [n for n in fields if n in signals] for topic, fields in LOG_CHANNELS.items()
+    }
+    channels["/door/other"] = [n for n in names if n not in known]
+    for topic, fields in channels.items():
+        if not fields:
+            continue
+        log.channel(topic, fields, {n: units[n] for n in fields if n in units})
+        data = np.column_stack([signals[n] for n in fields])
+        for k in range(len(t)):
+            log.write(topic, float(t[k]), data[k])

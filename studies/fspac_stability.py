@@ -162,7 +162,7 @@ def validate_by_simulation(
     else:
         K = float(gain)
         d = make_fspac_door_diagram(
-            app, "constant", "none", feedback_gain=ConstantFeedbackGain(K), plant=plant
+            app, user="none", feedback_gain=ConstantFeedbackGain(K), plant=plant
         )
     op = operating_point(app, velocity, K)
     try:

@@ -12,6 +12,12 @@ rail's reaction across it. With that reaction, ``T1 = F l1 sin(theta2) / cos(the
 x rail and ``T1 = F l1 sin(theta2) / sin(theta12)`` for the y rail, which equals ``ds/dtheta1``
 (tested). The functions accept float or AutoDiffXd arrays.
 
+Signs. ``h`` carries the sign of the geometry: on the low-friction door (x rail) the slider
+moves towards -x as the door opens, so ``h < 0`` over the whole range and a positive rail
+force closes the door; on the high-friction door (y rail) ``h > 0``. Torques about the hinge
+are positive towards larger ``theta1`` everywhere; the drive divides by ``h``
+(``F = T1_ref / h``), so the controller never sees the sign.
+
 References
 ----------
 Salvucci thesis (2011), Sec. 4.1, Figs. 4.2 and 4.4, eqs. (4.1)-(4.3).

@@ -55,6 +55,11 @@ def DoorPlant_(T):
     Output ``door_angle`` (rad), ``door_velocity`` (rad/s), ``slider_position`` (m along the
     rail), ``drive_torque`` (``T1 = h(theta1) F``, N m) and ``state``.
 
+    Signs: angles and torques about the hinge are positive towards larger door angles. The
+    rail force ``F`` is positive along the rail's axis, and ``h = ds/dtheta1`` is negative on
+    the low-friction door (-0.14 to -0.44 m/rad over its range: a positive force closes it)
+    and positive on the high-friction one (0.29 to 0.80 m/rad).
+
     Parameters
     ----------
     params : DoorPlantParameters
