@@ -236,39 +236,52 @@ def simulate_arms(
     return ArmRun(diagram, traj, np.array(X_des), x0, t_final, p)
 
 
+def settling_of_samples(err, dt, lim):
+    """Settling time ``st`` (s) and total error ``errtot`` (m s) from errors sampled every ``dt``.
+
+    ``err[j]`` is ``|X_des - X|`` (m) at ``t = j dt``. ``st`` is the last time err enters the
+    band ``lim`` (m) and stays, interpolated linearly between samples; ``errtot`` the
+    trapezoidal integral of err from 0 to ``st`` (NLPDC paper eqs. (21)-(22), ERRATA). NaN if
+    err is outside the band at the last sample, or a sample is NaN (not simulated). A kernel:
+    numba compiles it for :mod:`~powerassist.diagrams.arm_batch`.
+    """
+    inside = False
+    st = np.nan
+    errtot = np.nan
+    integral = 0.0
+    e_prev = err[0]
+    t_prev = 0.0
+    for j in range(1, err.shape[0]):
+        t = j * dt
+        e = err[j]
+        now_in = e <= lim
+        frac = min(max((e_prev - lim) / max(e_prev - e, 1e-300), 0.0), 1.0)
+        tc = t_prev + frac * (t - t_prev)
+        if now_in and not inside:
+            st = tc
+            errtot = integral + 0.5 * (e_prev + (e_prev + frac * (e - e_prev))) * (tc - t_prev)
+        if inside and not now_in:
+            st = np.nan
+            errtot = np.nan
+        integral += 0.5 * (e_prev + e) * (t - t_prev)
+        inside = now_in
+        e_prev = e
+        t_prev = t
+    return st, errtot
+
+
 def settling(run: ArmRun, dist: float, band: float = 0.02, dt: float = 1e-3):
     """Settling time ``st`` (s) and total error ``errtot`` (m s) per arm (NLPDC paper (21)-(22)).
 
-    ``err(t) = |X_des - X(t)|`` is evaluated from the dense output every ``dt``; ``st`` is the
-    last time err enters the band ``band * dist`` and stays, interpolated linearly between
-    samples; ``errtot`` is the trapezoidal integral of err from 0 to ``st`` (ERRATA). Arms not
-    settled by the end get NaN.
+    ``err(t) = |X_des - X(t)|`` is evaluated from the dense output every ``dt``;
+    :func:`settling_of_samples` gives ``st`` and ``errtot`` (arms not settled by the end get NaN).
     """
-    lim = band * dist
-    ts = np.arange(0.0, run.t_final + 0.5 * dt, dt)
-    n = run.desired_position.shape[0]
-    inside = np.zeros(n, dtype=bool)
-    st = np.full(n, np.nan)
-    errtot = np.full(n, np.nan)
-    integral = np.zeros(n)
-    e_prev = None
-    t_prev = 0.0
-    for t in ts:
-        X = forward_kinematics(run.states(t)[:, :2], run.params.lengths)
-        e = np.hypot(*(run.desired_position - X).T)
-        if e_prev is not None:
-            now_in = e <= lim
-            enter = now_in & ~inside
-            # crossing time within [t_prev, t], linear in err
-            frac = np.clip((e_prev - lim) / np.maximum(e_prev - e, 1e-300), 0.0, 1.0)
-            tc = t_prev + frac * (t - t_prev)
-            part = 0.5 * (e_prev + (e_prev + frac * (e - e_prev))) * (tc - t_prev)
-            st = np.where(enter, tc, st)
-            errtot = np.where(enter, integral + part, errtot)
-            left = inside & ~now_in
-            st = np.where(left, np.nan, st)
-            errtot = np.where(left, np.nan, errtot)
-            integral = integral + 0.5 * (e_prev + e) * (t - t_prev)
-            inside = now_in
-        e_prev, t_prev = e, t
-    return st, errtot
+    n_t = int(np.floor((run.t_final + 0.5 * dt) / dt)) + 1
+    err = np.empty((run.desired_position.shape[0], n_t))
+    for j in range(n_t):
+        X = forward_kinematics(run.states(j * dt)[:, :2], run.params.lengths)
+        err[:, j] = np.hypot(*(run.desired_position - X).T)
+    from powerassist.diagrams.arm_batch import settling_rows  # compiled settling_of_samples
+
+    out = settling_rows(err, dt, band * dist)
+    return out[:, 0], out[:, 1]

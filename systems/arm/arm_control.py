@@ -11,13 +11,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from powerassist.core.validation import as_array
 from powerassist.systems.arm.arm_dynamics import (
     TwoLinkArmParameters,
     forward_kinematics,
-    jacobian_dot_qdot,
-    mass_matrix,
+    mass_matrix_entries,
 )
-from powerassist.systems.arm.arm_kinematics import check_nonsingular, jacobian
+from powerassist.systems.arm.arm_kinematics import (
+    check_nonsingular,
+    jacobian,
+    kinematics_entries,
+    solve_2x2,
+    solve_2x2_transpose,
+)
 from powerassist.systems.redundancy import resolution as rr
 
 #: Step of the papers' scaling loop: T_inp (1 - 0.001 j), j = 0, 1, ...
@@ -29,15 +35,45 @@ SCALING_STEP = 1e-3
 SINGULAR_MARGIN = 1e-3
 
 
-def _solve2(A, b):
-    det = A[..., 0, 0] * A[..., 1, 1] - A[..., 0, 1] * A[..., 1, 0]
-    return np.stack(
-        [
-            (A[..., 1, 1] * b[..., 0] - A[..., 0, 1] * b[..., 1]) / det,
-            (-A[..., 1, 0] * b[..., 0] + A[..., 0, 0] * b[..., 1]) / det,
-        ],
-        -1,
+# --------------------------------------------------------------------------------------------
+# Kernels (scalars; float or AutoDiffXd arrays elementwise; numba compiles them in arm_jit)
+# --------------------------------------------------------------------------------------------
+def operational_space_torque(q1, q2, w1, w2, xd0, xd1, l2, dyn, P, D):
+    """Joint torques of eq. (17), ``T = I(q) J^-1 (P (X_des - X) - D Xdot - Jdot qdot)`` (Nm).
+
+    ``dyn`` as :func:`~powerassist.systems.arm.arm_dynamics.mass_matrix_entries` (``l1 = dyn[0]``).
+    The same ``T`` carries the inertia compensation of the NLPDC controller (ERRATA). Returns
+    ``(T1, T2, a, b, c, d)``: the torques and the Jacobian ``[[a, b], [c, d]]`` (m) they used.
+    """
+    x, y, a, b, c, d, j0, j1 = kinematics_entries(q1, q2, w1, w2, dyn[0], l2)
+    v0 = P * (xd0 - x) - D * (a * w1 + b * w2) - j0
+    v1 = P * (xd1 - y) - D * (c * w1 + d * w2) - j1
+    u0, u1 = solve_2x2(a, b, c, d, v0, v1)
+    M11, M12, M22 = mass_matrix_entries(q2, dyn)
+    return M11 * u0 + M12 * u1, M12 * u0 + M22 * u1, a, b, c, d
+
+
+def max_force_controller(
+    q1, q2, w1, w2, xd0, xd1, l2, dyn, P, D, Tv, V, limits6, r, method, act, work
+):
+    """NLPDC paper eqs. (19)-(20) for one arm: activations (N) into ``act`` (6,); returns F_eq.
+
+    ``F_eq = J^-T T`` with ``T`` of :func:`operational_space_torque` (the equivalent force,
+    ERRATA); the maximum-force activations for its direction
+    (:func:`~powerassist.systems.redundancy.resolution.max_force_direction_activations`, PDC or
+    NLPDC) scaled by ``|F_eq| / |F^max|`` (20). ``Tv``, ``V``, ``limits6``, ``r``, ``method``
+    and ``work`` as there.
+    """
+    T1, T2, a, b, c, d = operational_space_torque(q1, q2, w1, w2, xd0, xd1, l2, dyn, P, D)
+    Fe0, Fe1 = solve_2x2_transpose(a, b, c, d, T1, T2)
+    sg = 1.0 if np.sin(q2) > 0 else -1.0
+    Fm0, Fm1 = rr.max_force_direction_activations(
+        np.arctan2(Fe1, Fe0), a, b, c, d, sg, Tv, V, limits6, r, method, act, work
     )
+    scale = np.hypot(Fe0, Fe1) / max(np.hypot(Fm0, Fm1), 1e-300)
+    for i in range(6):
+        act[i] = act[i] * scale
+    return Fe0, Fe1
 
 
 def end_effector_state(x, p: TwoLinkArmParameters):
@@ -50,17 +86,24 @@ def end_effector_state(x, p: TwoLinkArmParameters):
 def operational_space_pd(x, X_des, p: TwoLinkArmParameters, P: float, D: float) -> np.ndarray:
     """Joint torques of eq. (17): ``T = I(q) J^-1 (P (X_des - X) - D Xdot - Jdot qdot)`` (Nm).
 
-    Coriolis terms are in the plant but not compensated (ERRATA).
+    Vectorised over arms (``x`` (..., 4), ``X_des`` (..., 2)); float or AutoDiffXd. Coriolis
+    terms are in the plant but not compensated (ERRATA).
 
     Raises
     ------
     ValueError
         At a singular configuration (theta2 = 0 or 180 deg), naming it.
     """
-    q, qd, X, Xd, J = end_effector_state(x, p)
-    check_nonsingular(q, p.lengths, where="operational-space controller", tol=SINGULAR_MARGIN)
-    a = P * (X_des - X) - D * Xd - jacobian_dot_qdot(q, qd, p.lengths)
-    return np.einsum("...ij,...j->...i", mass_matrix(q, p), _solve2(J, a))
+    x = as_array(x, "state (theta1, theta2, theta1_dot, theta2_dot) [rad, rad/s]", last_dim=4)
+    X_des = as_array(X_des, "desired_position (x, y) [m]", last_dim=2)
+    check_nonsingular(
+        x[..., :2], p.lengths, where="operational-space controller", tol=SINGULAR_MARGIN
+    )
+    T = operational_space_torque(
+        x[..., 0], x[..., 1], x[..., 2], x[..., 3], X_des[..., 0], X_des[..., 1],
+        float(p.lengths[1]), p.dynamics_constants(), P, D,
+    )  # fmt: skip
+    return np.stack(np.broadcast_arrays(*T[:2]), -1)
 
 
 def resolve_with_limit(T, method: str, tau_max: float, mode: str) -> np.ndarray:
@@ -103,68 +146,6 @@ def resolve_with_limit(T, method: str, tau_max: float, mode: str) -> np.ndarray:
     return tau * s[..., None]
 
 
-def _ray_activations(theta, q, lengths, limits: rr.MuscleLimits, method: str):
-    """Maximum-force activations for directions ``theta`` (N,) at configurations ``q`` (N, 2).
-
-    The ensemble fast path of :func:`redundancy.pdc_activations` and
-    :func:`redundancy.nlpdc_activations` (same equations: Tab. 5.2 / Tab. 5.3 with (5.57)-(5.62)),
-    for float arrays, without per-call validation (the callers check configurations once).
-    Tested equal to the general functions. Returns activations (N, 6) and the force they give
-    (N, 2).
-    """
-    l1, l2 = lengths
-    s1, c1 = np.sin(q[:, 0]), np.cos(q[:, 0])
-    s12, c12 = np.sin(q[:, 0] + q[:, 1]), np.cos(q[:, 0] + q[:, 1])
-    a, b = -l1 * s1 - l2 * s12, -l2 * s12
-    c, d = l1 * c1 + l2 * c12, l2 * c12
-    det = a * d - b * c
-    V = rr.vertex_activations(limits)  # (6, 6)
-    Tv = rr.activations_to_torques(V, limits.moment_arm) @ rr.TRANSMISSION.T  # (6, 2), constant
-    Fx = (d[:, None] * Tv[:, 0] - c[:, None] * Tv[:, 1]) / det[:, None]
-    Fy = (-b[:, None] * Tv[:, 0] + a[:, None] * Tv[:, 1]) / det[:, None]
-    ang = np.mod(np.arctan2(Fy, Fx), 2 * np.pi)
-    sg = np.sign(np.sin(q[:, 1]))[:, None]
-    dist = np.mod(sg * (theta[:, None] - ang), 2 * np.pi)
-    span = np.mod(sg * (np.roll(ang, -1, axis=1) - ang), 2 * np.pi)
-    inside = dist < span
-    k = np.where(inside.any(axis=1), np.argmax(inside, axis=1), np.argmin(dist - span, axis=1))
-    rows = np.arange(len(k))
-    kn = (k + 1) % 6
-    if method == "pdc":
-        frac = dist[rows, k] / span[rows, k]
-        act = V[k] + (V[kn] - V[k]) * frac[:, None]
-        F = np.stack(
-            [
-                Fx[rows, k] + frac * (Fx[rows, kn] - Fx[rows, k]),
-                Fy[rows, k] + frac * (Fy[rows, kn] - Fy[rows, k]),
-            ],
-            -1,
-        )
-        return act, F
-    ct, st = np.cos(theta), np.sin(theta)
-    b1, b2 = a * ct + c * st, b * ct + d * st
-    e1, e2, e3 = limits.e
-    f1, f2, f3 = limits.f
-    value = np.select(
-        [k == 0, k == 1, k == 2, k == 3, k == 4],
-        [
-            (-f1 - e2) * b1 / np.where(k == 0, b2 - b1, 1.0) - f1,  # (5.58)
-            (f1 + f3) * b2 / np.where(k == 1, b1, 1.0) - f3,  # (5.59)
-            (f2 + f3) * b1 / np.where(k == 2, b2, 1.0) - f3,  # (5.60)
-            (e1 + f2) * b1 / np.where(k == 3, b2 - b1, 1.0) + e1,  # (5.61)
-            (-e1 - e3) * b2 / np.where(k == 4, b1, 1.0) + e3,  # (5.62)
-        ],
-        (-e2 - e3) * b1 / np.where(k == 5, b2, 1.0) + e3,  # (5.57)
-    )
-    act = V[k].copy()
-    pair = np.array([2, 1, 0, 2, 1, 0])[k]
-    act[rows, 2 * pair] = np.maximum(-value, 0.0)
-    act[rows, 2 * pair + 1] = np.maximum(value, 0.0)
-    T = rr.activations_to_torques(act, limits.moment_arm) @ rr.TRANSMISSION.T
-    F = np.stack([(d * T[:, 0] - c * T[:, 1]) / det, (-b * T[:, 0] + a * T[:, 1]) / det], -1)
-    return act, F
-
-
 def max_force_activations(
     x, X_des, p: TwoLinkArmParameters, P: float, D: float, method: str, limits: rr.MuscleLimits
 ):
@@ -186,16 +167,9 @@ def max_force_activations(
     activations : numpy.ndarray, shape (N, 6)
     F_eq : numpy.ndarray, shape (N, 2)
     """
-    x = np.atleast_2d(np.asarray(x, dtype=float))
-    q, qd, X, Xd, J = end_effector_state(x, p)
-    check_nonsingular(q, p.lengths, where=f"{method} arm controller", tol=SINGULAR_MARGIN)
-    Fv = P * (np.broadcast_to(X_des, X.shape) - X) - D * Xd
-    T = np.einsum(
-        "...ij,...j->...i", mass_matrix(q, p), _solve2(J, Fv - jacobian_dot_qdot(q, qd, p.lengths))
-    )
-    F_eq = _solve2(np.swapaxes(J, -1, -2), T)
-    mag = np.hypot(F_eq[:, 0], F_eq[:, 1])
-    theta = np.arctan2(F_eq[:, 1], F_eq[:, 0])
-    act_max, F_max = _ray_activations(theta, q, p.lengths, limits, method)
-    scale = mag / np.maximum(np.hypot(F_max[:, 0], F_max[:, 1]), 1e-300)
-    return act_max * scale[:, None], F_eq
+    from powerassist.systems.arm import arm_jit
+
+    x = np.atleast_2d(as_array(x, "state [rad, rad/s]", last_dim=4)).astype(float)
+    check_nonsingular(x[:, :2], p.lengths, where=f"{method} arm controller", tol=SINGULAR_MARGIN)
+    X_des = np.broadcast_to(as_array(X_des, "desired_position [m]", last_dim=2), (len(x), 2))
+    return arm_jit.max_force_activations(method, x, X_des, p, (P, D), limits)

@@ -3,6 +3,12 @@
 Plain, vectorised numpy functions: every function accepts arrays of float or of AutoDiffXd,
 with any leading batch shape.
 
+The equations themselves are the *kernels* (``*_entries``, ``solve_2x2``,
+``solve_2x2_transpose``): plain functions of scalars that work alike on floats, numpy arrays of
+float or AutoDiffXd (elementwise) and, compiled by numba, inside the per-arm integrator of
+:mod:`powerassist.systems.arm.arm_jit`. Every other form (these numpy functions, the Drake systems,
+the batch) calls them; the FMU's C copy is pinned to them by ``tests/systems/arm/test_arm_fmu_pinned.py``.
+
 References
 ----------
 Salvucci, "Power Assist Robot Design Inspired by Biological Control and Actuation Mechanisms",
@@ -24,6 +30,63 @@ NULL_DIRECTION = np.array([-1.0, -1.0, 1.0])
 #: A configuration with ``|sin(theta2)|`` below this is treated as singular (``det J = l1 l2 sin
 #: theta2``); there the end-effector force is not determined by the joint torques.
 SINGULAR_SIN_TOL = 1e-9
+
+
+# --------------------------------------------------------------------------------------------
+# Kernels: scalars (or arrays elementwise), no validation, no numpy calls beyond ufuncs
+# --------------------------------------------------------------------------------------------
+def kinematics_entries(q1, q2, w1, w2, l1, l2):
+    """Position, Jacobian and ``Jdot qd`` of the end effector from one evaluation of sin/cos.
+
+    Returns ``(x, y, a, b, c, d, jd0, jd1)``: the position ``(x, y)`` in m, ``J(q) = [[a, b],
+    [c, d]]`` of eq. (5.12) in m, and ``Jdot(q, qd) qd = (jd0, jd1)`` in m/s^2, for joint angles
+    ``(q1, q2)`` (rad) and velocities ``(w1, w2)`` (rad/s).
+    """
+    s1, c1 = np.sin(q1), np.cos(q1)
+    s12, c12 = np.sin(q1 + q2), np.cos(q1 + q2)
+    w12 = w1 + w2
+    return (
+        l1 * c1 + l2 * c12,
+        l1 * s1 + l2 * s12,
+        -l1 * s1 - l2 * s12,
+        -l2 * s12,
+        l1 * c1 + l2 * c12,
+        l2 * c12,
+        -l1 * c1 * w1 * w1 - l2 * c12 * w12 * w12,
+        -l1 * s1 * w1 * w1 - l2 * s12 * w12 * w12,
+    )
+
+
+def jacobian_entries(q1, q2, l1, l2):
+    """``J(q) = [[a, b], [c, d]]`` of the end-effector position, eq. (5.12), in m."""
+    return kinematics_entries(q1, q2, 0.0, 0.0, l1, l2)[2:6]
+
+
+def position_entries(q1, q2, l1, l2):
+    """End-effector position ``(x, y)`` in m (forward kinematics)."""
+    return kinematics_entries(q1, q2, 0.0, 0.0, l1, l2)[0:2]
+
+
+def jacobian_dot_qdot_entries(q1, q2, w1, w2, l1, l2):
+    """``Jdot(q, qd) qd`` in m/s^2: the velocity-product part of the end-effector acceleration."""
+    return kinematics_entries(q1, q2, w1, w2, l1, l2)[6:8]
+
+
+def solve_2x2(a, b, c, d, v0, v1):
+    """``[[a, b], [c, d]]^-1 (v0, v1)`` by Cramer's rule (e.g. ``J^-1 v``)."""
+    det = a * d - b * c
+    return (d * v0 - b * v1) / det, (-c * v0 + a * v1) / det
+
+
+def solve_2x2_transpose(a, b, c, d, v0, v1):
+    """``[[a, b], [c, d]]^-T (v0, v1)`` (e.g. ``F = J^-T T``, eq. (5.11))."""
+    det = a * d - b * c
+    return (d * v0 - c * v1) / det, (-b * v0 + a * v1) / det
+
+
+def actuator_to_joint_torque_entries(tau1, tau2, tau3):
+    """``T = A tau``: ``(tau1 + tau3, tau2 + tau3)``, eqs. (5.9)-(5.10), Nm."""
+    return tau1 + tau3, tau2 + tau3
 
 
 def check_lengths(lengths) -> np.ndarray:
@@ -102,12 +165,7 @@ def jacobian(q, lengths=(1.0, 1.0)) -> np.ndarray:
     """
     q = as_array(q, "joint_position (theta1, theta2) [rad]", last_dim=2)
     l1, l2 = check_lengths(lengths)
-    t1 = q[..., 0]
-    t12 = q[..., 0] + q[..., 1]
-    a = -l1 * np.sin(t1) - l2 * np.sin(t12)
-    b = -l2 * np.sin(t12)
-    c = l1 * np.cos(t1) + l2 * np.cos(t12)
-    d = l2 * np.cos(t12)
+    a, b, c, d = jacobian_entries(q[..., 0], q[..., 1], l1, l2)
     return np.stack([np.stack([a, b], axis=-1), np.stack([c, d], axis=-1)], axis=-2)
 
 
@@ -140,14 +198,12 @@ def end_effector_force(joint_torque, q, lengths=(1.0, 1.0)) -> np.ndarray:
     q = check_nonsingular(q, lengths, where="end_effector_force")
     J = jacobian(q, lengths)
     a, b, c, d = J[..., 0, 0], J[..., 0, 1], J[..., 1, 0], J[..., 1, 1]
-    det = a * d - b * c
-    # J^T = [[a, c], [b, d]];  (J^T)^-1 = 1/det [[d, -c], [-b, a]]
-    fx = (d * T[..., 0] - c * T[..., 1]) / det
-    fy = (-b * T[..., 0] + a * T[..., 1]) / det
-    return np.stack([fx, fy], axis=-1)
+    return np.stack(solve_2x2_transpose(a, b, c, d, T[..., 0], T[..., 1]), axis=-1)
 
 
 def joint_torque_from_actuators(actuator_torque) -> np.ndarray:
     """Joint torques ``T = A tau`` (eqs. (5.9)-(5.10)) for actuator torques ``(tau1, tau2, tau3)``."""
     tau = as_array(actuator_torque, "actuator_torque (tau1, tau2, tau3) [Nm]", last_dim=3)
-    return np.stack([tau[..., 0] + tau[..., 2], tau[..., 1] + tau[..., 2]], axis=-1)
+    return np.stack(
+        actuator_to_joint_torque_entries(tau[..., 0], tau[..., 1], tau[..., 2]), axis=-1
+    )

@@ -34,11 +34,13 @@ from scipy.optimize import linprog
 from powerassist.core.validation import as_array, positive, values_of
 from powerassist.systems.arm.arm_kinematics import (
     TRANSMISSION,
+    actuator_to_joint_torque_entries,
     check_nonsingular,
     direction_vector,
     end_effector_force,
     jacobian,
     joint_torque_direction,
+    solve_2x2_transpose,
 )
 
 #: The five methods, in the column order of thesis Tab. 6.3.
@@ -60,8 +62,6 @@ SECTOR_NAMES = (
     "zeta-alpha",
 )
 
-# Which antagonistic pair (0-based) varies along each sector's edge of the hexagon.
-_SECTOR_PAIR = np.array([2, 1, 0, 2, 1, 0])
 
 # Vertex muscle states: +1 = flexor at maximum, -1 = extensor at maximum, per pair (1, 2, 3).
 _VERTEX_SIGNS = np.array(
@@ -76,6 +76,109 @@ _VERTEX_SIGNS = np.array(
 )
 
 _TWO_PI = 2.0 * np.pi
+
+
+# --------------------------------------------------------------------------------------------
+# Kernels: the equations of the muscle model, the hexagon sectors, PDC and NLPDC on scalars
+# (numpy arrays elementwise where no loop is involved). The vectorised functions below call
+# them; numba compiles them for the closed-loop controller and the per-arm integrator
+# (systems/arm/arm_jit.py).
+# --------------------------------------------------------------------------------------------
+#: Method codes of :func:`max_force_direction_activations` (PDC, Tab. 5.2; NLPDC, Tab. 5.3).
+PDC, NLPDC = 0, 1
+
+
+def actuator_torque_entries(e1, f1, e2, f2, e3, f3, r):
+    """``tau_i = (f_i - e_i) r`` (eqs. (5.1)-(5.3)) in Nm from muscle activations in N."""
+    return (f1 - e1) * r, (f2 - e2) * r, (f3 - e3) * r
+
+
+def saturate_activation(a, upper):
+    """A muscle activation clipped to what the muscle can give, ``[0, upper]`` (N)."""
+    return np.minimum(np.maximum(a, 0.0), upper)
+
+
+def sector_pair(k):
+    """The antagonistic pair (0, 1, 2) that varies along sector ``k``'s edge: 2, 1, 0, 2, 1, 0."""
+    return 2 - k % 3
+
+
+def nlpdc_difference_mode(k, b1, b2, e1, e2, e3, f1, f2, f3):
+    """NLPDC's ``m_i^{kl} = f_i - e_i`` (N) of the pair varying in sector ``k`` (0..5).
+
+    Eqs. (5.57)-(5.62) multiplied through by ``cos theta_f^*`` (ERRATA), with
+    ``(b1, b2) = J^T (cos theta_f^*, sin theta_f^*)``.
+    """
+    if k == 0:
+        return (-f1 - e2) * b1 / (b2 - b1) - f1  # (5.58) m3^{alpha beta}
+    if k == 1:
+        return (f1 + f3) * b2 / b1 - f3  # (5.59) m2^{beta gamma}
+    if k == 2:
+        return (f2 + f3) * b1 / b2 - f3  # (5.60) m1^{gamma delta}
+    if k == 3:
+        return (e1 + f2) * b1 / (b2 - b1) + e1  # (5.61) m3^{delta epsilon}
+    if k == 4:
+        return (-e1 - e3) * b2 / b1 + e3  # (5.62) m2^{epsilon zeta}
+    return (-e2 - e3) * b1 / b2 + e3  # (5.57) m1^{zeta alpha}
+
+
+def hexagon_sector_of(theta, work, sg):
+    """Sector ``k`` holding direction ``theta`` (rad), its ``dist`` and ``span`` (rad), Tab. 5.2.
+
+    ``work[2]`` holds the six vertex angles (rad), ``sg`` is the hexagon's orientation (+1 for
+    ``sin theta2 > 0``). Round-off at a boundary can leave a direction in no sector: the
+    nearest one is taken. Scalar form of :func:`hexagon_sector`, tested equal.
+    """
+    two_pi = 2.0 * np.pi
+    k = 0
+    best = np.inf
+    dist_k = 0.0
+    span_k = 1.0
+    for j in range(6):
+        dist = (sg * (theta - work[2, j])) % two_pi
+        span = (sg * (work[2, (j + 1) % 6] - work[2, j])) % two_pi
+        if dist < span:
+            return j, dist, span
+        if dist - span < best:
+            best = dist - span
+            k, dist_k, span_k = j, dist, span
+    return k, dist_k, span_k
+
+
+def max_force_direction_activations(theta, a, b, c, d, sg, Tv, V, limits6, r, method, act, work):
+    """PDC or NLPDC activations (N) for the largest force in direction ``theta`` (rad).
+
+    ``J = [[a, b], [c, d]]`` (m), ``sg`` the sign of ``sin theta2``, ``Tv`` (6, 2) the joint
+    torques of the hexagon vertices (Nm), ``V`` (6, 6) their activations, ``limits6`` the
+    maxima ``(e1, f1, e2, f2, e3, f3)`` (N), ``r`` the moment arm (m), ``method`` :data:`PDC` or
+    :data:`NLPDC`. Writes the activations into ``act`` (6,) and returns the force ``(Fx, Fy)``
+    (N) they produce; ``work`` (3, 6) is scratch space (the vertices' forces and angles). Scalar form of :func:`pdc_activations` /
+    :func:`nlpdc_activations`.
+    """
+    for j in range(6):  # the vertices' forces (work[0], work[1]) and angles (work[2])
+        work[0, j], work[1, j] = solve_2x2_transpose(a, b, c, d, Tv[j, 0], Tv[j, 1])
+        work[2, j] = np.arctan2(work[1, j], work[0, j]) % (2.0 * np.pi)
+    k, dist, span = hexagon_sector_of(theta, work, sg)
+    kn = (k + 1) % 6
+    if method == PDC:  # linear interpolation between the vertices (Tab. 5.2)
+        frac = dist / span
+        for i in range(6):
+            act[i] = V[k, i] + (V[kn, i] - V[k, i]) * frac
+        return (
+            work[0, k] + frac * (work[0, kn] - work[0, k]),
+            work[1, k] + frac * (work[1, kn] - work[1, k]),
+        )
+    e1, f1, e2, f2, e3, f3 = limits6
+    ct, st = np.cos(theta), np.sin(theta)
+    value = nlpdc_difference_mode(k, a * ct + c * st, b * ct + d * st, e1, e2, e3, f1, f2, f3)
+    for i in range(6):
+        act[i] = V[k, i]
+    pair = sector_pair(k)
+    act[2 * pair] = max(-value, 0.0)
+    act[2 * pair + 1] = max(value, 0.0)
+    t1, t2, t3 = actuator_torque_entries(act[0], act[1], act[2], act[3], act[4], act[5], r)
+    T1, T2 = actuator_to_joint_torque_entries(t1, t2, t3)
+    return solve_2x2_transpose(a, b, c, d, T1, T2)
 
 
 @dataclass(frozen=True)
@@ -335,7 +438,7 @@ def activations_to_torques(muscle_activation, moment_arm: float = 1.0) -> np.nda
     """Actuator torques ``tau_i = (f_i - e_i) r`` (eqs. (5.1)-(5.3)) from ``(e1, f1, ..., f3)``."""
     a = as_array(muscle_activation, "muscle_activation (e1, f1, e2, f2, e3, f3) [N]", last_dim=6)
     r = positive([moment_arm], "moment_arm r [m]", 1)[0]
-    return np.stack([(a[..., 2 * i + 1] - a[..., 2 * i]) * r for i in range(3)], axis=-1)
+    return np.stack(actuator_torque_entries(*(a[..., i] for i in range(6)), r), axis=-1)
 
 
 def torques_to_activations(actuator_torque, moment_arm: float = 1.0) -> np.ndarray:
@@ -484,19 +587,11 @@ def nlpdc_pair_value(theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0)):
     f1, f2, f3 = limits.f
     sector, b1, b2 = np.broadcast_arrays(sector, b1, b2)
     value = np.zeros(sector.shape, dtype=b1.dtype)
-    formulas = (
-        lambda b1, b2: (-f1 - e2) * b1 / (b2 - b1) - f1,  # (5.58) m3^{alpha beta}
-        lambda b1, b2: (f1 + f3) * b2 / b1 - f3,  # (5.59) m2^{beta gamma}
-        lambda b1, b2: (f2 + f3) * b1 / b2 - f3,  # (5.60) m1^{gamma delta}
-        lambda b1, b2: (e1 + f2) * b1 / (b2 - b1) + e1,  # (5.61) m3^{delta epsilon}
-        lambda b1, b2: (-e1 - e3) * b2 / b1 + e3,  # (5.62) m2^{epsilon zeta}
-        lambda b1, b2: (-e2 - e3) * b1 / b2 + e3,  # (5.57) m1^{zeta alpha}
-    )
-    for k, fn in enumerate(formulas):
+    for k in range(6):
         mask = sector == k
         if mask.any():
-            value[mask] = fn(b1[mask], b2[mask])
-    return sector, _SECTOR_PAIR[sector], value
+            value[mask] = nlpdc_difference_mode(k, b1[mask], b2[mask], e1, e2, e3, f1, f2, f3)
+    return sector, sector_pair(sector), value
 
 
 def nlpdc_sigma_range(theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0)) -> np.ndarray:

@@ -6,23 +6,26 @@ from numba import njit
 
 from powerassist.diagrams.arm_batch import (
     METHODS,
-    _defaults,
-    _rhs,
     closed_loop_derivatives,
+    pack_constants,
     simulate_settling,
 )
 from powerassist.diagrams.arm_closed_loop import make_arm_diagram, settling, simulate_arms
-from powerassist.systems.arm.arm_control import max_force_activations
+from powerassist.systems.arm.arm_control import operational_space_pd
 from powerassist.systems.arm.arm_controllers import PAPER_GAINS, desired_positions
 from powerassist.systems.arm.arm_dynamics import (
     TwoLinkArmParameters,
     forward_dynamics,
     forward_kinematics,
 )
+from powerassist.systems.arm.arm_jit import closed_loop_rhs
+from powerassist.systems.arm.arm_kinematics import end_effector_force
 from powerassist.systems.redundancy.resolution import (
     TRANSMISSION,
     MuscleLimits,
     activations_to_torques,
+    nlpdc_activations,
+    pdc_activations,
 )
 
 P = TwoLinkArmParameters()
@@ -30,11 +33,25 @@ LIM = MuscleLimits.symmetric((1000.0, 1000.0, 1000.0))
 DIST = 0.01
 
 
-@pytest.mark.parametrize("method", ["pdc", "nlpdc"])
-def test_derivatives_equal_the_drake_systems_equations(method):
-    # the same chain as the diagram's controller, muscles, transmission and plant (numpy)
-    rng = np.random.default_rng(1)
-    n = 300
+def _reference_derivatives(method, x, Xd, limits):
+    """The diagram's chain from the general, vectorised functions (resolution.py's Tab. 5.2 /
+    Tab. 5.3 implementation, not the scalar kernels the compiled path uses)."""
+    q = x[:, :2]
+    T = operational_space_pd(x, Xd, P, *PAPER_GAINS)
+    F_eq = end_effector_force(T, q)
+    theta = np.arctan2(F_eq[:, 1], F_eq[:, 0])
+    fn = pdc_activations if method == "pdc" else nlpdc_activations
+    act = np.stack([fn(theta[k], q[k], limits) for k in range(len(x))])
+    F_max = end_effector_force(activations_to_torques(act, limits.moment_arm) @ TRANSMISSION.T, q)
+    act = act * (np.hypot(*F_eq.T) / np.hypot(*F_max.T))[:, None]
+    upper = np.ravel(np.column_stack([limits.e, limits.f]))
+    act = np.clip(act, 0.0, upper)  # the muscles (MuscleModel)
+    T = activations_to_torques(act, limits.moment_arm) @ TRANSMISSION.T
+    return np.column_stack([x[:, 2:], forward_dynamics(q, x[:, 2:], T, P)])
+
+
+def _random_states(n, seed=1):
+    rng = np.random.default_rng(seed)
     x = np.column_stack(
         [
             rng.uniform(-3, 3, n),
@@ -42,12 +59,43 @@ def test_derivatives_equal_the_drake_systems_equations(method):
             rng.normal(size=(n, 2)),
         ]
     )
-    Xd = rng.uniform(-1.2, 1.2, (n, 2))
-    act, _ = max_force_activations(x, Xd, P, *PAPER_GAINS, method, LIM)
-    T = activations_to_torques(act) @ TRANSMISSION.T
-    ref = np.column_stack([x[:, 2:], forward_dynamics(x[:, :2], x[:, 2:], T, P)])
+    return x, rng.uniform(-1.2, 1.2, (n, 2))
+
+
+@pytest.mark.parametrize("method", ["pdc", "nlpdc"])
+def test_derivatives_equal_the_general_resolution_functions(method):
+    x, Xd = _random_states(300)
     got = closed_loop_derivatives(method, x, Xd)
+    np.testing.assert_allclose(
+        got, _reference_derivatives(method, x, Xd, LIM), rtol=1e-11, atol=1e-11
+    )
+
+
+@pytest.mark.parametrize("method", ["pdc", "nlpdc"])
+def test_derivatives_with_binding_muscle_limits(method):
+    # unequal antagonists, small enough that the activations are clipped in most states
+    lim = MuscleLimits((0.3, 0.5, 0.2), (0.4, 0.25, 0.35), moment_arm=0.5)
+    x, Xd = _random_states(200, seed=2)
+    got = closed_loop_derivatives(method, x, Xd, limits=lim)
+    ref = _reference_derivatives(method, x, Xd, lim)
     np.testing.assert_allclose(got, ref, rtol=1e-11, atol=1e-11)
+
+
+@pytest.mark.parametrize("method", ["pdc", "nlpdc"])
+def test_batch_equals_drake_when_the_muscle_limits_bind(method):
+    # issue #12 item 4: 0.3 Nm limits at theta = (0, 90 deg), theta_des = 45 deg; the batch
+    # gave PDC st = 0.9102 s against the diagram's 0.9904 s (it ignored the limits)
+    lim = MuscleLimits.symmetric((0.3, 0.3, 0.3))
+    q0 = np.radians([[0.0, 90.0]])
+    Xd = desired_positions(q0, np.radians([45.0]), DIST)
+    drake = settling(
+        simulate_arms(make_arm_diagram(method, 1, limits=lim), q0, Xd, 3.0, 1e-8), DIST
+    )
+    ours = simulate_settling(method, q0, Xd, 3.0, DIST, limits=lim)
+    np.testing.assert_allclose(ours.st, drake[0], atol=1e-5, rtol=0)
+    np.testing.assert_allclose(ours.errtot, drake[1], rtol=1e-4)
+    unlimited = simulate_settling(method, q0, Xd, 3.0, DIST)
+    assert ours.st[0] > unlimited.st[0] + 0.03  # the limits do slow the arm down
 
 
 @njit(cache=True)
@@ -60,13 +108,13 @@ def _rk4_samples(y0, Xd, par, Tv, V, method, h, n_steps, per_sample):
         y = y0[a].copy()
         out[0, a] = y
         for k in range(n_steps):
-            _rhs(y, Xd[a, 0], Xd[a, 1], par, Tv, V, method, k1)
+            closed_loop_rhs(y, Xd[a, 0], Xd[a, 1], par, Tv, V, method, k1)
             yt[:] = y + 0.5 * h * k1
-            _rhs(yt, Xd[a, 0], Xd[a, 1], par, Tv, V, method, k2)
+            closed_loop_rhs(yt, Xd[a, 0], Xd[a, 1], par, Tv, V, method, k2)
             yt[:] = y + 0.5 * h * k2
-            _rhs(yt, Xd[a, 0], Xd[a, 1], par, Tv, V, method, k3)
+            closed_loop_rhs(yt, Xd[a, 0], Xd[a, 1], par, Tv, V, method, k3)
             yt[:] = y + h * k3
-            _rhs(yt, Xd[a, 0], Xd[a, 1], par, Tv, V, method, k4)
+            closed_loop_rhs(yt, Xd[a, 0], Xd[a, 1], par, Tv, V, method, k4)
             y += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             if (k + 1) % per_sample == 0:
                 out[(k + 1) // per_sample, a] = y
@@ -77,7 +125,7 @@ def _fixed_step_settling(method, q0, Xd, h=2e-5, t_final=3.0):
     """RK4 at ``h`` (s); settling from the 1 ms samples with settling()'s interpolation."""
     n = len(Xd)
     y0 = np.column_stack([q0, np.zeros((n, 2))])
-    par, Tv, V = _defaults(None, None, None)
+    par, Tv, V = pack_constants()
     per_ms = round(1e-3 / h)
     samples = _rk4_samples(y0, Xd, par, Tv, V, METHODS[method], h, round(t_final / h), per_ms)
     ts = np.arange(len(samples)) * 1e-3

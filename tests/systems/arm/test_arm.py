@@ -206,9 +206,10 @@ def test_multibody_plant_selectable_for_a_single_run():
 
 
 @pytest.mark.parametrize("method", ["pdc", "nlpdc"])
-def test_ensemble_fast_path_equals_the_general_resolvers(method):
-    # arm_control._ray_activations is the ensemble's fast path of Tab. 5.2 / Tab. 5.3
-    from powerassist.systems.arm.arm_control import _ray_activations
+def test_scalar_kernel_equals_the_general_resolvers(method):
+    # resolution.max_force_direction_activations (the scalar Tab. 5.2 / Tab. 5.3 kernel that the
+    # controller and the compiled batch run) against the vectorised pdc/nlpdc_activations
+    from powerassist.systems.arm.arm_kinematics import jacobian_entries
     from powerassist.systems.redundancy import resolution as rr
 
     rng = np.random.default_rng(7)
@@ -218,7 +219,17 @@ def test_ensemble_fast_path_equals_the_general_resolvers(method):
     )
     th = rng.uniform(0, 2 * np.pi, n)
     lim = rr.MuscleLimits((1.0, 2.0, 1.5), (1.2, 2.0, 0.5), 0.5)
-    act, F = _ray_activations(th, q, (1.0, 0.8), lim, method)
+    V = rr.vertex_activations(lim)
+    Tv = rr.activations_to_torques(V, lim.moment_arm) @ rr.TRANSMISSION.T
+    limits6 = np.ravel(np.column_stack([lim.e, lim.f]))
+    code = {"pdc": rr.PDC, "nlpdc": rr.NLPDC}[method]
+    act, F = np.empty((n, 6)), np.empty((n, 2))
+    for i in range(n):
+        a, b, c, d = jacobian_entries(q[i, 0], q[i, 1], 1.0, 0.8)
+        sg = np.sign(np.sin(q[i, 1]))
+        F[i] = rr.max_force_direction_activations(
+            th[i], a, b, c, d, sg, Tv, V, limits6, lim.moment_arm, code, act[i], np.empty((3, 6))
+        )
     fn = rr.pdc_activations if method == "pdc" else rr.nlpdc_activations
     ref = np.array([fn(th[i], q[i], lim, (1.0, 0.8)) for i in range(n)])
     np.testing.assert_allclose(act, ref, atol=1e-10)
