@@ -347,7 +347,7 @@ def start_value_phases(path: Path, md, start: dict) -> tuple[list, list]:
                 if v.causality == "independent"
                 else "a constant"
                 if v.variability == "constant"
-                else f"a {v.causality} whose value the FMU calculates (initial={v.initial})"
+                else f"{'an' if v.causality[0] in 'aeiou' else 'a'} {v.causality} whose value the FMU calculates (initial={v.initial})"
             )
             raise FmuError(
                 f"FMU {name}: cannot set {n!r}: it is {why}; only inputs, parameters and "

@@ -158,10 +158,9 @@ def test_fmu_cli_info_and_simulate(ball, tmp_path, capsys):
 
     assert main(["fmu", "info", str(ball)]) == 0
     out = capsys.readouterr().out
-    assert (
-        "Model Exchange: modelIdentifier bouncing_ball" in out
-        and "e                        parameter" in out
-    )
+    assert "Model Exchange: modelIdentifier bouncing_ball" in out
+    assert re.search(r"\n  e +(Real|Float64) +parameter +tunable +1 +0\.7", out)  # type, size
+    assert "binaries: " in out and "linux64" in out
     csv_path = tmp_path / "bb.csv"
     assert (
         main(
