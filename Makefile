@@ -11,11 +11,31 @@ PY     := $(VENV)/bin/python
 OUT    ?= out
 STAMP  := $(VENV)/.powerassist-installed
 
-.PHONY: reproduce test quick lint venv clean
+.PHONY: reproduce test quick lint venv clean system-deps
 
 venv: $(STAMP)
 
-$(STAMP): pyproject.toml
+# Debian packages the pictures and the headless checks need: Graphviz's `dot` (diagram
+# pictures) and Chromium (the HTML report and the Meshcat replay opened headless). Installed
+# with apt-get when missing and running as root (CI); otherwise a note says what to install.
+SYSTEM_DEPS := dot:graphviz chromium:chromium
+
+system-deps:
+	@for dep in $(SYSTEM_DEPS); do \
+	  cmd=$${dep%%:*}; pkg=$${dep##*:}; \
+	  command -v $$cmd >/dev/null 2>&1 && continue; \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "installing $$pkg (apt-get)"; \
+	    export DEBIAN_FRONTEND=noninteractive; \
+	    apt-get install -y --no-install-recommends $$pkg >/dev/null 2>&1 \
+	      || (apt-get update >/dev/null && apt-get install -y --no-install-recommends $$pkg >/dev/null) \
+	      || echo "note: apt-get could not install $$pkg"; \
+	  else \
+	    echo "note: $$cmd not found: install the Debian/Ubuntu package $$pkg (apt-get install $$pkg)"; \
+	  fi; \
+	done
+
+$(STAMP): pyproject.toml | system-deps
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test,cluster]'

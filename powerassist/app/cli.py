@@ -6,6 +6,7 @@
     powerassist run STUDY|all [--quick] [--out DIR]
     powerassist report [--out DIR]            REPORT.md and report.html from DIR/*/results.json
     powerassist analyze fspac --apparatus low|high [--out DIR] [--plant native|fmu|fmu3]
+    powerassist diagram NAME [--svg|--png|--dot] [--depth N] [--out FILE]   a diagram's picture
     powerassist fmu info FMU | fmu simulate FMU [--interface me|cs] [--stop-time T] [--step H]
                                                 [--start NAME=VALUE ...] [--out FILE.csv]
 """
@@ -261,6 +262,10 @@ def build_parser() -> argparse.ArgumentParser:
     from powerassist.app.fmu_cli import add_parser as add_fmu_parser
 
     add_fmu_parser(sub)
+
+    from powerassist.app.diagram_cli import add_parser as add_diagram_parser
+
+    add_diagram_parser(sub)
 
     rep = sub.add_parser(
         "report", help="write DIR/REPORT.md and DIR/report.html from DIR/*/results.json"
