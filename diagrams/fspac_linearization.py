@@ -1,20 +1,21 @@
 """Linear models of the FSPAC loop, taken from the Drake diagrams at an operating velocity.
 
-The loop mixes a continuous plant and a digital controller, which Drake's ``Linearize`` cannot
-take in one piece, so each part is linearised on its own from the same systems the simulations
-use, with ``FirstOrderTaylorApproximation`` (a door moving at the operating velocity is not at an
-equilibrium):
+:func:`fspac_loop` is a thin use of the generic tools: it builds the closed-loop diagram of
+:func:`~powerassist.diagrams.fspac_door.make_fspac_door_diagram` (encoder quantisation left out),
+puts it at the steady state of an operating velocity, and cuts it at the feedback gain's input
+with :func:`powerassist.analysis.loops.open_loop`, which gives the exact sampled-data loop (the
+plant's zero-order-hold discretisation at the controller's period composed with the digital
+controller; native or FMU plants alike). The gain in the cut diagram is a unit constant gain, so
+``L`` is the loop the gain sees: with ``y = -(v_m - v_a)`` the gain closes ``u = -K y`` (``u`` the
+feedback torque), and ``K_max`` is the gain margin of ``L`` when ``L`` is stable.
 
-- the plant with its encoder (quantisation left out), ``actuator_force -> measured_door_angle``,
-  continuous, then discretised with a zero-order hold at the controller's period (the drive
-  holds the force between samples, so this is exact for the linear part);
-- the controller, discrete at its own period, with the loop broken at the feedback gain, by
-  AutoDiffXd through Drake's discrete update (:mod:`powerassist.analysis.linearization`; Drake's
-  ``Linearize`` rejects a diagram whose discrete state is in several groups).
+Frozen-parameter analysis of the velocity loop: the drive's transmission angle is held at the
+operating angle, and the door angle's effect on the plant's own dynamics (the slow drift of
+``h(theta)``) is frozen; the angle is then a pure integrator the loop cannot see, removed as a
+fixed mode.
 
-python-control joins them into ``L(z)``, the loop the gain sees: with ``y = -(v_m - v_a)`` the
-gain closes ``u = -K y`` (``u`` is the feedback torque), so ``K_max`` is the gain margin of ``L``
-when ``L`` is stable.
+:func:`linearize_plant` and :func:`linearize_controller` linearise the two parts on their own
+(the piecewise construction this module used before the generic path; the tests compare both).
 """
 
 from __future__ import annotations
@@ -31,12 +32,16 @@ from pydrake.systems.primitives import (
 )
 
 from powerassist.analysis.linearization import discrete_taylor_approximation, linearize
+from powerassist.analysis.loops import open_loop
 from powerassist.analysis.stability import remove_fixed_modes
-from powerassist.diagrams.fspac_door import make_fspac_controller
+from powerassist.diagrams.fspac_door import make_fspac_controller, make_fspac_door_diagram
 from powerassist.systems.door.door_apparatus import DoorApparatus
 from powerassist.systems.door.door_encoder import DoorEncoder
 from powerassist.systems.door.door_plant import DoorPlant, friction_force
-from powerassist.systems.fspac.velocity_dependent_triangular_gain import vdtg_gain
+from powerassist.systems.fspac.velocity_dependent_triangular_gain import (
+    ConstantFeedbackGain,
+    vdtg_gain,
+)
 
 
 @dataclass(frozen=True)
@@ -193,9 +198,51 @@ class FspacLoop:
     L: (
         control.StateSpace
     )  # u -> y = -e, discrete, the door-angle integrator removed; u = -K y closes it
-    closed_loop_vdtg: (
-        control.StateSpace | None
-    )  # full loop with the VD-TG inside: force disturbance -> force
+    closed_loop_vdtg: control.StateSpace | None  # the loop with the VD-TG inside, closed
+    L_full: control.StateSpace | None = None  # L with every state of the diagram, named
+
+
+#: Where fspac_loop cuts the closed loop: the feedback gain's input (the velocity error).
+CUT = "controller/feedback_gain.velocity_error"
+#: Held at the operating point: the drive's transmission angle (frozen-parameter analysis).
+HOLD = (("controller/drive", "measured_door_angle"),)
+#: Frozen in the plant's own dynamics: the door angle (state 0).
+FREEZE = (("plant", 0),)
+
+_DIAGRAMS: dict = {}  # (id(apparatus), gain, plant key) -> (apparatus, plant source, diagram)
+
+
+def fspac_loop_diagram(apparatus: DoorApparatus, gain: str = "unit", plant=None):
+    """The closed-loop diagram ``fspac_loop`` linearises (built once per apparatus, gain, plant).
+
+    ``gain``: ``"unit"`` (a unit constant gain, for the cut loop) or ``"vdtg"``. ``plant``: None
+    (``DoorPlant``), a plant system, or a callable making one (a System can sit in one diagram
+    only; the VD-TG loop needs its own).
+    """
+    key = (id(apparatus), gain, id(plant))
+    hit = _DIAGRAMS.get(key)
+    if hit is not None and hit[0] is apparatus and hit[1] is plant:
+        return hit[2]
+    pl = plant() if callable(plant) and not hasattr(plant, "get_name") else plant
+    fg = ConstantFeedbackGain(1.0) if gain == "unit" else None
+    d = make_fspac_door_diagram(
+        apparatus,
+        None if gain == "unit" else "vdtg",
+        "none",
+        quantize=False,
+        plant=pl,
+        feedback_gain=fg,
+    )
+    _DIAGRAMS[key] = (apparatus, plant, d)
+    return d
+
+
+def set_operating_point(apparatus: DoorApparatus, diagram, context, op: OperatingPoint) -> None:
+    """Put a closed-loop door diagram (``user="none"``) at the steady state ``op``."""
+    plant = diagram.GetSubsystemByName("plant")
+    plant.set_door_state(plant.GetMyMutableContextFromRoot(context), op.angle, op.velocity)
+    diagram.GetInputPort("external_torque").FixValue(context, [op.external_torque])
+    set_controller_state(apparatus, diagram.GetSubsystemByName("controller"), context, op)
 
 
 def fspac_loop(
@@ -205,31 +252,36 @@ def fspac_loop(
     with_vdtg: bool = True,
     plant=None,
 ) -> FspacLoop:
-    """Linear loop ``L(z)`` broken at the gain, at door ``velocity`` (rad/s).
+    """Linear loop ``L(z)`` cut at the gain, at door ``velocity`` (rad/s).
 
-    ``with_vdtg`` also linearises the loop with the VD-TG in place (gain ``VDTG(v)`` plus the
-    term ``VDTG'(v) e0`` of its velocity dependence), closed, for an eigenvalue check.
+    ``plant``: None (``DoorPlant``), a door plant system (e.g. ``FmuDoorPlant``), or a callable
+    making one (needed with ``with_vdtg``, whose loop has its own plant). ``with_vdtg`` also
+    linearises the loop with the VD-TG in place (gain ``VDTG(v)`` plus the term ``VDTG'(v) e0``
+    of its velocity dependence), closed, for an eigenvalue check.
     """
     c = apparatus.controller
-    Ts = c.sample_period
     K_v = float(vdtg_gain(velocity, c.vdtg))
     op = operating_point(apparatus, velocity, K_v, angle)
-    P = control.c2d(linearize_plant(apparatus, op, plant), Ts, "zoh")
-    P = control.ss(P.A, P.B, P.C, P.D, Ts, inputs=["F"], outputs=["theta"])
-    C = linearize_controller(apparatus, op, "constant", break_loop=True)
-    G = control.interconnect(
-        [P, C], inplist=["u"], outlist=["e"], inputs=["u"], outputs=["e"], dt=Ts
+    d = fspac_loop_diagram(apparatus, "unit", plant)
+    lp = open_loop(
+        d,
+        CUT,
+        operating_point=lambda dg, ctx: set_operating_point(apparatus, dg, ctx, op),
+        hold=HOLD,
+        freeze_states=FREEZE,
     )
-    L = remove_fixed_modes(control.ss(-G))
+    if abs(lp.dt - c.sample_period) > 1e-12:
+        raise RuntimeError(f"fspac_loop: expected a loop at {c.sample_period} s; got {lp.dt}")
     closed = None
     if with_vdtg:
-        Cv = linearize_controller(apparatus, op, "vdtg", break_loop=False)
-        # The whole loop with the VD-TG inside, from a force disturbance d to the drive force:
-        # F = Cv(theta), theta = P(F + d).
-        Pd = control.ss(P.A, P.B, P.C, P.D, Ts, inputs=["Fin"], outputs=["theta"])
-        Cd = control.ss(Cv.A, Cv.B, Cv.C, Cv.D, Ts, inputs=["theta"], outputs=["F"])
-        add = control.summing_junction(["F", "d"], "Fin", dt=Ts)
+        if plant is not None and hasattr(plant, "get_name"):
+            raise ValueError(
+                "fspac_loop: with_vdtg needs a second plant; pass plant as a callable that makes one"
+            )
+        dv = fspac_loop_diagram(apparatus, "vdtg", plant)
+        ctx = dv.CreateDefaultContext()
+        set_operating_point(apparatus, dv, ctx, op)
         closed = remove_fixed_modes(
-            control.interconnect([Pd, Cd, add], inplist=["d"], outlist=["F"], dt=Ts)
+            linearize(dv, ctx, "external_torque", "actuator_force", hold=HOLD, freeze_states=FREEZE)
         )
-    return FspacLoop(op, L, closed)
+    return FspacLoop(op, lp.L, closed, lp.L_full)

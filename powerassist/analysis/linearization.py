@@ -1,172 +1,166 @@
-"""Linearisation helpers beyond what Drake's ``Linearize`` accepts.
+"""Linearisation of any Drake diagram: continuous, discrete, or sampled-data (both), FMUs included.
 
-Drake's ``Linearize`` and ``FirstOrderTaylorApproximation`` take a discrete system only if all
-its state is in one group, which a Diagram of several discrete systems never is. The digital
-controllers here are such diagrams, so :func:`discrete_taylor_approximation` linearises them
-with AutoDiffXd through Drake's own unique periodic discrete update: exact derivatives, no
-finite differences.
+:func:`linearize` takes a System (a Diagram may hold FMUs and Python LeafSystems that do not
+convert to AutoDiffXd) and a Context at the operating point, and returns a python-control
+``StateSpace`` whose inputs, outputs and states carry the diagram's port and system names.
+
+How
+---
+The diagram is flattened into its leaf systems and their connections. Each leaf gives the
+Jacobians of its continuous derivatives, its periodic discrete update and its outputs with
+respect to its state and inputs:
+
+- AutoDiffXd (exact) where the leaf converts;
+- an FMU Model Exchange leaf that provides directional derivatives: its FMI Jacobians, checked
+  once (at its first linearisation) against central differences; where they disagree by more
+  than :data:`DIRECTIONAL_DERIVATIVE_RTOL` (relative, plus :data:`DIRECTIONAL_DERIVATIVE_ATOL`
+  times the largest entry), :class:`DirectionalDerivativeWarning` is issued and the leaf is
+  differentiated by central differences from then on;
+- central differences of its own derivatives, update and outputs otherwise.
+
+The connections (algebraic loops included) combine them into the diagram's Jacobians.
+
+Sampled-data semantics
+----------------------
+A diagram with periodic discrete updates (one period ``T`` and offset for all of them) and
+continuous state gives the *exact* discrete-time model of its linearisation at ``T``, with the
+state ``z[n] = (x_c(t_n), x_d(t_n^-))``: the continuous state and the discrete state just
+before the update at ``t_n``, i.e. the Context at a sample time. Per period:
+
+1. the discrete update ``x_d^+ = f_d(x_c, x_d, u)`` at ``t_n``;
+2. the continuous flow over ``[t_n, t_n + T)`` with ``x_d^+`` and the inputs held (zero-order
+   hold): ``x_c(t_{n+1}) = Phi x_c + Gamma_d x_d^+ + Gamma_u u`` from the matrix exponential of
+   the continuous Jacobians;
+
+so ``z[n+1] = A z[n] + B u[n]``. Inputs are sampled by the discrete updates at ``t_n`` and held
+over ``[t_n, t_n + T)`` by the continuous part. Outputs are read at ``t_n`` before the update
+(``output_timing="before_update"``, Drake's convention for discrete systems, and the sample
+``y(t_n)`` of a continuous output), or after it (``"after_update"``: the value an output holds
+over ``[t_n, t_n + T)``). A purely discrete system gives its discrete linearisation, a purely
+continuous one its continuous linearisation, or with ``period`` its zero-order-hold
+discretisation.
+
+References
+----------
+G. F. Franklin, J. D. Powell, M. Workman, *Digital Control of Dynamic Systems*, 3rd ed.,
+Sec. 4.3.3 (zero-order-hold equivalent by the matrix exponential of the augmented matrix).
 """
 
 from __future__ import annotations
 
+import warnings
+from dataclasses import dataclass, field
+
 import numpy as np
-from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+
+#: Relative tolerance of the check of an FMU's directional derivatives against central differences.
+DIRECTIONAL_DERIVATIVE_RTOL = 1e-4
+#: Absolute tolerance of that check, times the largest entry of the Jacobian.
+DIRECTIONAL_DERIVATIVE_ATOL = 1e-6
 
 
-def _group_sizes(context):
-    dv = context.get_discrete_state()
-    return [dv.get_vector(g).size() for g in range(dv.num_groups())]
+class DirectionalDerivativeWarning(UserWarning):
+    """An FMU's directional derivatives disagree with finite differences; they are not used."""
 
 
-def discrete_taylor_approximation(system, context, input_port, output_port):
-    """``(A, B, C, D, period)`` of a discrete system around the state and input in ``context``.
-
-    ``x[n+1] ~ A dx + B du + x0[n+1]``, ``y ~ C dx + D du + y0``, with the state stacked over all
-    discrete groups in their order. Every subsystem must convert to AutoDiffXd and all periodic
-    updates must share one period and offset.
-
-    Parameters
-    ----------
-    system : System
-        Float system (a Diagram is fine).
-    context : Context
-        Its context at the operating point; ``input_port`` must be fixed there.
-    input_port, output_port : InputPort, OutputPort
-        Of ``system``, vector-valued.
-    """
-    if context.num_continuous_states():
-        raise ValueError(
-            f"{system.get_name()}: discrete_taylor_approximation needs a system without continuous state"
-        )
-    period = system.GetUniquePeriodicDiscreteUpdateAttribute()
-    if period is None:
-        raise ValueError(
-            f"{system.get_name()}: needs one periodic discrete update period for all its state"
-        )
-    ad = system.ToAutoDiffXd()
-    ad_ctx = ad.CreateDefaultContext()
-    ad_ctx.SetTimeStateAndParametersFrom(context)
-    sizes = _group_sizes(context)
-    x0 = (
-        np.concatenate(
-            [context.get_discrete_state().get_vector(g).CopyToVector() for g in range(len(sizes))]
-        )
-        if sizes
-        else np.zeros(0)
-    )
-    u0 = input_port.Eval(context)
-    nx, nu = len(x0), len(u0)
-    z = InitializeAutoDiff(np.concatenate([x0, u0]))[:, 0]
-    off = 0
-    for g, n in enumerate(sizes):
-        ad_ctx.get_mutable_discrete_state().get_mutable_vector(g).SetFromVector(z[off : off + n])
-        off += n
-    ad.get_input_port(input_port.get_index()).FixValue(ad_ctx, z[nx:])
-    upd = ad.EvalUniquePeriodicDiscreteUpdate(ad_ctx)
-    xn = (
-        np.concatenate([upd.get_vector(g).CopyToVector() for g in range(len(sizes))])
-        if sizes
-        else np.zeros(0, dtype=object)
-    )
-    AB = ExtractGradient(xn).reshape(nx, nx + nu) if nx else np.zeros((0, nu))
-    y = ad.get_output_port(output_port.get_index()).Eval(ad_ctx)
-    CD = ExtractGradient(y).reshape(len(y), nx + nu)
-    return AB[:, :nx], AB[:, nx:], CD[:, :nx], CD[:, nx:], period.period_sec()
+# ---- small helpers ---------------------------------------------------------------------------
 
 
-def linearize(
-    system, context, input_port=None, output_port=None, *, method: str = "auto", step: float = 1e-6
-):
-    """Linearise a continuous-time system (a Diagram may hold FMUs) into a python-control model.
-
-    ``method="auto"`` uses Drake's ``FirstOrderTaylorApproximation`` when every subsystem
-    converts to AutoDiffXd. Otherwise (FMUs cannot convert) it linearises subsystem by subsystem
-    (``"composed"``): an FMU that provides directional derivatives (flag read from its XML) gives
-    its Jacobians from ``fmi2GetDirectionalDerivative`` / ``fmi3GetDirectionalDerivative``, every
-    other leaf system from central differences of its own derivatives and outputs, and the
-    diagram's connections (algebraic loops included) combine them. ``"autodiff"``,
-    ``"composed"`` or ``"finite_difference"`` (central differences of the whole system) force
-    one. The operating point is the state and the fixed inputs in ``context``; it need not be an
-    equilibrium (Taylor approximation).
-
-    Parameters
-    ----------
-    system, context
-        The system and its context at the operating point (``input_port`` fixed there).
-    input_port, output_port : InputPort, OutputPort, optional
-        Default: the first of each (or none).
-    step : float
-        Relative step of the central differences.
-
-    Returns
-    -------
-    control.StateSpace
-        ``(A, B, C, D)`` of the deviations about the operating point.
-    """
-    import control
-
-    if context.num_discrete_state_groups():
-        raise ValueError(
-            f"{system.get_name()}: linearize handles continuous-time systems; use discrete_taylor_approximation"
-        )
-    u_port = (
-        input_port
-        if input_port is not None
-        else (system.get_input_port(0) if system.num_input_ports() else None)
-    )
-    y_port = (
-        output_port
-        if output_port is not None
-        else (system.get_output_port(0) if system.num_output_ports() else None)
-    )
-    if method in ("auto", "autodiff"):
-        try:
-            system.ToAutoDiffXd()
-            convertible = True
-        except RuntimeError:
-            convertible = False
-        if method == "autodiff" and not convertible:
-            raise ValueError(
-                f"{system.get_name()}: not every subsystem converts to AutoDiffXd (an FMU?); use finite differences"
-            )
-        if convertible:
-            from pydrake.systems.primitives import FirstOrderTaylorApproximation
-
-            aff = FirstOrderTaylorApproximation(
-                system,
-                context,
-                u_port.get_index() if u_port is not None else -1,
-                y_port.get_index() if y_port is not None else -1,
-            )
-            return control.ss(aff.A(), aff.B(), aff.C(), aff.D())
-        method = "composed"
-    if method == "composed":
-        return _composed(system, context, u_port, y_port, step)
-    if method != "finite_difference":
-        raise ValueError(
-            "linearize: method must be 'auto', 'autodiff', 'composed' or 'finite_difference'; "
-            f"got {method!r}"
-        )
-    return _finite_difference(system, context, u_port, y_port, step)
+def _offsets(sizes) -> np.ndarray:
+    return np.concatenate([[0], np.cumsum(sizes)]).astype(int)
 
 
-class _Jacobians:
-    """Linearisation of one system with all its vector ports: x' = A x + B u, y = C x + D u.
+def _port_list(system, spec, kind: str):
+    """Ports of ``system`` from ``spec``: None (all), a port, a name, or a list of them."""
+    n = system.num_input_ports() if kind == "input" else system.num_output_ports()
+    get = system.get_input_port if kind == "input" else system.get_output_port
+    has = system.HasInputPort if kind == "input" else system.HasOutputPort
+    by_name = system.GetInputPort if kind == "input" else system.GetOutputPort
+    if spec is None:
+        return [get(i) for i in range(n)]
+    items = spec if isinstance(spec, list | tuple) else [spec]
+    ports = []
+    for item in items:
+        if isinstance(item, str):
+            if not has(item):
+                names = [get(i).get_name() for i in range(n)]
+                raise ValueError(
+                    f"linearize: {system.get_name()} has no {kind} port {item!r}; its {kind} ports: {names}"
+                )
+            ports.append(by_name(item))
+        else:
+            if item.get_system() is not system:
+                raise ValueError(
+                    f"linearize: the {kind} port {item.get_name()!r} belongs to "
+                    f"{item.get_system().get_name()}, not to {system.get_name()}"
+                )
+            ports.append(item)
+    return ports
 
-    ``u`` stacks every input port, ``y`` every output port, in port order (offsets in
-    ``u_off`` / ``y_off``).
+
+def _signal_names(prefix: str, port) -> list[str]:
+    n = port.size()
+    base = f"{prefix}{port.get_name()}".replace(".", "_")
+    return [base] if n == 1 else [f"{base}[{i}]" for i in range(n)]
+
+
+def _grad(values, nz: int) -> np.ndarray:
+    from pydrake.autodiffutils import ExtractGradient
+
+    values = np.asarray(values, dtype=object).reshape(-1)
+    if not len(values):
+        return np.zeros((0, nz))
+    g = ExtractGradient(values)
+    return g if g.shape[1] == nz else np.zeros((len(values), nz))
+
+
+_AUTODIFF: dict[int, tuple] = {}  # id(system) -> (system, its AutoDiffXd copy or None)
+
+
+def _autodiff(system):
+    """The AutoDiffXd copy of ``system`` (cached; None if it does not convert)."""
+    hit = _AUTODIFF.get(id(system))
+    if hit is not None and hit[0] is system:
+        return hit[1]
+    try:
+        ad = system.ToAutoDiffXd()
+    except (RuntimeError, TypeError):
+        ad = None
+    _AUTODIFF[id(system)] = (system, ad)  # keeps system alive: its id is not reused
+    return ad
+
+
+def _is_fmu_me(leaf) -> bool:
+    from powerassist.systems.fmi.fmu_model_exchange_system import FmuModelExchangeSystem
+
+    return isinstance(leaf, FmuModelExchangeSystem)
+
+
+# ---- Jacobians of one system ------------------------------------------------------------------
+
+
+@dataclass
+class Jacobians:
+    """Jacobians of one system with all its vector ports.
+
+    Rows of ``A``/``B``: ``[d x_c/dt; x_d^+]`` (the continuous derivatives, then the periodic
+    discrete update); columns of ``A``/``C``: ``[x_c; x_d]``; ``u`` stacks every input port and
+    ``y`` every output port, in port order.
     """
 
-    def __init__(self, system, A, B, C, D):
-        self.system = system
-        self.A, self.B, self.C, self.D = A, B, C, D
-        sizes_u = [system.get_input_port(i).size() for i in range(system.num_input_ports())]
-        sizes_y = [system.get_output_port(i).size() for i in range(system.num_output_ports())]
-        self.u_off = np.concatenate([[0], np.cumsum(sizes_u)]).astype(int)
-        self.y_off = np.concatenate([[0], np.cumsum(sizes_y)]).astype(int)
+    system: object
+    nc: int
+    nd: int
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    period: tuple | None = None  # (period, offset) of the periodic discrete update
+    method: str = "autodiff"
+    state_names: list = field(default_factory=list)
 
 
-def _vector_ports(system, where):
+def _check_ports(system, where: str) -> None:
     from pydrake.systems.framework import PortDataType
 
     for kind, n, get in (
@@ -181,175 +175,726 @@ def _vector_ports(system, where):
                 )
 
 
-def _leaf_context(leaf, sub):
-    """A standalone context of ``leaf`` equal to its subcontext ``sub``, inputs fixed at their values."""
-    ctx = leaf.CreateDefaultContext()
+def _discrete_vector(ctx) -> np.ndarray:
+    dv = ctx.get_discrete_state()
+    groups = [dv.get_vector(g).CopyToVector() for g in range(dv.num_groups())]
+    return np.concatenate(groups) if groups else np.zeros(0)
+
+
+def _set_discrete(ctx, values) -> None:
+    dv = ctx.get_mutable_discrete_state()
+    k = 0
+    for g in range(dv.num_groups()):
+        vec = dv.get_mutable_vector(g)
+        n = vec.size()
+        vec.SetFromVector(values[k : k + n])
+        k += n
+
+
+def _update_vector(system, ctx) -> np.ndarray:
+    upd = system.EvalUniquePeriodicDiscreteUpdate(ctx)
+    groups = [upd.get_vector(g).CopyToVector() for g in range(upd.num_groups())]
+    return np.concatenate(groups) if groups else np.zeros(0)
+
+
+def _period_of(system, ctx, who: str):
+    nd = len(_discrete_vector(ctx)) if ctx.num_discrete_state_groups() else 0
+    if not nd:
+        return None
+    attr = system.GetUniquePeriodicDiscreteUpdateAttribute()
+    if attr is None:
+        raise ValueError(
+            f"linearize: {who} has discrete state without one periodic discrete update "
+            "(several periods, or updates that are not periodic); it cannot be linearised"
+        )
+    return (float(attr.period_sec()), float(attr.offset_sec()))
+
+
+def _standalone_context(system, sub):
+    """A context of ``system`` equal to ``sub`` (a subcontext), inputs fixed at their values."""
+    ctx = system.CreateDefaultContext()
     ctx.SetTimeStateAndParametersFrom(sub)
-    for i in range(leaf.num_input_ports()):
-        port = leaf.get_input_port(i)
+    for i in range(system.num_input_ports()):
+        port = system.get_input_port(i)
         port.FixValue(ctx, np.array(port.Eval(sub), dtype=float))
     return ctx
 
 
-def _leaf_jacobians(leaf, sub, step) -> _Jacobians:
-    from powerassist.systems.fmi.fmu_model_exchange_system import FmuModelExchangeSystem
+def _jacobians_autodiff(system, sub, who: str) -> Jacobians:
+    from pydrake.autodiffutils import InitializeAutoDiff
 
-    _vector_ports(leaf, "composed")
-    if sub.num_discrete_state_groups() or (
-        sub.num_abstract_states() and not isinstance(leaf, FmuModelExchangeSystem)
-    ):
+    ad = _autodiff(system)
+    if ad is None:
         raise ValueError(
-            f"linearize (composed): {leaf.get_name()} has discrete or abstract state; "
-            "only continuous-time subsystems can be linearised this way"
+            f"{who}: not every subsystem converts to AutoDiffXd (an FMU?); use finite differences"
         )
-    ctx = _leaf_context(leaf, sub)
-    if isinstance(leaf, FmuModelExchangeSystem) and leaf.provides_directional_derivative:
-        return _Jacobians(leaf, *leaf.jacobians(ctx))
-    x0 = ctx.get_continuous_state_vector().CopyToVector()
-    ports = [leaf.get_input_port(i) for i in range(leaf.num_input_ports())]
-    u0 = np.concatenate([np.asarray(p.Eval(ctx), dtype=float) for p in ports] + [np.zeros(0)])
-    sizes = [p.size() for p in ports]
-    deriv = leaf.AllocateTimeDerivatives()
+    ctx = ad.CreateDefaultContext()
+    ctx.SetTimeStateAndParametersFrom(sub)
+    xc = sub.get_continuous_state_vector().CopyToVector()
+    xd = _discrete_vector(sub)
+    u = [
+        np.array(system.get_input_port(i).Eval(sub), dtype=float)
+        for i in range(ad.num_input_ports())
+    ]
+    nc, nd = len(xc), len(xd)
+    z0 = np.concatenate([xc, xd, *u, np.zeros(0)])
+    nz = len(z0)
+    z = InitializeAutoDiff(z0)[:, 0] if nz else np.zeros(0, dtype=object)
+    if nc:
+        ctx.get_mutable_continuous_state_vector().SetFromVector(z[:nc])
+    if nd:
+        _set_discrete(ctx, z[nc : nc + nd])
+    k = nc + nd
+    for i, ui in enumerate(u):
+        ad.get_input_port(i).FixValue(ctx, z[k : k + len(ui)])
+        k += len(ui)
+    rows = []
+    if nc:
+        deriv = ad.AllocateTimeDerivatives()
+        ad.CalcTimeDerivatives(ctx, deriv)
+        rows.append(_grad(deriv.CopyToVector(), nz))
+    if nd:
+        rows.append(_grad(_update_vector(ad, ctx), nz))
+    ys = [_grad(ad.get_output_port(i).Eval(ctx), nz) for i in range(ad.num_output_ports())]
+    F = np.vstack(rows) if rows else np.zeros((0, nz))
+    Y = np.vstack(ys) if ys else np.zeros((0, nz))
+    n = nc + nd
+    return Jacobians(system, nc, nd, F[:, :n], F[:, n:], Y[:, :n], Y[:, n:], method="autodiff")
+
+
+def _jacobians_fd(system, sub, step: float, who: str) -> Jacobians:
+    ctx = _standalone_context(system, sub)
+    xc = ctx.get_continuous_state_vector().CopyToVector()
+    xd = _discrete_vector(ctx)
+    ports = [system.get_input_port(i) for i in range(system.num_input_ports())]
+    u = [np.array(p.Eval(ctx), dtype=float) for p in ports]
+    nc, nd = len(xc), len(xd)
+    deriv = system.AllocateTimeDerivatives() if nc else None
 
     def evaluate(z):
         c = ctx.Clone()
-        c.get_mutable_continuous_state_vector().SetFromVector(z[: len(x0)])
-        k = len(x0)
-        for p, n in zip(ports, sizes, strict=True):
-            p.FixValue(c, z[k : k + n])
-            k += n
-        leaf.CalcTimeDerivatives(c, deriv)
-        ys = [
-            np.asarray(leaf.get_output_port(i).Eval(c), dtype=float)
-            for i in range(leaf.num_output_ports())
+        if nc:
+            c.get_mutable_continuous_state_vector().SetFromVector(z[:nc])
+        if nd:
+            _set_discrete(c, z[nc : nc + nd])
+        k = nc + nd
+        for p, ui in zip(ports, u, strict=True):
+            p.FixValue(c, z[k : k + len(ui)])
+            k += len(ui)
+        parts = []
+        if nc:
+            system.CalcTimeDerivatives(c, deriv)
+            parts.append(deriv.CopyToVector())
+        if nd:
+            parts.append(_update_vector(system, c))
+        parts += [
+            np.asarray(system.get_output_port(i).Eval(c), dtype=float)
+            for i in range(system.num_output_ports())
         ]
-        return np.concatenate([deriv.CopyToVector(), *ys])
+        return np.concatenate([*parts, np.zeros(0)])
 
-    z0 = np.concatenate([x0, u0])
-    J = np.zeros((len(evaluate(z0)), len(z0)))
+    z0 = np.concatenate([xc, xd, *u, np.zeros(0)])
+    f0 = evaluate(z0)
+    J = np.zeros((len(f0), len(z0)))
     for j in range(len(z0)):
         h = step * max(1.0, abs(z0[j]))
         zp, zm = z0.copy(), z0.copy()
         zp[j] += h
         zm[j] -= h
         J[:, j] = (evaluate(zp) - evaluate(zm)) / (2 * h)
-    nx = len(x0)
-    return _Jacobians(leaf, J[:nx, :nx], J[:nx, nx:], J[nx:, :nx], J[nx:, nx:])
+    if not np.all(np.isfinite(J)):
+        raise ValueError(f"linearize: {who} gives non-finite finite differences")
+    n = nc + nd
+    return Jacobians(
+        system, nc, nd, J[:n, :n], J[:n, n:], J[n:, :n], J[n:, n:], method="finite_difference"
+    )
 
 
-def _node_jacobians(system, context, step) -> _Jacobians:
-    """Jacobians of a leaf, or of a diagram from its children's and its connections."""
+_DD_VERDICT: dict[int, tuple] = {}  # id(fmu leaf) -> (leaf, directional derivatives agree)
+
+
+def _jacobians_fmu(leaf, sub, step: float, who: str) -> Jacobians:
+    """An FMU ME leaf: its directional derivatives, checked once against central differences."""
+    hit = _DD_VERDICT.get(id(leaf))
+    if hit is not None and hit[0] is leaf and not hit[1]:
+        return _jacobians_fd(leaf, sub, step, who)
+    ctx = _standalone_context(leaf, sub)
+    A, B, C, D = leaf.jacobians(ctx)
+    nc = A.shape[0]
+    jac = Jacobians(leaf, nc, 0, A, B, C, D, method="directional_derivative")
+    if hit is None or hit[0] is not leaf:
+        fd = _jacobians_fd(leaf, sub, step, who)
+        worst, where = 0.0, None
+        for name, a, b in (("A", A, fd.A), ("B", B, fd.B), ("C", C, fd.C), ("D", D, fd.D)):
+            if not a.size:
+                continue
+            scale = max(float(np.max(np.abs(b))), float(np.max(np.abs(a))), 1e-300)
+            excess = np.abs(a - b) - (
+                DIRECTIONAL_DERIVATIVE_RTOL * np.maximum(np.abs(a), np.abs(b))
+                + DIRECTIONAL_DERIVATIVE_ATOL * scale
+            )
+            k = np.unravel_index(int(np.argmax(excess)), excess.shape)
+            if excess[k] > worst:
+                worst, where = float(excess[k]), (name, k, float(a[k]), float(b[k]))
+        ok = where is None
+        _DD_VERDICT[id(leaf)] = (leaf, ok)
+        if not ok:
+            name, (i, j), a, b = where
+            warnings.warn(
+                f"linearize: {who}: the FMU's directional derivatives disagree with central "
+                f"differences ({name}[{i}, {j}] = {a:.6g}, finite differences {b:.6g}; tolerance "
+                f"rtol {DIRECTIONAL_DERIVATIVE_RTOL:g}, atol {DIRECTIONAL_DERIVATIVE_ATOL:g} x the "
+                "largest entry); using finite differences for this FMU",
+                DirectionalDerivativeWarning,
+                stacklevel=4,
+            )
+            return fd
+    return jac
+
+
+def _leaf_jacobians(leaf, sub, method: str, step: float, who: str) -> Jacobians:
+    _check_ports(leaf, who)
+    fmu = _is_fmu_me(leaf)
+    if sub.num_abstract_states() and not fmu:
+        from powerassist.systems.fmi.fmu_co_simulation_system import FmuCoSimulationSystem
+
+        kind = (
+            "a Co-Simulation FMU (its state is inside the FMU)"
+            if isinstance(leaf, FmuCoSimulationSystem)
+            else "abstract state"
+        )
+        raise ValueError(f"linearize: {who} has {kind}; it cannot be linearised")
+    period = _period_of(leaf, sub, who)
+    if method == "finite_difference":
+        jac = _jacobians_fd(leaf, sub, step, who)
+    elif fmu and leaf.provides_directional_derivative:
+        jac = _jacobians_fmu(leaf, sub, step, who)
+    elif _autodiff(leaf) is not None:
+        jac = _jacobians_autodiff(leaf, sub, who)
+    else:
+        jac = _jacobians_fd(leaf, sub, step, who)
+    jac.period = period
+    names = getattr(leaf, "state_names", None)  # e.g. an FMU's state variables, if it offers them
+    names = list(names) if names is not None and len(names) == jac.nc else None
+    # python-control signal names may not contain "." (it separates subsystems)
+    jac.state_names = [
+        f"{who}:{names[i]}".replace(".", "_") if names else f"{who}:x[{i}]" for i in range(jac.nc)
+    ] + [f"{who}:xd[{i}]".replace(".", "_") for i in range(jac.nd)]
+    return jac
+
+
+# ---- the flattened diagram ----------------------------------------------------------------------
+
+
+@dataclass
+class _Flat:
+    """A diagram's leaves and wiring: each leaf input from a leaf output, a root input, or nothing."""
+
+    root: object
+    leaves: list  # [(path, leaf)]
+    index: dict  # id(leaf) -> position
+    source: dict  # (leaf position, input index) -> ("leaf", pos, output index) | ("root", i)
+    root_outputs: list  # root output i -> (leaf position, output index)
+
+
+def flatten(root) -> _Flat:
+    """The leaves of ``root`` (paths joined with ``/``) and their connections."""
     from pydrake.systems.framework import Diagram
 
-    if not isinstance(system, Diagram):
-        return _leaf_jacobians(system, context, step)
-    _vector_ports(system, "composed")
-    children = system.GetSystems()
-    parts = [_node_jacobians(c, system.GetSubsystemContext(c, context), step) for c in children]
-    index = {id(c): k for k, c in enumerate(children)}
-    nxs = [p.A.shape[0] for p in parts]
-    nus = [p.B.shape[1] for p in parts]
-    nys = [p.C.shape[0] for p in parts]
-    x_off = np.concatenate([[0], np.cumsum(nxs)]).astype(int)
-    U_off = np.concatenate([[0], np.cumsum(nus)]).astype(int)
-    Y_off = np.concatenate([[0], np.cumsum(nys)]).astype(int)
-    nx, nU, nY = x_off[-1], U_off[-1], Y_off[-1]
-    A = np.zeros((nx, nx))
-    B = np.zeros((nx, nU))
-    C = np.zeros((nY, nx))
-    D = np.zeros((nY, nU))
-    for k, p in enumerate(parts):
-        xs, us, ys = (
-            slice(x_off[k], x_off[k + 1]),
-            slice(U_off[k], U_off[k + 1]),
-            slice(Y_off[k], Y_off[k + 1]),
+    leaves, index = [], {}
+
+    def collect(d, prefix):
+        for c in d.GetSystems():
+            path = prefix + c.get_name()
+            if isinstance(c, Diagram):
+                collect(c, path + "/")
+            else:
+                index[id(c)] = len(leaves)
+                leaves.append((path, c))
+
+    if not isinstance(root, Diagram):
+        index[id(root)] = 0
+        leaves.append((root.get_name(), root))
+        source = {(0, i): ("root", i) for i in range(root.num_input_ports())}
+        return _Flat(root, leaves, index, source, [(0, i) for i in range(root.num_output_ports())])
+    collect(root, "")
+
+    def out_src(sys, j):
+        while isinstance(sys, Diagram):
+            sys, j = sys.get_output_port_locator(sys.get_output_port(int(j)).get_index())
+        return index[id(sys)], int(j)
+
+    def in_dsts(sys, i):
+        if not isinstance(sys, Diagram):
+            return [(index[id(sys)], int(i))]
+        out = []
+        for c, ci in sys.GetInputPortLocators(sys.get_input_port(int(i)).get_index()):
+            out += in_dsts(c, ci)
+        return out
+
+    source = {}
+
+    def wire(d):
+        for (dst, di), (src, si) in d.connection_map().items():
+            s = ("leaf", *out_src(src, si))
+            for key in in_dsts(dst, di):
+                source[key] = s
+        for c in d.GetSystems():
+            if isinstance(c, Diagram):
+                wire(c)
+
+    wire(root)
+    for i in range(root.num_input_ports()):
+        for key in in_dsts(root, i):
+            source[key] = ("root", i)
+    outs = [out_src(root, i) for i in range(root.num_output_ports())]
+    return _Flat(root, leaves, index, source, outs)
+
+
+def _find_leaf(flat: _Flat, path: str):
+    for k, (p, leaf) in enumerate(flat.leaves):
+        if p == path:
+            return k, leaf
+    raise ValueError(
+        f"linearize: {flat.root.get_name()} has no leaf system {path!r}; its leaves: "
+        f"{[p for p, _ in flat.leaves]}"
+    )
+
+
+def _find_port(flat: _Flat, path: str, port: str):
+    """``(position, "input"|"output", index)`` of ``path.port`` among the leaves."""
+    k, leaf = _find_leaf(flat, path)
+    if leaf.HasInputPort(port):
+        return k, "input", int(leaf.GetInputPort(port).get_index())
+    if leaf.HasOutputPort(port):
+        return k, "output", int(leaf.GetOutputPort(port).get_index())
+    ins = [leaf.get_input_port(i).get_name() for i in range(leaf.num_input_ports())]
+    outs = [leaf.get_output_port(i).get_name() for i in range(leaf.num_output_ports())]
+    raise ValueError(f"linearize: {path} has no port {port!r}; inputs {ins}, outputs {outs}")
+
+
+@dataclass
+class Composed:
+    """The linearised diagram in its own coordinates (before the sampled-data step).
+
+    ``A``, ``B`` rows: continuous derivatives (``nc``) then discrete updates (``nd``), as the
+    Context orders its state; ``u``: the requested inputs then the break inputs; ``y``: the
+    requested outputs then the break outputs.
+    """
+
+    nc: int
+    nd: int
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    period: tuple | None
+    state_names: list
+    methods: dict
+    after_update_rows: np.ndarray | None = None  # outputs read after the update (sampled data)
+
+
+def compose(
+    system,
+    context,
+    inputs,
+    outputs,
+    *,
+    breaks=(),
+    hold=(),
+    freeze_states=(),
+    method: str = "auto",
+    step: float = 1e-6,
+) -> Composed:
+    """Linearise ``system`` leaf by leaf and combine the leaves over its connections.
+
+    Parameters
+    ----------
+    inputs, outputs : list of ports of ``system``
+    breaks : list of (leaf path, port name)
+        Connections to open: an input port is cut from its source, an output port from every
+        destination. Each break adds an input (into the destinations) and an output (the
+        source's signal), after the requested ones.
+    hold : list of (leaf path, input port name)
+        Inputs held at their operating value (cut from their source, no input added).
+    freeze_states : list of (leaf path, state index)
+        Continuous or discrete states (index into the leaf's ``[x_c; x_d]``) whose effect on
+        that leaf's own dynamics is left out (a frozen-parameter analysis); they are still
+        outputs.
+    """
+    flat = flatten(system)
+    nleaf = len(flat.leaves)
+    jacs = []
+    for path, leaf in flat.leaves:
+        sub = leaf.GetMyContextFromRoot(context) if leaf is not system else context
+        if method == "autodiff" and _autodiff(leaf) is None:
+            raise ValueError(
+                f"{system.get_name()}: not every subsystem converts to AutoDiffXd (an FMU?); use finite differences"
+            )
+        jacs.append(
+            _leaf_jacobians(
+                leaf,
+                sub,
+                "finite_difference" if method == "finite_difference" else "auto",
+                step,
+                path,
+            )
         )
-        A[xs, xs], B[xs, us], C[ys, xs], D[ys, us] = p.A, p.B, p.C, p.D
+    for path, idx in freeze_states:
+        k, _ = _find_leaf(flat, path)
+        j = jacs[k]
+        if not 0 <= int(idx) < j.nc + j.nd:
+            raise ValueError(
+                f"linearize: {path} has {j.nc + j.nd} states; freeze index {idx} is out of range"
+            )
+        j.A[:, int(idx)] = 0.0
+    periods = {j.period for j in jacs if j.period is not None}
+    if len(periods) > 1:
+        raise ValueError(
+            f"linearize: {system.get_name()} has periodic updates at several periods/offsets "
+            f"{sorted(periods)}; one sample period is needed"
+        )
+    # global state: all continuous states in leaf order, then all discrete states (the Context's order)
+    ncs = [j.nc for j in jacs]
+    nds = [j.nd for j in jacs]
+    nc, nd = sum(ncs), sum(nds)
+    c_off, d_off = _offsets(ncs), _offsets(nds) + nc
+    x_idx = [
+        np.concatenate(
+            [np.arange(c_off[k], c_off[k + 1]), np.arange(d_off[k], d_off[k + 1])]
+        ).astype(int)
+        for k in range(nleaf)
+    ]
+    nus = [j.B.shape[1] for j in jacs]
+    nys = [j.C.shape[0] for j in jacs]
+    U_off, Y_off = _offsets(nus), _offsets(nys)
+    n, nU, nY = nc + nd, U_off[-1], Y_off[-1]
+    A = np.zeros((n, n))
+    Bl = np.zeros((n, nU))
+    Cl = np.zeros((nY, n))
+    Dl = np.zeros((nY, nU))
+    for k, j in enumerate(jacs):
+        xs, us, ys = x_idx[k], np.arange(U_off[k], U_off[k + 1]), np.arange(Y_off[k], Y_off[k + 1])
+        A[np.ix_(xs, xs)] = j.A
+        Bl[np.ix_(xs, us)] = j.B
+        Cl[np.ix_(ys, xs)] = j.C
+        Dl[np.ix_(ys, us)] = j.D
 
-    def u_index(sys, port):
-        k = index[id(sys)]
-        port = int(port)
-        a = U_off[k] + parts[k].u_off[port]
-        return np.arange(a, a + sys.get_input_port(port).size())
+    def u_rows(k, i):
+        leaf = flat.leaves[k][1]
+        a = U_off[k] + sum(leaf.get_input_port(q).size() for q in range(i))
+        return np.arange(a, a + leaf.get_input_port(i).size())
 
-    def y_index(sys, port):
-        k = index[id(sys)]
-        port = int(port)
-        a = Y_off[k] + parts[k].y_off[port]
-        return np.arange(a, a + sys.get_output_port(port).size())
+    def y_rows(k, i):
+        leaf = flat.leaves[k][1]
+        a = Y_off[k] + sum(leaf.get_output_port(q).size() for q in range(i))
+        return np.arange(a, a + leaf.get_output_port(i).size())
 
-    M = np.zeros((nU, nY))  # children's inputs from children's outputs
-    for (dst, dst_port), (src, src_port) in system.connection_map().items():
-        M[u_index(dst, dst_port), y_index(src, src_port)] = 1.0
-    sizes_u = [system.get_input_port(i).size() for i in range(system.num_input_ports())]
-    e_off = np.concatenate([[0], np.cumsum(sizes_u)]).astype(int)
-    E = np.zeros((nU, e_off[-1]))  # children's inputs from the diagram's inputs
-    for i in range(system.num_input_ports()):
-        for sys, port in system.GetInputPortLocators(system.get_input_port(i).get_index()):
-            E[u_index(sys, port), np.arange(e_off[i], e_off[i + 1])] = 1.0
-    sizes_y = [system.get_output_port(i).size() for i in range(system.num_output_ports())]
-    o_off = np.concatenate([[0], np.cumsum(sizes_y)]).astype(int)
-    S = np.zeros((o_off[-1], nY))  # the diagram's outputs from children's outputs
-    for i in range(system.num_output_ports()):
-        sys, port = system.get_output_port_locator(system.get_output_port(i).get_index())
-        S[np.arange(o_off[i], o_off[i + 1]), y_index(sys, port)] = 1.0
-    # U = M Y + E u, Y = C x + D U  =>  U = (I - M D)^-1 (M C x + E u)
-    L = np.eye(nU) - M @ D
-    if np.linalg.matrix_rank(L) < nU:
-        raise ValueError(f"linearize (composed): {system.get_name()} has a singular algebraic loop")
-    G = np.linalg.solve(L, np.column_stack([M @ C, E]))
-    Ux, Uu = G[:, :nx], G[:, nx:]
-    return _Jacobians(system, A + B @ Ux, B @ Uu, S @ (C + D @ Ux), S @ D @ Uu)
-
-
-def _composed(system, context, u_port, y_port, step):
-    import control
-
-    J = _node_jacobians(system, context, step)  # linearize() has refused discrete states
-    cols = (
-        np.arange(J.u_off[int(u_port.get_index())], J.u_off[int(u_port.get_index()) + 1])
-        if u_port is not None
-        else np.zeros(0, dtype=int)
-    )
-    rows = (
-        np.arange(J.y_off[int(y_port.get_index())], J.y_off[int(y_port.get_index()) + 1])
-        if y_port is not None
-        else np.zeros(0, dtype=int)
-    )
-    return control.ss(J.A, J.B[:, cols], J.C[rows, :], J.D[np.ix_(rows, cols)])
-
-
-def _finite_difference(system, context, u_port, y_port, step):
-    import control
-
-    ctx = context.Clone()
-    x0 = ctx.get_continuous_state_vector().CopyToVector()
-    u0 = u_port.Eval(ctx).copy() if u_port is not None else np.zeros(0)
-    nx, nu = len(x0), len(u0)
-    deriv = system.AllocateTimeDerivatives()
-
-    def evaluate(x, u):
-        ctx.get_mutable_continuous_state_vector().SetFromVector(x)
-        if u_port is not None:
-            u_port.FixValue(ctx, u)
-        system.CalcTimeDerivatives(ctx, deriv)
-        y = y_port.Eval(ctx).copy() if y_port is not None else np.zeros(0)
-        return deriv.CopyToVector(), y
-
-    ny = len(evaluate(x0, u0)[1])
-    A, B = np.zeros((nx, nx)), np.zeros((nx, nu))
-    C, D = np.zeros((ny, nx)), np.zeros((ny, nu))
-    for j in range(nx + nu):
-        z = np.concatenate([x0, u0])
-        h = step * max(1.0, abs(z[j]))
-        zp, zm = z.copy(), z.copy()
-        zp[j] += h
-        zm[j] -= h
-        fp, yp = evaluate(zp[:nx], zp[nx:])
-        fm, ym = evaluate(zm[:nx], zm[nx:])
-        col_f, col_y = (fp - fm) / (2 * h), (yp - ym) / (2 * h)
-        if j < nx:
-            A[:, j], C[:, j] = col_f, col_y
+    source = dict(flat.source)
+    extra_in, extra_out = [], []  # (list of (leaf, input)), (leaf, output)
+    for path, port in breaks:
+        k, kind, i = _find_port(flat, path, port)
+        if kind == "input":
+            if (k, i) not in source or source[(k, i)][0] != "leaf":
+                raise ValueError(
+                    f"linearize: {path}.{port} is not connected to a system's output; nothing to break"
+                )
+            _, sk, si = source.pop((k, i))
+            extra_in.append([(k, i)])
+            extra_out.append((sk, si))
         else:
-            B[:, j - nx], D[:, j - nx] = col_f, col_y
-    return control.ss(A, B, C, D)
+            dsts = [key for key, s in source.items() if s == ("leaf", k, i)]
+            if not dsts:
+                raise ValueError(
+                    f"linearize: {path}.{port} feeds no system's input; nothing to break"
+                )
+            for key in dsts:
+                source.pop(key)
+            extra_in.append(dsts)
+            extra_out.append((k, i))
+    for path, port in hold:
+        k, kind, i = _find_port(flat, path, port)
+        if kind != "input":
+            raise ValueError(f"linearize: hold needs an input port; {path}.{port} is an output")
+        source.pop((k, i), None)
+    M = np.zeros((nU, nY))
+    root_in_sizes = [system.get_input_port(i).size() for i in range(system.num_input_ports())]
+    r_off = _offsets(root_in_sizes)
+    Er = np.zeros((nU, r_off[-1]))
+    for (k, i), s in source.items():
+        if s[0] == "leaf":
+            M[np.ix_(u_rows(k, i), y_rows(s[1], s[2]))] = np.eye(len(u_rows(k, i)))
+        else:
+            Er[np.ix_(u_rows(k, i), np.arange(r_off[s[1]], r_off[s[1] + 1]))] = np.eye(
+                len(u_rows(k, i))
+            )
+    cols = [np.arange(r_off[int(p.get_index())], r_off[int(p.get_index()) + 1]) for p in inputs]
+    E = Er[:, np.concatenate([*cols, np.zeros(0, dtype=int)]).astype(int)]
+    for dsts in extra_in:
+        m = len(u_rows(*dsts[0]))
+        col = np.zeros((nU, m))
+        for key in dsts:
+            col[u_rows(*key), :] = np.eye(m)
+        E = np.column_stack([E, col])
+    S_rows = []
+    for p in outputs:
+        k, i = flat.root_outputs[int(p.get_index())]
+        r = np.zeros((p.size(), nY))
+        r[:, y_rows(k, i)] = np.eye(p.size())
+        S_rows.append(r)
+    for k, i in extra_out:
+        m = len(y_rows(k, i))
+        r = np.zeros((m, nY))
+        r[:, y_rows(k, i)] = np.eye(m)
+        S_rows.append(r)
+    S = np.vstack(S_rows) if S_rows else np.zeros((0, nY))
+    # U = M Y + E u, Y = C x + D U  =>  U = (I - M D)^-1 (M C x + E u)
+    L = np.eye(nU) - M @ Dl
+    if nU and np.linalg.matrix_rank(L) < nU:
+        raise ValueError(f"linearize: {system.get_name()} has a singular algebraic loop")
+    G = np.linalg.solve(L, np.column_stack([M @ Cl, E])) if nU else np.zeros((0, n + E.shape[1]))
+    Ux, Uu = G[:, :n], G[:, n:]
+    names = [nm for j in jacs for nm in j.state_names[: j.nc]] + [
+        nm for j in jacs for nm in j.state_names[j.nc :]
+    ]
+    return Composed(
+        nc,
+        nd,
+        A + Bl @ Ux,
+        Bl @ Uu,
+        S @ (Cl + Dl @ Ux),
+        S @ Dl @ Uu,
+        next(iter(periods)) if periods else None,
+        names,
+        {p: j.method for (p, _), j in zip(flat.leaves, jacs, strict=True)},
+    )
+
+
+def _whole(system, context, inputs, outputs, method, step) -> Composed:
+    """The whole system as one (AutoDiffXd or central differences), no flattening."""
+    who = system.get_name()
+    period = _period_of(system, context, who)
+    if method == "autodiff":
+        jac = _jacobians_autodiff(system, context, who)
+    else:
+        jac = _jacobians_fd(system, context, step, who)
+    u_sizes = [system.get_input_port(i).size() for i in range(system.num_input_ports())]
+    y_sizes = [system.get_output_port(i).size() for i in range(system.num_output_ports())]
+    uo, yo = _offsets(u_sizes), _offsets(y_sizes)
+    cols = np.concatenate(
+        [np.arange(uo[int(p.get_index())], uo[int(p.get_index()) + 1]) for p in inputs]
+        + [np.zeros(0, int)]
+    ).astype(int)
+    rows = np.concatenate(
+        [np.arange(yo[int(p.get_index())], yo[int(p.get_index()) + 1]) for p in outputs]
+        + [np.zeros(0, int)]
+    ).astype(int)
+    names = [f"x[{i}]" for i in range(jac.nc)] + [f"xd[{i}]" for i in range(jac.nd)]
+    return Composed(
+        jac.nc,
+        jac.nd,
+        jac.A,
+        jac.B[:, cols],
+        jac.C[rows, :],
+        jac.D[np.ix_(rows, cols)],
+        period,
+        names,
+        {who: method},
+    )
+
+
+def zoh(A, B, T: float):
+    """``(Phi, Gamma)`` of ``x' = A x + B w`` over ``T`` with ``w`` held: ``expm([[A, B], [0, 0]] T)``."""
+    from scipy.linalg import expm
+
+    n, m = A.shape[0], B.shape[1]
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = expm(M * T)
+    return E[:n, :n], E[:n, n:]
+
+
+def sampled_data(comp: Composed, period: float | None, output_timing: str = "before_update"):
+    """``(A, B, C, D, dt)`` of the composed model: continuous, discrete, or sampled-data (exact ZOH).
+
+    Output rows listed in ``comp.after_update_rows`` (if any) are read after the update.
+    """
+    nc, nd = comp.nc, comp.nd
+    after = np.zeros(comp.C.shape[0], dtype=bool)
+    if output_timing == "after_update":
+        after[:] = True
+    elif output_timing != "before_update":
+        raise ValueError(
+            f"linearize: output_timing must be 'before_update' or 'after_update'; got {output_timing!r}"
+        )
+    if comp.after_update_rows is not None:
+        after |= comp.after_update_rows
+    T = comp.period[0] if comp.period is not None else None
+    if period is not None:
+        if not np.isfinite(period) or period <= 0:
+            raise ValueError(
+                f"linearize: period must be a positive number of seconds; got {period}"
+            )
+        if T is not None and abs(T - period) > 1e-12 * max(1.0, T):
+            raise ValueError(
+                f"linearize: the system updates every {T:g} s; period {period:g} s differs "
+                "(give period=None or the system's own period)"
+            )
+        T = float(period)
+    A, B, C, D = comp.A, comp.B, comp.C, comp.D
+    if T is None:  # continuous
+        return A, B, C, D, 0
+    Acc, Acd, Bc = A[:nc, :nc], A[:nc, nc:], B[:nc]
+    Adc, Add, Bd = A[nc:, :nc], A[nc:, nc:], B[nc:]
+    Phi, Gam = zoh(Acc, np.column_stack([Acd, Bc]), T)
+    Gd, Gu = Gam[:, :nd], Gam[:, nd:]
+    Ad = np.block([[Phi + Gd @ Adc, Gd @ Add], [Adc, Add]]) if nc + nd else np.zeros((0, 0))
+    Bs = np.vstack([Gd @ Bd + Gu, Bd])
+    Cs, Ds = C.copy(), D.copy()
+    if after.any() and nd:
+        # y after the update: x_d replaced by x_d^+ = Adc x_c + Add x_d + Bd u
+        Cc, Cd = C[after, :nc], C[after, nc:]
+        Cs[after] = np.column_stack([Cc + Cd @ Adc, Cd @ Add])
+        Ds[after] = D[after] + Cd @ Bd
+    return Ad, Bs, Cs, Ds, T
+
+
+def _to_statespace(A, B, C, D, dt, inputs, outputs, states):
+    import control
+
+    return control.ss(A, B, C, D, dt, inputs=inputs, outputs=outputs, states=states)
+
+
+def linearize(
+    system,
+    context=None,
+    inputs=None,
+    outputs=None,
+    *,
+    period: float | None = None,
+    method: str = "auto",
+    step: float = 1e-6,
+    output_timing: str = "before_update",
+    hold=(),
+    freeze_states=(),
+):
+    """Linearise a Drake System (a Diagram may hold FMUs) at the operating point in ``context``.
+
+    Parameters
+    ----------
+    system : System
+        A float system; a Diagram of any depth.
+    context : Context, optional
+        Its Context at the operating point (default: its default Context). Every input port of
+        ``system`` must be fixed there; unfixed ones are taken as zero.
+    inputs, outputs : port, name, or list of them, optional
+        The ports of ``system`` to keep (default: all; none is fine).
+    period : float, optional
+        Sample period, s. Default: the system's own periodic update period if it has discrete
+        state, else a continuous model. With a continuous system, the zero-order-hold
+        discretisation at ``period``.
+    method : {"auto", "autodiff", "composed", "finite_difference"}
+        ``"auto"``/``"composed"``: leaf by leaf (see the module docstring); ``"autodiff"``: the
+        whole system converted to AutoDiffXd (an error if something does not convert);
+        ``"finite_difference"``: central differences of the whole system.
+    step : float
+        Relative step of the central differences.
+    output_timing : {"before_update", "after_update"}
+        When discrete-state outputs are read in the sample period (module docstring).
+    hold, freeze_states
+        See :func:`compose` (leaf paths joined with ``/``).
+
+    Returns
+    -------
+    control.StateSpace
+        Deviations about the operating point; ``dt = 0`` (continuous) or the sample period.
+        Inputs and outputs are named after the ports (``name[i]`` for vector ports), states
+        ``leaf/path.x[i]`` (continuous) and ``leaf/path.xd[i]`` (discrete) in the Context's order.
+
+    Raises
+    ------
+    ValueError
+        Unknown ports or method, abstract ports or state (a Co-Simulation FMU), several sample
+        periods, a singular algebraic loop, or a Drake error (Drake's ``SystemExit`` included).
+    """
+    try:
+        return _linearize(
+            system,
+            context,
+            inputs,
+            outputs,
+            period,
+            method,
+            step,
+            output_timing,
+            hold,
+            freeze_states,
+        )
+    except SystemExit as err:  # pydrake exits on some bad arguments; make it an error
+        raise ValueError(f"linearize: Drake refused {system.get_name()}: {err}") from err
+
+
+def prepare_context(system, context):
+    """``context`` (default: a new default Context) with unfixed input ports fixed at zero."""
+    ctx = system.CreateDefaultContext() if context is None else context
+    for i in range(system.num_input_ports()):
+        port = system.get_input_port(i)
+        if not port.HasValue(ctx):
+            port.FixValue(ctx, np.zeros(port.size()))
+    return ctx
+
+
+def _linearize(
+    system, context, inputs, outputs, period, method, step, output_timing, hold, freeze_states
+):
+    if method not in ("auto", "autodiff", "composed", "finite_difference"):
+        raise ValueError(
+            "linearize: method must be 'auto', 'autodiff', 'composed' or 'finite_difference'; "
+            f"got {method!r}"
+        )
+    ctx = prepare_context(system, context)
+    u_ports = _port_list(system, inputs, "input")
+    y_ports = _port_list(system, outputs, "output")
+    if method == "autodiff" and not (hold or freeze_states):
+        if _autodiff(system) is None:
+            raise ValueError(
+                f"{system.get_name()}: not every subsystem converts to AutoDiffXd (an FMU?); use finite differences"
+            )
+        comp = _whole(system, ctx, u_ports, y_ports, "autodiff", step)
+    elif method == "finite_difference" and not (hold or freeze_states):
+        comp = _whole(system, ctx, u_ports, y_ports, "finite_difference", step)
+    else:
+        comp = compose(
+            system,
+            ctx,
+            u_ports,
+            y_ports,
+            hold=hold,
+            freeze_states=freeze_states,
+            method=method,
+            step=step,
+        )
+    A, B, C, D, dt = sampled_data(comp, period, output_timing)
+    un = [nm for p in u_ports for nm in _signal_names("", p)]
+    yn = [nm for p in y_ports for nm in _signal_names("", p)]
+    return _to_statespace(A, B, C, D, dt, un, yn, comp.state_names)
+
+
+def discrete_taylor_approximation(system, context, input_port, output_port):
+    """``(A, B, C, D, period)`` of a discrete system around the state and input in ``context``.
+
+    ``x[n+1] ~ A dx + B du + x0[n+1]``, ``y ~ C dx + D du + y0``, with the state stacked over all
+    discrete groups in their order, by AutoDiffXd of the whole system. Equivalent to
+    ``linearize(system, context, input_port, output_port, method="autodiff")`` for a discrete
+    system; kept for the piecewise FSPAC reference (``fspac_loop_by_parts`` in the tests).
+    """
+    if context.num_continuous_states():
+        raise ValueError(
+            f"{system.get_name()}: discrete_taylor_approximation needs a system without continuous state"
+        )
+    if system.GetUniquePeriodicDiscreteUpdateAttribute() is None:
+        raise ValueError(
+            f"{system.get_name()}: needs one periodic discrete update period for all its state"
+        )
+    comp = _whole(system, context, [input_port], [output_port], "autodiff", 1e-6)
+    return comp.A, comp.B, comp.C, comp.D, comp.period[0]

@@ -1,13 +1,17 @@
-"""Frequency-domain stability tools for a loop broken at a scalar gain.
+"""Frequency-domain stability tools for a loop ``L``, any python-control model.
 
-The loop is ``u = -K y`` around a discrete-time linear system ``L`` (``y = L u``), python-control
-state space with ``dt > 0``. Tools:
+The convention is negative feedback around ``L``: ``y = L u`` and ``u = -K y`` (``K = 1`` is the
+loop itself; :func:`powerassist.analysis.loops.open_loop` gives ``L`` at any connection of a
+diagram in this convention). ``L`` is discrete-time (``dt > 0``, the unit circle) or continuous
+(``dt = 0``, the imaginary axis). Tools, SISO first:
 
 - :func:`stable_gain_limit`: the largest ``K_max`` such that the loop is stable for every
   constant gain in ``[0, K_max)``, from the closed-loop eigenvalues (exact, also when ``L`` is
   itself unstable, where a Bode gain margin is meaningless);
+- :func:`margins_from_response`: gain and phase margins (python-control on the response data);
+- :func:`disk_margins`: python-control's disk margins, SISO or MIMO;
 - :func:`circle_criterion`: absolute stability for *any* time-varying gain ``K(t)`` in a sector
-  ``[0, k]``; python-control has none, so it is implemented on the frequency response;
+  ``[k1, k2]``; python-control has none, so it is implemented on the frequency response;
 - :func:`describing_function_check`: limit-cycle candidates of a static nonlinearity in the loop,
   with python-control's describing-function tools.
 
@@ -15,7 +19,8 @@ References
 ----------
 H. K. Khalil, *Nonlinear Systems*, 3rd ed., Thm. 7.1 (circle criterion) and Sec. 7.2
 (describing functions); the discrete-time circle criterion is the same condition on the unit
-circle (Haddad & Bernstein, 1994).
+circle (Haddad & Bernstein, 1994). P. Seiler, A. Packard, P. Gahinet, "An introduction to
+disk margins", IEEE Control Systems Magazine 40(5), 2020.
 """
 
 from __future__ import annotations
@@ -60,6 +65,19 @@ def fixed_modes(L, tol: float = 1e-9) -> np.ndarray:
     return np.asarray(fixed, dtype=complex)
 
 
+def _complement(v: np.ndarray) -> np.ndarray:
+    """Orthonormal basis of the complement of unit ``v``: a Householder reflector's columns.
+
+    Continuous in ``v`` (unlike an SVD of the projector, whose basis of a repeated singular value
+    may rotate under rounding), so equal inputs to rounding give equal reduced models.
+    """
+    k = int(np.argmax(np.abs(v)))
+    w = v.copy()
+    w[k] += np.sign(v[k]) if v[k] != 0 else 1.0
+    H = np.eye(len(v)) - 2.0 * np.outer(w, w) / (w @ w)  # H e_k = -sign(v_k) v
+    return np.delete(H, k, axis=1)
+
+
 def remove_fixed_modes(L, tol: float = 1e-9):
     """``L`` with its real :func:`fixed_modes` projected out (same input-output map).
 
@@ -90,21 +108,45 @@ def remove_fixed_modes(L, tol: float = 1e-9):
                 basis = w
             if basis is None:
                 continue
-            # orthonormal complement of `basis`
-            Q = np.linalg.svd(np.eye(A.shape[0]) - np.outer(basis, basis))[0][:, : A.shape[0] - 1]
+            Q = _complement(basis)
             A, B, C = Q.T @ A @ Q, Q.T @ B, C @ Q
             changed = True
             break
-    return control.ss(A, B, C, D, sys.dt)
+    return control.ss(A, B, C, D, sys.dt, inputs=sys.input_labels, outputs=sys.output_labels)
+
+
+def _is_discrete(L) -> bool:
+    return bool(control.isdtime(L, strict=True))
 
 
 def loop_spectral_radius(L, K: float, fixed: np.ndarray | None = None) -> float:
     """Spectral radius of the loop closed with gain ``K``, without the :func:`fixed_modes`."""
+    lam = _closed_loop_eigenvalues(L, K, fixed)
+    return float(np.max(np.abs(lam))) if len(lam) else 0.0
+
+
+def _closed_loop_eigenvalues(L, K: float, fixed=None) -> np.ndarray:
     lam = list(np.linalg.eigvals(closed_loop_matrix(L, K)))
     for f in fixed_modes(L) if fixed is None else fixed:
         if lam:
             lam.pop(int(np.argmin(np.abs(np.asarray(lam) - f))))
-    return float(np.max(np.abs(lam))) if lam else 0.0
+    return np.asarray(lam, dtype=complex)
+
+
+def loop_growth(L, K: float, fixed: np.ndarray | None = None) -> float:
+    """How unstable the loop closed with ``K`` is: ``max |z| - 1`` (discrete) or ``max Re s``.
+
+    Negative: stable. The :func:`fixed_modes` are left out.
+    """
+    lam = _closed_loop_eigenvalues(L, K, fixed)
+    if not len(lam):
+        return -1.0
+    return float(np.max(np.abs(lam)) - 1.0) if _is_discrete(L) else float(np.max(lam.real))
+
+
+def is_stable(L, fixed: np.ndarray | None = None) -> bool:
+    """``L`` itself stable (its eigenvalues without the :func:`fixed_modes`)."""
+    return loop_growth(L, 0.0, fixed) < 0
 
 
 def closed_loop_matrix(L, K: float) -> np.ndarray:
@@ -117,26 +159,33 @@ def closed_loop_matrix(L, K: float) -> np.ndarray:
 def stable_gain_limit(
     L, k_hi: float = 1e6, n_scan: int = 400, rtol: float = 1e-6
 ) -> tuple[float, bool]:
-    """``(K_max, open_loop_stable)`` for ``u = -K y`` around discrete-time ``L``.
+    """``(K_max, open_loop_stable)`` for ``u = -K y`` around ``L`` (SISO, any ``dt``).
 
     ``K_max`` is the first gain above 0 where a closed-loop eigenvalue reaches the unit circle
-    (0 if the loop is already unstable at K = 0, ``inf`` if none up to ``k_hi``). Found by a
-    log-spaced scan and refined by bisection. :func:`fixed_modes` are left out: no gain moves
-    them (check them separately).
+    (discrete) or the imaginary axis (continuous): 0 if the loop is already unstable at K = 0,
+    ``inf`` if none up to ``k_hi``. Found by a log-spaced scan and refined by bisection.
+    :func:`fixed_modes` are left out: no gain moves them (check them separately).
     """
-    if not control.isdtime(L, strict=True):
-        raise ValueError("stable_gain_limit: L must be a discrete-time system (dt > 0)")
+    sys = control.ss(L)
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise ValueError(
+            f"stable_gain_limit: L must be SISO; got {sys.noutputs} x {sys.ninputs} (use disk_margins)"
+        )
     fixed = fixed_modes(L)
-    if loop_spectral_radius(L, 0.0, fixed) >= 1.0:
+
+    def unstable(k):
+        return loop_growth(L, k, fixed) >= 0.0
+
+    if unstable(0.0):
         return 0.0, False
     ks = np.concatenate([[0.0], np.logspace(-4, np.log10(k_hi), n_scan)])
     prev = 0.0
     for k in ks[1:]:
-        if loop_spectral_radius(L, k, fixed) >= 1.0:
+        if unstable(k):
             lo, hi = prev, k
             while hi - lo > rtol * hi:
                 mid = 0.5 * (lo + hi)
-                if loop_spectral_radius(L, mid, fixed) >= 1.0:
+                if unstable(mid):
                     hi = mid
                 else:
                     lo = mid
@@ -149,6 +198,16 @@ def unit_circle_frequencies(dt: float, n: int = 4000) -> np.ndarray:
     """Frequencies (rad/s) from 1e-3 rad/s to the Nyquist frequency, log-spaced plus the end."""
     w_ny = np.pi / dt
     return np.unique(np.concatenate([np.logspace(-3, np.log10(w_ny), n), [w_ny]]))
+
+
+def loop_frequencies(L, n: int = 4000) -> np.ndarray:
+    """A dense grid for ``L`` (rad/s): :func:`unit_circle_frequencies` if discrete, else from
+    1e-3 x the slowest to 1e3 x the fastest eigenvalue magnitude."""
+    if _is_discrete(L):
+        return unit_circle_frequencies(control.ss(L).dt, n)
+    lam = np.abs(np.linalg.eigvals(np.asarray(control.ss(L).A))) if control.ss(L).nstates else []
+    lam = [x for x in lam if x > 1e-9] or [1.0]
+    return np.logspace(np.log10(min(lam)) - 3, np.log10(max(lam)) + 3, n)
 
 
 def frequency_response(L, omega: np.ndarray) -> np.ndarray:
@@ -169,22 +228,47 @@ def margins_from_response(H: np.ndarray, omega: np.ndarray) -> tuple[float, floa
 
 
 @dataclass(frozen=True)
+class DiskMargins:
+    """python-control's disk margins of ``L`` (balanced, ``skew = 0``, unless stated).
+
+    ``disk_margin`` is the radius ``alpha`` of the disk; ``gain_margin`` the factor range
+    ``[1/gain_margin, gain_margin]`` it guarantees (simultaneously in every loop of a MIMO ``L``
+    for the input disk margin); ``phase_margin_deg`` the phase it guarantees; ``frequency``
+    (rad/s) where the margin is smallest.
+    """
+
+    disk_margin: float
+    gain_margin: float
+    phase_margin_deg: float
+    frequency: float
+    skew: float
+
+
+def disk_margins(L, omega: np.ndarray | None = None, skew: float = 0.0) -> DiskMargins:
+    """Disk margins of ``L`` (SISO or MIMO) with ``control.disk_margins`` on a dense grid."""
+    w = loop_frequencies(L, 2000) if omega is None else np.asarray(omega)
+    dm, dgm, dpm = control.disk_margins(L, w, skew=skew, returnall=True)
+    k = int(np.argmin(dm))
+    return DiskMargins(float(dm[k]), float(dgm[k]), float(dpm[k]), float(w[k]), float(skew))
+
+
+@dataclass(frozen=True)
 class CircleCriterionResult:
-    """The circle criterion for a sector ``[0, k]``.
+    """The circle criterion for a sector ``[k1, k2]`` (``k1 = 0`` unless given).
 
     Attributes
     ----------
     sector : tuple of float
-        The sector tested, ``(0, k)``.
+        The sector tested, ``(k1, k2)``.
     linear_part_stable : bool
-        ``L`` itself stable (required for a sector starting at 0).
+        The loop closed with ``k1`` stable (for ``k1 = 0``: ``L`` itself).
     min_real_part : float
-        ``min over omega of Re L(e^{j omega dt})``.
+        ``min over omega of Re L``, on the unit circle or the imaginary axis.
     max_sector : float
-        The largest ``k`` the criterion certifies: ``-1 / min_real_part`` (``inf`` if it is >= 0).
+        For ``k1 = 0``, the largest ``k2`` the criterion certifies: ``-1 / min_real_part``
+        (``inf`` if it is >= 0). For ``k1 > 0``, the largest ``k2`` with the same ``k1``.
     holds : bool
-        ``linear_part_stable and k < max_sector``: absolute stability for any time-varying gain in
-        the sector.
+        Absolute stability for any time-varying gain in the sector.
     """
 
     sector: tuple[float, float]
@@ -194,28 +278,53 @@ class CircleCriterionResult:
     holds: bool
 
 
-def circle_criterion(L, k: float, omega: np.ndarray | None = None) -> CircleCriterionResult:
-    """Circle criterion for ``u = -phi(t, y)``, ``0 <= phi(t, y) y <= k y^2``, around ``L``.
+def circle_criterion(
+    L, k: float, omega: np.ndarray | None = None, k_min: float = 0.0
+) -> CircleCriterionResult:
+    """Circle criterion for ``u = -phi(t, y)``, ``k_min y^2 <= phi(t, y) y <= k y^2``, around ``L``.
 
     For a sector ``[0, k]`` the circle is the half-plane ``Re > -1/k``: the loop is absolutely
     stable (uniformly, exponentially, whatever the time variation of the gain) if ``L`` is stable
-    and ``Re L(e^{j omega dt}) > -1/k`` on the whole unit circle. Evaluated on a dense
-    log-spaced grid from 1e-3 rad/s to the Nyquist frequency.
+    and ``Re L > -1/k`` on the whole unit circle (discrete) or imaginary axis (continuous). For
+    ``0 < k_min < k``: the loop closed with ``k_min`` is stable and
+    ``Re[(1 + k L) / (1 + k_min L)] > 0`` (Khalil Thm. 7.1: ``Z = (1 + k L)(1 + k_min L)^-1``
+    strictly positive real). Evaluated on a dense grid (:func:`loop_frequencies`).
 
     Assumptions (state them with any verdict): ``L`` is the linearisation of everything in the
     loop except the gain; other non-linearities (Coulomb friction, quantisation, the drive's
     force limit) are outside it.
     """
-    if k <= 0:
-        raise ValueError(f"circle_criterion: sector bound k must be > 0; got {k}")
-    dt = control.ss(L).dt
-    w = unit_circle_frequencies(dt) if omega is None else np.asarray(omega)
-    re = frequency_response(L, w).real
-    stable = loop_spectral_radius(L, 0.0) < 1.0
-    mn = float(np.min(re))
-    max_k = float("inf") if mn >= 0 else -1.0 / mn
+    if not k > k_min >= 0:
+        raise ValueError(
+            f"circle_criterion: sector bound k must be > 0 and k_min in [0, k); got [{k_min}, {k}]"
+        )
+    w = loop_frequencies(L) if omega is None else np.asarray(omega)
+    H = frequency_response(L, w)
+    mn = float(np.min(H.real))
+    if k_min == 0:
+        stable = is_stable(L)
+        max_k = float("inf") if mn >= 0 else -1.0 / mn
+        return CircleCriterionResult(
+            (0.0, float(k)), bool(stable), mn, max_k, bool(stable and k < max_k)
+        )
+    stable = loop_growth(L, k_min) < 0
+
+    # Re[(1 + k H)/(1 + k1 H)] > 0 for k < max_k: bisection on k (monotone: the disk shrinks)
+    def ok(kk):
+        return bool(np.min(((1 + kk * H) / (1 + k_min * H)).real) > 0)
+
+    lo, hi = k_min, max(k, 2 * k_min)
+    if not ok(k_min * (1 + 1e-9)):
+        max_k = k_min
+    else:
+        while ok(hi) and hi < 1e12:
+            lo, hi = hi, 2 * hi
+        for _ in range(100):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+        max_k = float("inf") if hi >= 1e12 else lo
     return CircleCriterionResult(
-        (0.0, float(k)), bool(stable), mn, max_k, bool(stable and k < max_k)
+        (float(k_min), float(k)), bool(stable), mn, max_k, bool(stable and ok(k))
     )
 
 
@@ -231,8 +340,7 @@ def describing_function_check(
     Nvals : numpy.ndarray
         ``N(a)`` at ``amplitudes``.
     """
-    dt = control.ss(L).dt
-    w = unit_circle_frequencies(dt, 2000) if omega is None else omega
+    w = loop_frequencies(L, 2000) if omega is None else omega
     resp = control.describing_function_response(L, nonlinearity, amplitudes, omega=w, refine=True)
     inter = (
         [] if resp.intersections is None else [(float(a), float(f)) for a, f in resp.intersections]

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from powerassist.analysis import stability as st
+from powerassist.analysis.fspac_analysis import validate_by_simulation
 from powerassist.diagrams.fspac_linearization import fspac_loop, operating_point
-from powerassist.studies.fspac_stability import validate_by_simulation
 from powerassist.systems.door.door_apparatus import HIGH_FRICTION, LOW_FRICTION
 from powerassist.systems.door.door_plant import door_acceleration
 
