@@ -327,8 +327,8 @@ def simulate_fspac(
         start the controller at a steady state.
     log : McapLog, optional
         An open :class:`~powerassist.core.logs.McapLog`: the signals are written to it, one
-        channel per part (:data:`LOG_CHANNELS`, fields with their units), also when the run
-        fails (what was simulated until then).
+        channel per part (:data:`LOG_CHANNELS`, fields with their units: an FMU plant's as
+        the FMU declares them), also when the run fails (what was simulated until then).
 
     Returns
     -------
@@ -381,12 +381,12 @@ def simulate_fspac(
         sim.AdvanceTo(duration)
     except (RuntimeError, ValueError) as err:
         if log is not None:
-            write_fspac_log(log, _logged(loggers, ctx))
+            write_fspac_log(log, _logged(loggers, ctx), _plant_units(plant))
         raise RuntimeError(
             f"{diagram.get_name()}: simulation failed at t = {ctx.get_time():.4f} s: {err}"
         ) from err
     if log is not None:
-        write_fspac_log(log, _logged(loggers, ctx))
+        write_fspac_log(log, _logged(loggers, ctx), _plant_units(plant))
     out = {"time": None}
     for n, lg in loggers.items():
         log = lg.FindLog(ctx)
@@ -432,6 +432,13 @@ LOG_CHANNELS = {
     ),
     "/door/user": ("external_torque", "hand_contact", "hand_force", "hand_stroke_active"),
 }
+
+
+def _plant_units(plant) -> dict[str, str]:
+    """The units an FMU plant declares for its ports (none for the native plant)."""
+    from powerassist.systems.fmi.fmu_units import port_units
+
+    return port_units(plant)
 
 
 def _logged(loggers, context) -> dict[str, np.ndarray]:

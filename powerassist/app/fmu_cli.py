@@ -294,10 +294,13 @@ def fmu_simulate(
     res = {"time": times if times is not None else np.array([t0, t_end]), **res}
     if mcap is not None:
         from powerassist.core.logs import McapLog
+        from powerassist.systems.fmi.fmu_units import declared_units
 
         names_out = [k for k in res if k != "time"]
+        declared = declared_units(path)  # the FMU's units, by port name (arrays: per element)
+        units = {n: declared[n.split("[")[0]] for n in names_out if n.split("[")[0] in declared}
         with McapLog(mcap) as log:
-            log.channel("/fmu/outputs", names_out)
+            log.channel("/fmu/outputs", names_out, units)
             for k, t in enumerate(res["time"]):
                 log.write("/fmu/outputs", float(t), [res[n][k] for n in names_out])
     if out is not None:

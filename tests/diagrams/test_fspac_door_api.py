@@ -83,3 +83,19 @@ def test_a_failing_run_keeps_its_log(tmp_path):
     t = back["/door/plant"]["time"]
     assert 0 < t[-1] < 5.0 and len(t) > 10
     assert np.all(np.diff(back["/door/plant"]["door_angle"][-5:]) > 0)  # pushed open
+
+
+def test_an_fmu_plant_logs_the_units_the_fmu_declares(tmp_path):
+    from powerassist.fmus.build import ensure_fmu
+    from powerassist.systems import FmuDoorPlant
+
+    plant = FmuDoorPlant(LOW_FRICTION.plant, ensure_fmu("door"))
+    d = make_fspac_door_diagram(LOW_FRICTION, "vdtg", plant=plant)
+    path = tmp_path / "fmu.mcap"
+    with McapLog(path) as log:
+        simulate_fspac(d, 0.01, log=log)
+    plant.free()
+    props = _schemas(path)["/door/plant"]["properties"]
+    assert props["drive_torque"]["description"] == "N.m"  # the FMU's spelling (fmus/door)
+    assert props["door_angle"]["description"] == "rad"
+    assert props["actuator_force"]["description"] == "N"
