@@ -125,6 +125,7 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         except Exception as err:
             raise self._error("instantiate", err) from err
         self._mode = "instantiated"
+        self.event_times = []  # times of the event iterations since the last initialisation
         self._nx = md.numberOfContinuousStates
         self._nz = md.numberOfEventIndicators
         self._xbuf = (ctypes.c_double * max(self._nx, 1))()
@@ -226,6 +227,7 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         self._call("enterContinuousTimeMode")
         self._mode = "continuous"
         self._t_init = float(t0)
+        self.event_times = []
         return info
 
     def _set_start(self, v, value):
@@ -525,6 +527,7 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         if self._mode != "continuous":
             return EventStatus.DidNothing()
         t = float(context.get_time())
+        self.event_times.append(t)
         self._sync(context)
         self._call("enterEventMode")
         self._mode = "event"
