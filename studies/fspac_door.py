@@ -139,6 +139,7 @@ def run(
         executor=executor,
         resume=resume,
         desc="FSPAC door cases",
+        context={"study": NAME, "config": cfg.__dict__},
     )
     logs = {
         args[:3]: {k: np.asarray(v) for k, v in res[key].items()} for key, args in cases.items()

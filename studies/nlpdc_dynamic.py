@@ -111,6 +111,8 @@ def _single(method, dist, duration, log=None, plant="native"):
 
     q0 = np.radians([0.0, 15.0])
     Xd = desired_positions(q0, np.radians(90.0), dist)
+    if log is not None:
+        log.begin_run(f"fig7_{method}")  # topics /fig7_pdc/arm0/..., /fig7_nlpdc/arm0/...
     run = simulate_arms(
         make_arm_diagram(method, 1, plant=_plant(plant)), q0, Xd, duration, 1e-8, log=log
     )
@@ -178,7 +180,15 @@ def run(
         from powerassist.diagrams.arm_batch import warm_up
 
         warm_up()  # compile once here; forked workers inherit the compiled kernels
-    res = run_sweep(_sweep, cases, store=store, executor=executor, resume=resume, desc="NLPDC grid")
+    res = run_sweep(
+        _sweep,
+        cases,
+        store=store,
+        executor=executor,
+        resume=resume,
+        desc="NLPDC grid",
+        context={"study": NAME, "config": cfg.__dict__},
+    )
     got = {
         (a[0], a[1]): (
             np.asarray(res[k]["st"], dtype=float),

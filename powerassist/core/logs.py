@@ -1,44 +1,75 @@
 """MCAP logs of simulated runs, with JSON-schema channels that Foxglove plots directly.
 
 Each channel carries JSON messages of named numeric fields (one JSON schema per channel), so
-Foxglove's Plot panel shows ``/arm0/end_effector.err`` and the like without a custom decoder.
+Foxglove's Plot panel shows ``/fig7_pdc/arm0/end_effector.err`` and the like without a custom
+decoder.
 
-:class:`McapLog` closes the file validly even when the run fails: use it as a context manager
-(``with McapLog(path) as log: ...``); whatever was logged before an exception is readable.
-:func:`read_mcap` returns the logs as numpy arrays.
+- **Runs.** :meth:`McapLog.begin_run` starts a run: the topics declared after it get the run's
+  prefix (``/NAME/arm0/joint``) and the run's name in the channel metadata, so runs over the
+  same simulated times never mix. Declaring a topic twice without a new run raises.
+- **Kills.** Messages go out in small chunks (:data:`CHUNK_BYTES`, or every
+  :data:`FLUSH_SECONDS` of wall time), each flushed to the file, so a run killed even by
+  SIGKILL keeps all but its last chunk: mcap's streaming reader and :func:`read_mcap` read it.
+  Used as a context manager, the file is finished validly (summary and footer) when the run
+  fails or is interrupted.
+- **Non-finite values** stop the run with an error naming the topic, field, value and time: the
+  schema's fields are JSON numbers, which NaN and inf are not.
+
+:func:`read_mcap` returns the logs as numpy arrays, one entry per topic (so per run);
+:func:`read_mcap_runs` groups them by run.
 """
 
 from __future__ import annotations
 
 import json
+import math
+import re
+import time
 from pathlib import Path
 
 import numpy as np
 from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
+
+#: Uncompressed bytes per chunk: a kill loses at most this much (plus FLUSH_SECONDS).
+CHUNK_BYTES = 64 * 1024
+#: A partly filled chunk is written out after this much wall time (s).
+FLUSH_SECONDS = 1.0
+
+_RUN_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
 
 
 class McapLog:
-    """Write named-field messages to an MCAP file.
+    """Write named-field messages to an MCAP file, run by run.
 
     Parameters
     ----------
     path : path-like
         The ``.mcap`` file (parent folders are created).
+    chunk_bytes, flush_seconds : optional
+        See :data:`CHUNK_BYTES` and :data:`FLUSH_SECONDS`.
     """
 
-    def __init__(self, path):
+    def __init__(self, path, chunk_bytes: int = CHUNK_BYTES, flush_seconds: float = FLUSH_SECONDS):
         self.path = Path(path)
         self._fh = None
         self._writer = None
         self._channels: dict[str, tuple[int, tuple[str, ...]]] = {}
+        self._chunk_bytes = int(chunk_bytes)
+        self._flush_seconds = float(flush_seconds)
+        self._last_flush = 0.0
+        self.run: str | None = None
+        self.runs: list[str] = []
         self.count = 0
 
     def __enter__(self) -> McapLog:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fh = open(self.path, "wb")
-        self._writer = Writer(self._fh)
+        self._writer = Writer(self._fh, chunk_size=self._chunk_bytes)
         self._writer.start(profile="", library="powerassist")
+        self._fh.flush()
+        self._last_flush = time.monotonic()
         return self
 
     def __exit__(self, *exc) -> None:
@@ -46,17 +77,40 @@ class McapLog:
 
     def close(self) -> None:
         """Finish the file (summary and footer) and close it; safe to call twice."""
-        if self._writer is not None:
-            self._writer.finish()
-            self._writer = None
-        if self._fh is not None:
-            self._fh.close()
-            self._fh = None
+        try:
+            if self._writer is not None:
+                writer, self._writer = self._writer, None
+                writer.finish()
+        finally:
+            if self._fh is not None:
+                fh, self._fh = self._fh, None
+                fh.close()
+
+    def begin_run(self, name: str) -> None:
+        """Start run ``name``: later topics are ``/name/...`` (letters, digits, ``_.-``)."""
+        if not isinstance(name, str) or not _RUN_NAME.match(name):
+            raise ValueError(
+                f"McapLog.begin_run: run name must match [A-Za-z0-9_.-]+; got {name!r}"
+            )
+        if name in self.runs:
+            raise ValueError(f"McapLog {self.path}: run {name!r} was already logged")
+        self.runs.append(name)
+        self.run = name
+
+    def topic(self, topic: str) -> str:
+        """The full topic of ``topic`` in the current run."""
+        return f"/{self.run}{topic}" if self.run else topic
 
     def channel(self, topic: str, fields, units: dict | None = None) -> None:
         """Declare ``topic`` with numeric ``fields`` (a JSON-schema object of numbers)."""
         if self._writer is None:
             raise RuntimeError(f"McapLog {self.path}: not open (use it as a context manager)")
+        full = self.topic(topic)
+        if full in self._channels:
+            raise ValueError(
+                f"McapLog {self.path}: topic {full!r} already declared; call "
+                "begin_run(name) before logging another run"
+            )
         fields = tuple(fields)
         props = {
             f: {"type": "number", **({"description": units[f]} if units and f in units else {})}
@@ -64,36 +118,102 @@ class McapLog:
         }
         schema = {"type": "object", "properties": props, "required": list(fields)}
         sid = self._writer.register_schema(
-            name=topic.strip("/").replace("/", "."),
+            name=full.strip("/").replace("/", "."),
             encoding="jsonschema",
             data=json.dumps(schema).encode(),
         )
-        cid = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=sid)
-        self._channels[topic] = (cid, fields)
+        meta = {"run": self.run, "signal": topic} if self.run else {}
+        cid = self._writer.register_channel(
+            topic=full, message_encoding="json", schema_id=sid, metadata=meta
+        )
+        self._channels[full] = (cid, fields)
 
     def write(self, topic: str, t: float, values) -> None:
-        """One message on ``topic`` at simulation time ``t`` (s) with ``values`` in field order."""
-        cid, fields = self._channels[topic]
+        """One message on ``topic`` (of the current run) at simulation time ``t`` (s).
+
+        Raises
+        ------
+        ValueError
+            If a value is not finite (naming topic, field, value and time) or the count is wrong.
+        """
+        full = self.topic(topic)
+        cid, fields = self._channels[full]
         vals = [float(v) for v in np.ravel(values)]
         if len(vals) != len(fields):
-            raise ValueError(f"McapLog: {topic} has fields {fields}; got {len(vals)} values")
+            raise ValueError(f"McapLog: {full} has fields {fields}; got {len(vals)} values")
+        for f, v in zip(fields, vals, strict=True):
+            if not math.isfinite(v):
+                raise ValueError(f"McapLog: {full}.{f} is not finite ({v}) at t = {t:.6g} s")
         ns = round(t * 1e9)
-        msg = json.dumps(
-            {f: (v if np.isfinite(v) else None) for f, v in zip(fields, vals, strict=True)}
-        ).encode()
+        msg = json.dumps(dict(zip(fields, vals, strict=True))).encode()
+        before = self._fh.tell()
         self._writer.add_message(channel_id=cid, log_time=ns, publish_time=ns, data=msg)
         self.count += 1
+        now = time.monotonic()
+        if self._fh.tell() != before:  # a chunk was written: put it on disk
+            self._fh.flush()
+            self._last_flush = now
+        elif now - self._last_flush > self._flush_seconds:
+            self._writer.flush()  # write the partly filled chunk and flush the file
+            self._last_flush = now
+
+
+def _messages(path):
+    """(channel, message) pairs; a file cut short (a killed run) yields its complete chunks."""
+    with open(path, "rb") as fh:
+        try:
+            got = [(c, m) for _s, c, m in make_reader(fh).iter_messages()]
+        except Exception:  # no valid summary or footer: stream the records instead
+            got = None
+    if got is not None:
+        yield from got
+        return
+    from mcap.records import Channel, Message
+
+    channels = {}
+    with open(path, "rb") as fh:
+        try:
+            for rec in StreamReader(fh).records:
+                if isinstance(rec, Channel):
+                    channels[rec.id] = rec
+                elif isinstance(rec, Message):
+                    yield channels[rec.channel_id], rec
+        except Exception:  # the cut: everything before it was yielded
+            pass
+
+
+def _read(path):
+    out: dict[str, dict[str, list]] = {}
+    meta: dict[str, dict] = {}
+    for channel, message in _messages(path):
+        rec = json.loads(message.data)
+        d = out.setdefault(channel.topic, {"time": []})
+        meta.setdefault(channel.topic, dict(channel.metadata or {}))
+        d["time"].append(message.log_time * 1e-9)
+        for k, v in rec.items():
+            d.setdefault(k, []).append(np.nan if v is None else v)
+    data = {t: {k: np.asarray(v, dtype=float) for k, v in d.items()} for t, d in out.items()}
+    return data, meta
 
 
 def read_mcap(path) -> dict[str, dict[str, np.ndarray]]:
-    """Read a log: ``{topic: {"time": seconds, field: values, ...}}`` as numpy arrays."""
-    out: dict[str, dict[str, list]] = {}
-    with open(path, "rb") as fh:
-        reader = make_reader(fh)
-        for _schema, channel, message in reader.iter_messages():
-            rec = json.loads(message.data)
-            d = out.setdefault(channel.topic, {"time": []})
-            d["time"].append(message.log_time * 1e-9)
-            for k, v in rec.items():
-                d.setdefault(k, []).append(np.nan if v is None else v)
-    return {t: {k: np.asarray(v, dtype=float) for k, v in d.items()} for t, d in out.items()}
+    """Read a log: ``{topic: {"time": seconds, field: values, ...}}`` as numpy arrays.
+
+    Each run has its own topics (``/RUN/...``), so runs come back separately. A file whose
+    writer was killed is read up to its last complete chunk.
+    """
+    return _read(path)[0]
+
+
+def read_mcap_runs(path) -> dict[str, dict[str, dict[str, np.ndarray]]]:
+    """Read a log by run: ``{run: {signal topic: {"time": ..., field: ...}}}``.
+
+    The run and signal come from the channels' metadata; topics logged outside a run are under
+    the run ``""`` with their full topic.
+    """
+    data, meta = _read(path)
+    out: dict[str, dict] = {}
+    for topic, d in data.items():
+        m = meta.get(topic, {})
+        out.setdefault(m.get("run", ""), {})[m.get("signal", topic)] = d
+    return out

@@ -1,78 +1,257 @@
 """The sweep engine shared by the studies: cases over a ``concurrent.futures.Executor``.
 
 - ``local`` (default): a process pool over all cores (Drake holds the GIL while Python systems
-  run, so threads would not help);
+  run, so threads would not help); its workers die with their parent (a parent-death signal) and
+  are replaced by fresh ones every ``max_tasks_per_child`` cases (bounded memory: pydrake never
+  frees Python systems, drake#22515);
 - ``dask-local``: a dask.distributed ``LocalCluster`` on this machine;
 - ``dask://HOST:PORT``: an existing dask.distributed scheduler, for users who outgrow one
   machine.
 
 Dask is the optional extra ``powerassist[cluster]``. Results are appended to a JSON-lines store
 as each case completes (flushed), so an interrupted sweep keeps what it finished and
-``resume=True`` runs only the rest. A tqdm bar shows progress.
+``resume=True`` runs only the rest. Every record carries a *fingerprint* of everything that
+determines it: the case's key and arguments, the sweep's ``context`` (the study
+and its config) and the code (package version, git commit and a digest of the sources). On
+resume a record whose fingerprint differs is redone, and so is any malformed line (not JSON, not
+an object, no key or result, invalid UTF-8, or a key stored twice with different values); how
+many of each is reported. A tqdm bar shows progress.
 """
 
 from __future__ import annotations
 
+import ctypes
+import hashlib
 import json
 import os
+import signal
+import sys
 from collections.abc import Callable, Iterable
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
+from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 from tqdm import tqdm
 
+EXECUTORS = ("local", "dask-local", "dask://HOST:PORT")
 
-@contextmanager
-def executor_from_spec(spec: str | None = None):
-    """Yield an Executor for ``spec`` (``None``/``"local"``, ``"dask-local"``, ``"dask://HOST:PORT"``)."""
+#: Cases a local pool's worker runs before the pool is replaced by fresh workers.
+MAX_TASKS_PER_CHILD = 50
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Raised in the main process by SIGTERM (see :func:`terminate_as_interrupt`)."""
+
+
+def check_executor_spec(spec: str | None) -> str:
+    """Return ``spec`` normalised, or raise ``ValueError`` naming the allowed forms (no work done)."""
     spec = spec or "local"
-    if spec == "local":
-        with ProcessPoolExecutor(max_workers=os.cpu_count()) as ex:
-            yield ex
-        return
-    if spec == "dask-local" or spec.startswith("dask://"):
-        try:
-            from dask.distributed import Client, LocalCluster
-        except ImportError as err:
-            raise RuntimeError(
-                f"executor {spec!r} needs dask.distributed: pip install 'powerassist[cluster]'"
-            ) from err
-        if spec == "dask-local":
-            cluster = LocalCluster(
-                n_workers=os.cpu_count() or 1,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=None,
-            )
-            client = Client(cluster)
-        else:
-            cluster = None
-            client = Client("tcp://" + spec.removeprefix("dask://"))
-        try:
-            yield client.get_executor()
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-        return
+    if spec in ("local", "dask-local"):
+        return spec
+    if spec.startswith("dask://"):
+        host, _, port = spec.removeprefix("dask://").rpartition(":")
+        if not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise ValueError(f"executor {spec!r}: expected dask://HOST:PORT with a port 1-65535")
+        return spec
     raise ValueError(
         f"unknown executor {spec!r}; expected 'local', 'dask-local' or 'dask://HOST:PORT'"
     )
 
 
-def load_store(path: Path) -> dict[str, object]:
-    """Finished cases in a JSON-lines store (a truncated last line, from a crash, is ignored)."""
-    done = {}
-    if path is None or not Path(path).exists():
-        return done
-    for line in Path(path).read_text().splitlines():
+def _die_with_parent(parent_pid: int) -> None:
+    """Pool-worker initializer: the kernel kills this worker when its parent dies (Linux)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):  # not Linux: the parent's atexit shutdown still applies
+        pass
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os._exit(1)
+    # SIGINT goes to the whole process group on Ctrl-C: the parent decides, workers go on
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class RecyclingProcessPool(Executor):
+    """A fork-based process pool replaced by fresh workers every ``max_tasks_per_child`` cases.
+
+    Python 3.11's own ``max_tasks_per_child`` needs the spawn start method (a fresh interpreter
+    per worker) and hung in our trial on 3.11.7 (spawn and forkserver alike); this pool forks, and when its workers have run
+    ``max_workers * max_tasks_per_child`` cases it waits for the running ones and starts a new
+    pool. Workers die with their parent (``PR_SET_PDEATHSIG``).
+    """
+
+    def __init__(self, max_workers: int | None = None, max_tasks_per_child: int = 50):
+        self.max_workers = max_workers or os.cpu_count() or 1
+        self.limit = self.max_workers * max_tasks_per_child
+        self._pool = None
+        self._count = 0
+
+    def _new_pool(self):
+        return ProcessPoolExecutor(
+            max_workers=self.max_workers,
+            initializer=_die_with_parent,
+            initargs=(os.getpid(),),
+        )
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        if self._pool is not None and self._count >= self.limit:
+            self._pool.shutdown(wait=True)  # let the running cases finish, then recycle
+            self._pool = None
+        if self._pool is None:
+            self._pool, self._count = self._new_pool(), 0
+        self._count += 1
+        return self._pool.submit(fn, *args, **kwargs)
+
+    def kill(self) -> None:
+        """Stop at once: cancel what has not started and kill the workers."""
+        if self._pool is not None:
+            procs = list((getattr(self._pool, "_processes", None) or {}).values())
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            for p in procs:
+                if p.is_alive():
+                    p.kill()
+            for p in procs:
+                p.join(timeout=5)
+            self._pool = None
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=wait, cancel_futures=cancel_futures)
+            self._pool = None
+
+
+@contextmanager
+def executor_from_spec(spec: str | None = None):
+    """Yield an Executor for ``spec`` (``None``/``"local"``, ``"dask-local"``, ``"dask://HOST:PORT"``)."""
+    spec = check_executor_spec(spec)
+    if spec == "local":
+        ex = RecyclingProcessPool(os.cpu_count(), MAX_TASKS_PER_CHILD)
         try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
+            yield ex
+        except BaseException:
+            ex.kill()
+            raise
+        ex.shutdown(wait=True)
+        return
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError as err:
+        raise RuntimeError(
+            f"executor {spec!r} needs dask.distributed: pip install 'powerassist[cluster]'"
+        ) from err
+    if spec == "dask-local":
+        cluster = LocalCluster(
+            n_workers=os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+        )
+        client = Client(cluster)
+    else:
+        cluster = None
+        address = "tcp://" + spec.removeprefix("dask://")
+        try:
+            client = Client(address, timeout="5s")
+        except (OSError, TimeoutError) as err:
+            raise RuntimeError(
+                f"executor {spec!r}: no dask scheduler answers at {address} ({err})"
+            ) from err
+    try:
+        yield client.get_executor()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# ---- fingerprints --------------------------------------------------------------------------
+
+
+def _canonical(obj) -> str:
+    return json.dumps(obj, sort_keys=True, default=repr, separators=(",", ":"))
+
+
+@lru_cache(maxsize=1)
+def code_identity() -> dict[str, str]:
+    """Package version, git commit and a digest of the package's sources (.py, .c, .h, .xml)."""
+    from powerassist import __version__
+    from powerassist.core.results import git_commit
+
+    root = Path(__file__).resolve().parents[1]  # powerassist/
+    dirs = [root]
+    for sub in ("systems", "diagrams", "studies", "fmus"):
+        try:
+            mod = __import__(f"powerassist.{sub}", fromlist=["_"])
+            dirs.append(Path(mod.__file__).resolve().parent)
+        except ImportError:
+            pass
+    h = hashlib.sha256()
+    for d in dict.fromkeys(dirs):
+        for p in sorted(d.rglob("*")):
+            if p.suffix in (".py", ".c", ".h", ".xml", ".urdf") and "__pycache__" not in p.parts:
+                h.update(str(p.relative_to(d.parent)).encode())
+                h.update(p.read_bytes())
+    return {"version": __version__, "commit": git_commit(root), "sources": h.hexdigest()[:16]}
+
+
+def fingerprint(key: str, args, context=None) -> str:
+    """A digest of everything that determines one case's record."""
+    blob = _canonical({"key": key, "args": args, "context": context, "code": code_identity()})
+    return hashlib.sha256(blob.encode()).hexdigest()[:32]
+
+
+# ---- the store -----------------------------------------------------------------------------
+
+
+@dataclass
+class StoreContents:
+    """What a JSON-lines store holds: ``records[key] = (fingerprint, result)``."""
+
+    records: dict[str, tuple[str | None, object]] = field(default_factory=dict)
+    malformed: int = 0  # lines that are not a record (bad JSON or UTF-8, not an object, ...)
+    conflicting: int = 0  # keys stored more than once with different values (all dropped)
+
+
+def read_store(path: Path | None) -> StoreContents:
+    """Parse a store, tolerating anything a crash, a disk error or a hand edit leaves behind."""
+    out = StoreContents()
+    if path is None or not Path(path).exists():
+        return out
+    seen: dict[str, tuple[str | None, str]] = {}
+    bad_keys: set[str] = set()
+    for raw in Path(path).read_bytes().split(b"\n"):
+        if not raw.strip():
             continue
-        done[rec["key"]] = rec["result"]
-    return done
+        try:
+            rec = json.loads(raw.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            out.malformed += 1
+            continue
+        if not (isinstance(rec, dict) and isinstance(rec.get("key"), str) and "result" in rec):
+            out.malformed += 1
+            continue
+        key, fp = rec["key"], rec.get("fingerprint")
+        value = (fp, _canonical(rec["result"]))
+        if key in seen and seen[key] != value:
+            bad_keys.add(key)
+            continue
+        seen[key] = value
+        out.records[key] = (fp, rec["result"])
+    for key in bad_keys:
+        out.records.pop(key, None)
+    out.conflicting = len(bad_keys)
+    return out
+
+
+def load_store(path: Path) -> dict[str, object]:
+    """Finished cases in a JSON-lines store, ``{key: result}`` (malformed lines are ignored)."""
+    return {k: r for k, (_fp, r) in read_store(path).records.items()}
+
+
+def _say(msg: str) -> None:
+    tqdm.write(msg, file=sys.stderr)
 
 
 def run_sweep(
@@ -83,6 +262,8 @@ def run_sweep(
     executor: Executor | str | None = None,
     resume: bool = False,
     desc: str = "sweep",
+    context=None,
+    report: Callable[[str], None] | None = None,
 ) -> dict[str, object]:
     """Run ``fn(args)`` for every case and return ``{key: result}`` in the order of ``cases``.
 
@@ -97,58 +278,129 @@ def run_sweep(
     executor : Executor or spec string, optional
         See :func:`executor_from_spec`; default: a local process pool.
     resume : bool
-        Skip the cases already in ``store``. Without it an existing store is started anew.
+        Reuse the cases in ``store`` whose fingerprint matches; redo the rest. Without it an
+        existing store is started anew.
+    context : JSON-able, optional
+        Everything besides a case's arguments that determines its result (the study, its
+        config); part of each record's fingerprint.
+    report : callable, optional
+        Receives the one-line resume summary (default: printed to stderr).
     """
     cases = dict(cases)
+    if not isinstance(executor, Executor):
+        executor = check_executor_spec(executor)  # refuse a bad spec before any work
+    say = report or _say
+    fps = {k: fingerprint(k, a, context) for k, a in cases.items()}
+    results: dict[str, object] = {}
     if store is not None:
         store = Path(store)
         store.parent.mkdir(parents=True, exist_ok=True)
-        if not resume and store.exists():
-            store.unlink()
-    done = load_store(store) if resume else {}
-    todo = {k: a for k, a in cases.items() if k not in done}
-    results = {k: v for k, v in done.items() if k in cases}
+        if resume:
+            got = read_store(store)
+            stale = 0
+            for k, (fp, r) in got.records.items():
+                if k in cases and fp == fps[k]:
+                    results[k] = r
+                elif k in cases:
+                    stale += 1
+            say(
+                f"{desc}: resume from {store}: {len(results)} of {len(cases)} cases kept, "
+                f"{stale} redone (parameters, config or code changed), "
+                f"{got.malformed + got.conflicting} malformed store lines skipped "
+                f"({got.conflicting} keys with conflicting values)"
+            )
+        # rewrite the store with only what is kept (atomic), then append
+        tmp = store.with_suffix(store.suffix + ".tmp")
+        with open(tmp, "w") as fh:
+            for k, r in results.items():
+                fh.write(json.dumps({"key": k, "fingerprint": fps[k], "result": r}) + "\n")
+        tmp.replace(store)
+    elif resume:
+        say(f"{desc}: --resume has no effect: this sweep has no store")
+    todo = {k: a for k, a in cases.items() if k not in results}
     if todo:
         fh = open(store, "a") if store is not None else None
-        if fh is not None and store.stat().st_size and not store.read_bytes().endswith(b"\n"):
-            fh.write("\n")  # end a line cut by a crash, so the next record starts clean
         try:
             if isinstance(executor, Executor):
-                results.update(_drive(executor, fn, todo, fh, desc, len(cases), len(results)))
+                results.update(_drive(executor, fn, todo, fh, fps, desc, len(cases), len(results)))
             else:
                 with executor_from_spec(executor) as ex:
-                    results.update(_drive(ex, fn, todo, fh, desc, len(cases), len(results)))
+                    results.update(_drive(ex, fn, todo, fh, fps, desc, len(cases), len(results)))
         finally:
             if fh is not None:
                 fh.close()
     return {k: results[k] for k in cases}
 
 
-def _drive(ex: Executor, fn, todo, fh, desc, total, initial):
+def _drive(ex: Executor, fn, todo, fh, fps, desc, total, initial):
+    """Keep ``2 x workers`` cases in flight, store each result as it completes."""
     out = {}
-    futures = {ex.submit(fn, args): key for key, args in todo.items()}
+    pending = iter(todo.items())
+    in_flight: dict[Future, str] = {}
+    width = 2 * (getattr(ex, "max_workers", None) or os.cpu_count() or 1)
+
+    def fill():
+        for key, args in pending:
+            in_flight[ex.submit(fn, args)] = key
+            if len(in_flight) >= width:
+                return
 
     def record(fut):
-        key = futures[fut]
+        key = in_flight.pop(fut)
         out[key] = fut.result()
         if fh is not None:
-            fh.write(json.dumps({"key": key, "result": out[key]}) + "\n")
+            fh.write(json.dumps({"key": key, "fingerprint": fps[key], "result": out[key]}) + "\n")
             fh.flush()
 
     try:
         with tqdm(total=total, initial=initial, desc=desc, unit="case") as bar:
-            for fut in as_completed(futures):
-                record(fut)
-                bar.update(1)
+            fill()
+            while in_flight:
+                done, _ = wait(list(in_flight), return_when=FIRST_COMPLETED)
+                for fut in done:
+                    record(fut)
+                    bar.update(1)
+                fill()
+    except KeyboardInterrupt:
+        # Ctrl-C or SIGTERM: keep what has finished, do not wait for the rest.
+        for f in list(in_flight):
+            if f.done() and not f.cancelled() and f.exception() is None:
+                record(f)
+            else:
+                f.cancel()
+        raise
     except BaseException:
-        # A failure or an interrupt: cancel what has not started, keep what still finishes.
-        for f in futures:
+        # A failing case: cancel what has not started, keep what still finishes.
+        for f in list(in_flight):
             f.cancel()
-        for f in futures:
-            if not f.cancelled() and futures[f] not in out:
+        for f in list(in_flight):
+            if not f.cancelled():
                 try:
                     record(f)
                 except BaseException:  # the first error is the one re-raised
-                    pass
+                    in_flight.pop(f, None)
         raise
     return out
+
+
+@contextmanager
+def terminate_as_interrupt():
+    """Within the block, SIGTERM raises :class:`SweepInterrupted` (a ``KeyboardInterrupt``).
+
+    So a terminated run unwinds like Ctrl-C: the store keeps the finished cases and an open
+    MCAP log is finished. Only in the main thread; elsewhere a no-op.
+    """
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise SweepInterrupted(f"terminated by signal {signum}")
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)

@@ -93,3 +93,224 @@ def test_mcap_channels_are_json_schema(tmp_path):
     assert json.loads(schema.data)["properties"]["x"]["type"] == "number"
     (channel,) = summary.channels.values()
     assert channel.message_encoding == "json"
+
+
+# ---- resume knows what changed (issue #12, item 1) ------------------------------------------
+
+
+def test_resume_redoes_cases_whose_arguments_or_context_changed(tmp_path):
+    store = tmp_path / "s.jsonl"
+    said = []
+    run_sweep(square, {"c0": 2, "c1": 3}, store=store, context={"config": {"dist": 0.01}})
+    # the same keys with another argument, or another config: nothing stale is reused
+    out = run_sweep(
+        square,
+        {"c0": 5, "c1": 3},
+        store=store,
+        resume=True,
+        report=said.append,
+        context={"config": {"dist": 0.01}},
+    )
+    assert out == {"c0": 25, "c1": 9}
+    assert "1 of 2 cases kept, 1 redone" in said[-1]
+    out = run_sweep(
+        square,
+        {"c0": 5, "c1": 3},
+        store=store,
+        resume=True,
+        report=said.append,
+        context={"config": {"dist": 0.005}},
+    )
+    assert "0 of 2 cases kept, 2 redone" in said[-1]
+
+
+def test_resume_redoes_cases_after_a_code_change(tmp_path, monkeypatch):
+    from powerassist.core import sweep
+
+    store = tmp_path / "s.jsonl"
+    run_sweep(square, {"c0": 2}, store=store)
+    monkeypatch.setattr(sweep, "code_identity", lambda: {"version": "x", "commit": "other"})
+    said = []
+    run_sweep(square, {"c0": 2}, store=store, resume=True, report=said.append)
+    assert "0 of 1 cases kept, 1 redone" in said[-1]
+
+
+def test_resume_skips_and_counts_malformed_store_lines(tmp_path):
+    store = tmp_path / "s.jsonl"
+    cases = {f"c{i}": i for i in range(4)}
+    run_sweep(square, cases, store=store)
+    lines = store.read_bytes().splitlines()
+    c3 = json.loads(lines[3])
+    bad = [
+        b"123",
+        b"null",
+        b"{}",
+        b'{"key": "c1"}',  # a record without a result
+        b"\xff\xfe{not utf-8",
+        json.dumps({**c3, "result": -1}).encode(),  # c3 again with another value
+    ]
+    store.write_bytes(b"\n".join(lines[:3] + bad + lines[3:]) + b"\n")
+    said = []
+    out = run_sweep(flaky_free_square, cases, store=store, resume=True, report=said.append)
+    assert out == {f"c{i}": i * i for i in range(4)}
+    assert "3 of 4 cases kept" in said[-1] and "6 malformed store lines skipped" in said[-1]
+    assert "(1 keys with conflicting values)" in said[-1]
+    # the store is clean again: a second resume keeps everything and skips nothing
+    run_sweep(never, cases, store=store, resume=True, report=said.append)
+    assert "4 of 4 cases kept, 0 redone" in said[-1] and " 0 malformed" in said[-1]
+
+
+def flaky_free_square(x):
+    return x * x
+
+
+def test_resume_without_a_store_says_so():
+    said = []
+    assert run_sweep(square, {"a": 2}, resume=True, report=said.append, executor="local") == {
+        "a": 4
+    }
+    assert "has no store" in said[-1]
+
+
+@pytest.mark.parametrize("spec", ["bogus", "dask://", "dask://host", "dask://host:0", "dask://h:x"])
+def test_bad_executor_refused_before_work(spec, tmp_path):
+    with pytest.raises(ValueError, match="executor"):
+        run_sweep(never, {"a": 1}, executor=spec, store=tmp_path / "s.jsonl")
+    assert not (tmp_path / "s.jsonl").exists()
+
+
+def test_unreachable_dask_scheduler_is_a_clean_error():
+    pytest.importorskip("dask.distributed")
+    with pytest.raises(RuntimeError, match="no dask scheduler answers"):
+        run_sweep(square, {"a": 1}, executor="dask://127.0.0.1:9")
+
+
+# ---- logs that survive a kill, runs kept apart (items 2 and 4) ------------------------------
+
+
+def test_runs_get_their_own_topics(tmp_path):
+    from powerassist.core.logs import read_mcap_runs
+
+    path = tmp_path / "log.mcap"
+    with McapLog(path) as log:
+        for run, sign in (("pdc", 1.0), ("nlpdc", -1.0)):
+            log.begin_run(run)
+            log.channel("/arm0/joint", ("q1",))
+            for k in range(3):
+                log.write("/arm0/joint", 0.1 * k, [sign * k])
+    d = read_mcap(path)
+    assert sorted(d) == ["/nlpdc/arm0/joint", "/pdc/arm0/joint"]
+    np.testing.assert_allclose(d["/pdc/arm0/joint"]["q1"], [0, 1, 2])
+    runs = read_mcap_runs(path)
+    np.testing.assert_allclose(runs["nlpdc"]["/arm0/joint"]["q1"], [0, -1, -2])
+
+
+def test_a_second_run_on_the_same_topic_needs_begin_run(tmp_path):
+    with McapLog(tmp_path / "log.mcap") as log:
+        log.channel("/arm0/joint", ("q1",))
+        with pytest.raises(ValueError, match="begin_run"):
+            log.channel("/arm0/joint", ("q1",))
+
+
+def test_non_finite_value_stops_the_run_naming_it(tmp_path):
+    with McapLog(tmp_path / "log.mcap") as log:
+        log.channel("/a", ("x", "y"))
+        with pytest.raises(ValueError, match=r"/a\.y is not finite \(nan\) at t = 0\.5 s"):
+            log.write("/a", 0.5, [1.0, np.nan])
+
+
+_WRITER = """
+import sys, time
+from powerassist.core.logs import McapLog
+with McapLog(sys.argv[1], chunk_bytes=4096) as log:
+    log.begin_run("r")
+    log.channel("/sig", ("x",))
+    k = 0
+    while True:
+        log.write("/sig", k * 1e-3, [float(k)])
+        k += 1
+        if k == 2000:
+            print("ready", flush=True)
+        if k > 2000:
+            time.sleep(1e-4)
+"""
+
+
+def test_mcap_of_a_sigkilled_run_is_readable(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    from mcap.reader import NonSeekingReader
+
+    path = tmp_path / "killed.mcap"
+    with subprocess.Popen(
+        [sys.executable, "-c", _WRITER, str(path)], stdout=subprocess.PIPE, text=True
+    ) as proc:
+        try:
+            assert proc.stdout.readline().strip() == "ready"
+        finally:
+            proc.send_signal(signal.SIGKILL)
+            proc.wait(timeout=10)
+    d = read_mcap(path)["/r/sig"]
+    assert len(d["x"]) >= 1500  # all but the last chunk(s) of 2000+ messages
+    np.testing.assert_array_equal(d["x"], np.arange(len(d["x"])))
+    # mcap's own streaming reader (in file order) yields them all before it meets the cut
+    seen = 0
+    with open(path, "rb") as fh:
+        try:
+            for _ in NonSeekingReader(fh).iter_messages(log_time_order=False):
+                seen += 1
+        except Exception:  # the truncated last chunk
+            pass
+    assert seen == len(d["x"])
+
+
+_POOL = """
+import sys, time
+from powerassist.core.sweep import run_sweep
+import os
+
+def slow(x):
+    with open(sys.argv[1] + f".{os.getpid()}", "w"):
+        pass
+    time.sleep(60)
+    return x
+
+if __name__ == "__main__":
+    run_sweep(slow, {"a": 1, "b": 2})
+"""
+
+
+def test_pool_workers_die_with_their_parent(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "pool.py"
+    script.write_text(_POOL)
+    marker = tmp_path / "worker"
+    proc = subprocess.Popen([sys.executable, str(script), str(marker)], stderr=subprocess.DEVNULL)
+    # (no `with`: the parent is SIGKILLed below and waited for)
+    deadline = time.monotonic() + 30
+    while len(list(tmp_path.glob("worker.*"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.1)
+    pids = [int(p.suffix[1:]) for p in tmp_path.glob("worker.*")]
+    assert len(pids) == 2
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=10)
+
+    def alive(pid):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        with open(f"/proc/{pid}/stat") as fh:  # a zombie waiting for init counts as dead
+            return fh.read().split()[2] != "Z"
+
+    deadline = time.monotonic() + 10
+    while any(alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(alive(p) for p in pids)
