@@ -10,6 +10,15 @@ powerassist.studies
     Scripts that reproduce the documents' figures and tables (``powerassist studies``).
 powerassist.fmus
     Sources of the project's own FMUs.
+
+Top-level functions
+-------------------
+linearize(system, context, inputs=..., outputs=..., period=None)
+    A diagram (continuous, discrete or sampled-data; native or FMU systems) as a python-control
+    StateSpace with named inputs, outputs and states (:mod:`powerassist.analysis.linearization`).
+open_loop(diagram_or_factory, at="path/to/system.port", ...)
+    The loop transfer where a connection is cut, with margins, disk margins, the circle
+    criterion and describing functions (:mod:`powerassist.analysis.loops`).
 """
 
 from importlib.metadata import PackageNotFoundError, version
@@ -19,7 +28,7 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0+unknown"
 
-__all__ = ["__version__", "linearize"]
+__all__ = ["__version__", "linearize", "open_loop"]
 
 
 def __getattr__(name):  # lazy: importing powerassist does not import pydrake
@@ -27,4 +36,8 @@ def __getattr__(name):  # lazy: importing powerassist does not import pydrake
         from powerassist.analysis.linearization import linearize
 
         return linearize
+    if name == "open_loop":
+        from powerassist.analysis.loops import open_loop
+
+        return open_loop
     raise AttributeError(f"module 'powerassist' has no attribute {name!r}")

@@ -414,7 +414,7 @@ def flatten(root) -> _Flat:
 
     if not isinstance(root, Diagram):
         index[id(root)] = 0
-        leaves.append((root.get_name(), root))
+        leaves.append((root.get_name() or type(root).__name__, root))
         source = {(0, i): ("root", i) for i in range(root.num_input_ports())}
         return _Flat(root, leaves, index, source, [(0, i) for i in range(root.num_output_ports())])
     collect(root, "")
@@ -760,9 +760,41 @@ def sampled_data(comp: Composed, period: float | None, output_timing: str = "bef
 
 
 def _to_statespace(A, B, C, D, dt, inputs, outputs, states):
+    """python-control StateSpace; works around its reading of a (1, 0) matrix as empty (0, 0).
+
+    python-control 0.10.2's ``_ssmatrix`` turns any 1 x 0 matrix into 0 x 0, so one output and
+    no input (or one state and no input, or one output and no state) raises ControlDimension:
+    such a system is built with a dummy input or output that is then removed.
+    """
     import control
 
-    return control.ss(A, B, C, D, dt, inputs=inputs, outputs=outputs, states=states)
+    if not any(m.shape == (1, 0) for m in (B, C, D)):
+        return control.ss(A, B, C, D, dt, inputs=inputs, outputs=outputs, states=states)
+    nu, ny = B.shape[1], C.shape[0]
+    pad_u = nu == 0
+    pad_y = ny == 0 or (C.shape == (1, 0) and not pad_u)
+    Bp = np.zeros((A.shape[0], 1)) if pad_u else B
+    Dp = np.zeros((ny, 1)) if pad_u else D
+    Cp = np.vstack([C, np.ones((1, A.shape[0]))]) if pad_y else C
+    Dp = np.vstack([Dp, np.zeros((1, Dp.shape[1]))]) if pad_y else Dp
+    sys = control.ss(
+        A,
+        Bp,
+        Cp,
+        Dp,
+        dt,
+        inputs=["_pad"] if pad_u else inputs,
+        outputs=[*outputs, "_pad"] if pad_y else outputs,
+        states=states,
+    )
+    if pad_u:
+        sys.B, sys.D = np.zeros((A.shape[0], 0)), sys.D[:, :0]
+        sys.ninputs, sys.input_index = 0, {}
+    if pad_y:
+        sys.C, sys.D = sys.C[:-1], sys.D[:-1]
+        sys.noutputs = ny
+        sys.output_index = {n: i for i, n in enumerate(outputs)}
+    return sys
 
 
 def linearize(

@@ -163,7 +163,9 @@ def stable_gain_limit(
 
     ``K_max`` is the first gain above 0 where a closed-loop eigenvalue reaches the unit circle
     (discrete) or the imaginary axis (continuous): 0 if the loop is already unstable at K = 0,
-    ``inf`` if none up to ``k_hi``. Found by a log-spaced scan and refined by bisection.
+    ``inf`` if none up to ``k_hi``. Found by a log-spaced scan and refined by bisection. A
+    marginally stable ``L`` (an integrator) that every small gain stabilises gets its ``K_max``
+    with ``open_loop_stable`` False.
     :func:`fixed_modes` are left out: no gain moves them (check them separately).
     """
     sys = control.ss(L)
@@ -176,9 +178,13 @@ def stable_gain_limit(
     def unstable(k):
         return loop_growth(L, k, fixed) >= 0.0
 
-    if unstable(0.0):
-        return 0.0, False
     ks = np.concatenate([[0.0], np.logspace(-4, np.log10(k_hi), n_scan)])
+    open_loop_stable = not unstable(0.0)
+    if not open_loop_stable:
+        # a marginal L (an integrator: growth exactly 0) may still be stabilised by any small
+        # gain; a strictly unstable one has no K_max (not every gain in [0, K) is stable)
+        if loop_growth(L, 0.0, fixed) > 1e-9 or unstable(ks[1]):
+            return 0.0, False
     prev = 0.0
     for k in ks[1:]:
         if unstable(k):
@@ -189,9 +195,9 @@ def stable_gain_limit(
                     hi = mid
                 else:
                     lo = mid
-            return 0.5 * (lo + hi), True
+            return 0.5 * (lo + hi), open_loop_stable
         prev = k
-    return float("inf"), True
+    return float("inf"), open_loop_stable
 
 
 def unit_circle_frequencies(dt: float, n: int = 4000) -> np.ndarray:
@@ -231,14 +237,15 @@ def margins_from_response(H: np.ndarray, omega: np.ndarray) -> tuple[float, floa
 class DiskMargins:
     """python-control's disk margins of ``L`` (balanced, ``skew = 0``, unless stated).
 
-    ``disk_margin`` is the radius ``alpha`` of the disk; ``gain_margin`` the factor range
-    ``[1/gain_margin, gain_margin]`` it guarantees (simultaneously in every loop of a MIMO ``L``
-    for the input disk margin); ``phase_margin_deg`` the phase it guarantees; ``frequency``
-    (rad/s) where the margin is smallest.
+    ``disk_margin`` is the radius ``alpha`` of the disk; the gain may vary by any factor in
+    ``[1/gain_margin, gain_margin]`` together with any phase within ``phase_margin_deg`` (in
+    every loop of a MIMO ``L`` at once); ``gain_margin_dB`` is ``gain_margin`` in dB (what
+    ``control.disk_margins`` returns); ``frequency`` (rad/s) where the margin is smallest.
     """
 
     disk_margin: float
     gain_margin: float
+    gain_margin_dB: float
     phase_margin_deg: float
     frequency: float
     skew: float
@@ -249,7 +256,10 @@ def disk_margins(L, omega: np.ndarray | None = None, skew: float = 0.0) -> DiskM
     w = loop_frequencies(L, 2000) if omega is None else np.asarray(omega)
     dm, dgm, dpm = control.disk_margins(L, w, skew=skew, returnall=True)
     k = int(np.argmin(dm))
-    return DiskMargins(float(dm[k]), float(dgm[k]), float(dpm[k]), float(w[k]), float(skew))
+    gm_db = float(dgm[k])
+    return DiskMargins(
+        float(dm[k]), float(10 ** (gm_db / 20)), gm_db, float(dpm[k]), float(w[k]), float(skew)
+    )
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,302 @@
+"""powerassist.linearize and open_loop on diagrams with known answers, and the FSPAC loop through
+the generic path against its piecewise construction (issue #10 items 1-2, issue #9 item 9)."""
+
+import os
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Adder, Gain, LinearSystem, ZeroOrderHold
+
+import powerassist
+from powerassist.analysis import stability as st
+from powerassist.analysis.linearization import DirectionalDerivativeWarning
+from powerassist.diagrams.fspac_linearization import (
+    fspac_loop,
+    linearize_controller,
+    linearize_plant,
+    operating_point,
+)
+from powerassist.systems.door.door_apparatus import HIGH_FRICTION, LOW_FRICTION
+from powerassist.systems.fspac.velocity_dependent_triangular_gain import vdtg_gain
+
+T = 0.01  # s, the sample period of the hand-built loops
+A_P, B_P, K_I = 3.0, 2.0, 5.0  # plant x' = -a x + b u; integrator gain
+
+
+def _sampled_loop():
+    """First-order plant, zero-order hold, discrete integrator of r - y (sample period T)."""
+    b = DiagramBuilder()
+    plant = b.AddNamedSystem("plant", LinearSystem([[-A_P]], [[B_P]], [[1.0]], [[0.0]]))
+    integ = b.AddNamedSystem(
+        "integrator", LinearSystem([[1.0]], [[T * K_I]], [[1.0]], [[0.0]], time_period=T)
+    )
+    hold = b.AddNamedSystem("hold", ZeroOrderHold(T, 1))
+    neg = b.AddNamedSystem("negate", Gain(-1.0, 1))
+    add = b.AddNamedSystem("error", Adder(2, 1))
+    b.ExportInput(add.get_input_port(0), "reference")
+    b.Connect(plant.get_output_port(), neg.get_input_port())
+    b.Connect(neg.get_output_port(), add.get_input_port(1))
+    b.Connect(add.get_output_port(), integ.get_input_port())
+    b.Connect(integ.get_output_port(), hold.get_input_port())
+    b.Connect(hold.get_output_port(), plant.get_input_port())
+    b.ExportOutput(plant.get_output_port(), "y")
+    return b.Build()
+
+
+def test_sampled_data_loop_is_the_analytic_discrete_model():
+    # z = (x(t_n), w(t_n^-), h(t_n^-)): w+ = w + T k (r - x), h+ = w (the hold samples the
+    # integrator's output before its update), x(t_n+1) = Phi x + Gamma h+ (Franklin-Powell-Workman
+    # Sec. 4.3.3), so A = [[Phi, Gamma, 0], [-T k, 1, 0], [0, 1, 0]], B = [0, T k, 0]^T
+    d = _sampled_loop()
+    ctx = d.CreateDefaultContext()
+    d.get_input_port(0).FixValue(ctx, [0.3])
+    ctx.get_mutable_continuous_state_vector().SetFromVector([0.2])
+    sys = powerassist.linearize(d, ctx)
+    phi = np.exp(-A_P * T)
+    gam = B_P * (1 - phi) / A_P
+    A = [[phi, gam, 0.0], [-T * K_I, 1.0, 0.0], [0.0, 1.0, 0.0]]
+    np.testing.assert_allclose(sys.A, A, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(sys.B, [[0.0], [T * K_I], [0.0]], atol=1e-14)
+    np.testing.assert_allclose(sys.C, [[1.0, 0.0, 0.0]], atol=1e-14)
+    np.testing.assert_allclose(sys.D, [[0.0]], atol=1e-14)
+    assert sys.dt == T
+    assert sys.input_labels == ["reference"] and sys.output_labels == ["y"]
+    assert sys.state_labels == ["plant:x[0]", "integrator:xd[0]", "hold:xd[0]"]
+
+
+def test_sampled_data_model_predicts_the_simulation():
+    # the closed loop's response to a reference step, sampled at t_n, equals the discrete model's
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.primitives import LogVectorOutput
+
+    b = DiagramBuilder()
+    loop = b.AddSystem(_sampled_loop())
+    b.ExportInput(loop.get_input_port(0), "reference")
+    log = LogVectorOutput(loop.get_output_port(0), b, T)
+    root = b.Build()
+    sim = Simulator(root)
+    ctx = sim.get_mutable_context()
+    root.get_input_port(0).FixValue(ctx, [1.0])
+    sim.get_mutable_integrator().set_target_accuracy(1e-10)
+    sim.AdvanceTo(20 * T + 1e-9)
+    y_sim = log.FindLog(ctx).data()[0]
+    lin = powerassist.linearize(_sampled_loop())  # default context: zero state, zero input
+    resp = control.forced_response(lin, np.arange(21) * T, np.ones(21))
+    np.testing.assert_allclose(y_sim[:21], resp.outputs, atol=1e-8)
+
+
+def test_continuous_system_with_a_period_is_its_zoh_discretisation():
+    A = [[0.0, 1.0], [-4.0, -0.5]]
+    sysd = LinearSystem(A, [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]])
+    cont = powerassist.linearize(sysd)
+    assert cont.dt == 0
+    np.testing.assert_allclose(cont.A, A)
+    zoh = powerassist.linearize(sysd, period=0.05)
+    ref = control.c2d(control.ss(A, [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]]), 0.05, "zoh")
+    for m in "ABCD":
+        np.testing.assert_allclose(getattr(zoh, m), getattr(ref, m), rtol=1e-12, atol=1e-15)
+
+
+def test_discrete_system_and_a_wrong_period():
+    lin = powerassist.linearize(LinearSystem([[0.5]], [[1.0]], [[2.0]], [[0.1]], time_period=0.1))
+    assert lin.dt == 0.1
+    np.testing.assert_allclose(
+        [lin.A[0, 0], lin.B[0, 0], lin.C[0, 0], lin.D[0, 0]], [0.5, 1, 2, 0.1]
+    )
+    with pytest.raises(ValueError, match=r"updates every 0\.1 s; period 0\.2 s differs"):
+        powerassist.linearize(
+            LinearSystem([[0.5]], [[1.0]], [[2.0]], [[0.1]], time_period=0.1), period=0.2
+        )
+
+
+def test_no_input_and_no_output_ports():
+    # issue #9 item 9: "linearize fails on any diagram without an input port"
+    b = DiagramBuilder()
+    osc = b.AddNamedSystem(
+        "oscillator",
+        LinearSystem([[0.0, 1.0], [-1.0, 0.0]], np.zeros((2, 0)), [[1.0, 0.0]], np.zeros((1, 0))),
+    )
+    b.ExportOutput(osc.get_output_port(), "position")
+    no_input = b.Build()
+    lin = powerassist.linearize(no_input)
+    assert lin.ninputs == 0 and lin.noutputs == 1
+    np.testing.assert_allclose(lin.A, [[0.0, 1.0], [-1.0, 0.0]])
+    b = DiagramBuilder()
+    sink = b.AddNamedSystem(
+        "sink", LinearSystem([[-1.0]], [[1.0]], np.zeros((0, 1)), np.zeros((0, 1)))
+    )
+    b.ExportInput(sink.get_input_port(), "u")
+    lin = powerassist.linearize(b.Build())
+    assert lin.ninputs == 1 and lin.noutputs == 0
+    np.testing.assert_allclose(lin.B, [[1.0]])
+
+
+def test_unknown_ports_and_methods_are_named():
+    d = _sampled_loop()
+    with pytest.raises(ValueError, match="no input port 'force'"):
+        powerassist.linearize(d, inputs="force")
+    with pytest.raises(ValueError, match="method must be"):
+        powerassist.linearize(d, method="magic")
+
+
+# ---- open_loop ---------------------------------------------------------------------------------
+
+
+def _continuous_loop(k: float):
+    """u = -k y around the plant 1 / (s (s + 1)^2) (a Gain and an Adder-free negative feedback)."""
+    b = DiagramBuilder()
+    plant = b.AddNamedSystem("plant", LinearSystem(*_abcd(control.tf([1.0], [1.0, 2.0, 1.0, 0.0]))))
+    gain = b.AddNamedSystem("gain", Gain(-k, 1))
+    b.Connect(plant.get_output_port(), gain.get_input_port())
+    b.Connect(gain.get_output_port(), plant.get_input_port())
+    return b.Build()
+
+
+def _abcd(tf):
+    s = control.ss(tf)
+    return s.A, s.B, s.C, s.D
+
+
+def test_open_loop_sign_convention_and_margins():
+    # L = k / (s (s + 1)^2) for the negative feedback: the gain margin is 2 / k (phase -180 deg
+    # at w = 1 rad/s, |L| = k / 2 there), the same at the gain's input or output
+    k = 0.5
+    for at in ("gain.u0", "gain.y0", "plant.u0"):
+        lp = powerassist.open_loop(_continuous_loop(k), at)
+        w = np.logspace(-2, 2, 200)
+        H = st.frequency_response(lp.L_full, w)
+        np.testing.assert_allclose(H, k / (1j * w * (1j * w + 1) ** 2), rtol=1e-6)
+        m = lp.margins()
+        assert m["gain_margin"] == pytest.approx(2 / k, rel=1e-4)
+        assert m["phase_crossover_rad_s"] == pytest.approx(1.0, rel=1e-4)
+    K, _ = powerassist.open_loop(_continuous_loop(k), "gain.y0").gain_limit()
+    assert K == pytest.approx(2 / k, rel=1e-5)
+    dm = lp.disk_margins()
+    # disk margins are more conservative than the gain margin; balanced disk of radius alpha:
+    # gain factor (1 + alpha/2) / (1 - alpha/2) (Seiler, Packard, Gahinet 2020)
+    assert 1 < dm.gain_margin < 2 / k
+    assert dm.gain_margin == pytest.approx((1 + dm.disk_margin / 2) / (1 - dm.disk_margin / 2))
+
+
+def test_open_loop_refuses_what_it_cannot_cut():
+    with pytest.raises(ValueError, match="no port 'force'"):
+        powerassist.open_loop(_continuous_loop(1.0), "gain.force")
+    with pytest.raises(ValueError, match="no leaf system 'nope'"):
+        powerassist.open_loop(_continuous_loop(1.0), "nope.u0")
+    with pytest.raises(ValueError, match=r"SYSTEM\.PORT"):
+        powerassist.open_loop(_continuous_loop(1.0), "gain")
+
+
+def test_sampled_data_cut_on_the_continuous_side_reads_the_held_value():
+    # cutting the hold -> plant connection (continuous consumer) and the integrator -> hold one
+    # (discrete consumer) give the same loop up to the hold's one sample: both close the same loop
+    d = _sampled_loop()
+    for at in ("plant.u0", "hold.u", "integrator.u0"):
+        lp = powerassist.open_loop(d, at)
+        K, _ = lp.gain_limit()  # the integrator makes L marginal: open_loop_stable is False
+        assert K > 1  # the diagram's own loop (K = 1) is stable
+        # the loop closed at K = 1 is the diagram itself: its eigenvalues are the linearisation's
+        full = powerassist.linearize(d)
+        lam = np.sort_complex(np.linalg.eigvals(st.closed_loop_matrix(lp.L_full, 1.0)))
+        np.testing.assert_allclose(lam, np.sort_complex(np.linalg.eigvals(full.A)), atol=1e-10)
+
+
+# ---- the FSPAC loop: generic path vs the piecewise construction ------------------------------
+
+
+def fspac_loop_by_parts(app, velocity, plant=None):
+    """The loop as this project built it before the generic path: the plant linearised alone,
+    discretised with control.c2d (ZOH), the controller linearised alone (its force read after
+    the update), joined by control.interconnect."""
+    c = app.controller
+    Ts = c.sample_period
+    op = operating_point(app, velocity, float(vdtg_gain(velocity, c.vdtg)))
+    P = control.c2d(linearize_plant(app, op, plant), Ts, "zoh")
+    P = control.ss(P.A, P.B, P.C, P.D, Ts, inputs=["F"], outputs=["theta"])
+    C = linearize_controller(app, op, "constant", break_loop=True)
+    G = control.interconnect(
+        [P, C], inplist=["u"], outlist=["e"], inputs=["u"], outputs=["e"], dt=Ts
+    )
+    return control.ss(-G)
+
+
+def _assert_same_matrices(a, b, rtol):
+    for m in "ABCD":
+        x, y = np.asarray(getattr(a, m)), np.asarray(getattr(b, m))
+        assert x.shape == y.shape, m
+        scale = max(float(np.max(np.abs(y))) if y.size else 0.0, 1.0)
+        np.testing.assert_allclose(x, y, rtol=0, atol=rtol * scale, err_msg=m)
+
+
+@pytest.fixture(scope="module")
+def door_fmu(tmp_path_factory):
+    from powerassist.fmus.build import ensure_fmu
+
+    return ensure_fmu("door")
+
+
+@pytest.mark.parametrize("app", [LOW_FRICTION, HIGH_FRICTION], ids=["low", "high"])
+@pytest.mark.parametrize("plant", ["native", "fmu_me"])
+def test_fspac_generic_path_equals_the_piecewise_loop(app, plant, door_fmu):
+    # issue #10 Tests: the FSPAC loop through the generic path equals fspac_loop's (piecewise)
+    # matrices to 1e-9 (relative to the largest entry), native and FMU Model Exchange plants
+    from powerassist.systems.door.fmu_door_plant import FmuDoorPlant
+
+    def make():
+        return None if plant == "native" else FmuDoorPlant(app.plant, door_fmu)
+
+    v = app.controller.vdtg.v2
+    generic = fspac_loop(app, v, with_vdtg=False, plant=make())
+    ref = fspac_loop_by_parts(app, v, make())
+    _assert_same_matrices(generic.L_full, ref, 1e-9)
+    reduced = st.remove_fixed_modes(ref)
+    w = st.unit_circle_frequencies(app.controller.sample_period, 500)
+    H = st.frequency_response(reduced, w)
+    # the reduced models may keep different fixed modes (eigenvectors of repeated eigenvalues)
+    np.testing.assert_allclose(
+        st.frequency_response(generic.L, w), H, rtol=0, atol=1e-9 * np.max(np.abs(H))
+    )
+    assert st.stable_gain_limit(generic.L)[0] == pytest.approx(
+        st.stable_gain_limit(reduced)[0], rel=1e-6
+    )
+
+
+# ---- FMU directional derivatives checked against finite differences -----------------------------
+
+REFERENCE_FMUS = Path(
+    os.environ.get(
+        "POWERASSIST_REFERENCE_FMUS", Path(__file__).parents[3] / "shared" / "reference-fmus"
+    )
+)
+
+
+@pytest.mark.parametrize("fmi", ["2.0", "3.0"])
+def test_wrong_directional_derivatives_are_replaced_by_finite_differences(fmi):
+    # issue #9 item 9: the Reference VanDerPol reports d(x0)/d(x0) = 0 for its output x0
+    fmu = REFERENCE_FMUS / fmi / "VanDerPol.fmu"
+    if not fmu.exists():
+        pytest.skip(
+            f"the Reference FMUs are not at {REFERENCE_FMUS} (set POWERASSIST_REFERENCE_FMUS)"
+        )
+    from powerassist.systems.fmi.fmu_model_exchange_system import FmuModelExchangeSystem
+
+    s = FmuModelExchangeSystem(fmu)
+    ctx = s.CreateDefaultContext()
+    x0 = ctx.get_continuous_state_vector().CopyToVector()
+    assert s.jacobians(ctx)[2][0, 0] == 0.0  # the FMU's own answer, wrong
+    with pytest.warns(DirectionalDerivativeWarning, match="disagree with central differences"):
+        lin = powerassist.linearize(s, ctx, outputs=["x0", "x1"])
+    np.testing.assert_allclose(lin.C, np.eye(2), atol=1e-8)
+    mu = 1.0  # VanDerPol's default: x0' = x1, x1' = mu (1 - x0^2) x1 - x0
+    A = [[0.0, 1.0], [-2 * mu * x0[0] * x0[1] - 1.0, mu * (1 - x0[0] ** 2)]]
+    np.testing.assert_allclose(lin.A, A, atol=1e-7)
+    # checked once: the second linearisation takes finite differences without a new check
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        powerassist.linearize(s, ctx, outputs=["x0", "x1"])
+    s.free()
