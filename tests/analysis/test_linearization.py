@@ -300,3 +300,25 @@ def test_wrong_directional_derivatives_are_replaced_by_finite_differences(fmi):
         warnings.simplefilter("error")
         powerassist.linearize(s, ctx, outputs=["x0", "x1"])
     s.free()
+
+
+# ---- the user-gain example ---------------------------------------------------------------------
+
+
+def test_own_gain_example_predicts_k_max_confirmed_by_simulation(tmp_path, monkeypatch):
+    # issue #10 Tests: a bell-shaped gain LeafSystem in a user-built FSPAC loop; its K_max and
+    # gain margin from the linear analysis, confirmed by simulating 0.9 and 1.1 times the limit
+    import importlib.util
+
+    path = Path(__file__).parents[2] / "examples" / "own_gain_bode.py"
+    spec = importlib.util.spec_from_file_location("own_gain_bode", path)
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    monkeypatch.chdir(tmp_path)
+    out = example.main(simulate=True)
+    assert out["gain_margin"] == pytest.approx(out["k_max_factor"], rel=2e-3)
+    # the bell at its peak is the constant-gain loop there: the same K_max as fspac_loop's
+    k_const, _ = st.stable_gain_limit(fspac_loop(LOW_FRICTION, example.V_PEAK, with_vdtg=False).L)
+    assert out["k_max_factor"] * example.K_PEAK == pytest.approx(k_const, rel=1e-6)
+    assert (out["sim_0.9"], out["sim_1.1"]) == ("settled", "oscillating")
+    assert (tmp_path / "own_gain_bode.png").stat().st_size > 10_000
