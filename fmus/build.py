@@ -223,6 +223,36 @@ def build_fmu(model_dir: Path, out_path: Path, fmi_version: str = "2.0") -> Path
     return out_path
 
 
+def build_source_fmu(source_dir: Path, out_path: Path) -> Path:
+    """Compile a source FMU folder (``modelDescription.xml`` + ``sources/`` with its
+    ``buildDescription.xml``, Reference-FMUs layout) into the binary FMU ``out_path``.
+
+    Used for test FMUs written on the Reference FMUs' strict framework (``tests/fmus/strict_events``).
+    """
+    from fmpy.build import build_platform_binary
+
+    source_dir, out_path = Path(source_dir), Path(out_path)
+    for name in ("modelDescription.xml", "sources/buildDescription.xml"):
+        if not (source_dir / name).exists():
+            raise FileNotFoundError(f"build_source_fmu: {source_dir} has no {name}")
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp) / "fmu"
+        shutil.copytree(source_dir, root)
+        (Path(tmp) / "build").mkdir()
+        try:
+            build_platform_binary(root, build_dir=Path(tmp) / "build")
+        except Exception as err:  # subprocess errors from cmake or the compiler
+            raise RuntimeError(
+                f"build_source_fmu: compiling {source_dir.name} failed: {err}"
+            ) from err
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        with zipfile.ZipFile(out_path, "w", zipfile.ZIP_DEFLATED) as zf:
+            for f in sorted(root.rglob("*")):
+                if f.is_file():
+                    zf.write(f, f.relative_to(root).as_posix())
+    return out_path
+
+
 #: The project's own FMU models (folders of ``fmus/``).
 PROJECT_FMUS = ("door", "two_link_arm")
 
