@@ -36,6 +36,7 @@ import numpy as np
 from numba import njit
 from numba.extending import register_jitable
 
+from powerassist.core.validation import positive
 from powerassist.diagrams import arm_closed_loop
 from powerassist.systems.arm import arm_jit
 from powerassist.systems.arm.arm_dynamics import TwoLinkArmParameters
@@ -347,6 +348,16 @@ def simulate_settling(
     """
     m = arm_jit.method_code(method, "simulate_settling")
     p = params or TwoLinkArmParameters()
+    t_final, dist, rtol, atol, band, dt = (
+        float(v)
+        for v in positive(
+            [t_final, dist, rtol, atol, band, dt],
+            "simulate_settling: (t_final [s], dist [m], rtol, atol, band, dt [s])",
+            6,
+        )
+    )
+    if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+        raise ValueError(f"simulate_settling: max_steps must be an integer >= 1; got {max_steps!r}")
     q0 = np.atleast_2d(np.asarray(q0, dtype=float))
     X_des = np.atleast_2d(np.asarray(X_des, dtype=float))
     n = max(q0.shape[0], X_des.shape[0])

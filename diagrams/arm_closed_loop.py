@@ -13,19 +13,22 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
+from powerassist.core.validation import as_array, positive
 from powerassist.systems.arm.arm_controllers import (
     PAPER_GAINS,
     MaxForceArmController,
     OperationalSpacePdController,
 )
 from powerassist.systems.arm.arm_dynamics import TwoLinkArmParameters, forward_kinematics
-from powerassist.systems.arm.arm_kinematics import check_in_workspace
+from powerassist.systems.arm.arm_kinematics import check_in_workspace, check_num_arms
 from powerassist.systems.arm.biarticular_transmission import BiarticularTransmission
 from powerassist.systems.arm.muscle_model import MuscleModel
 from powerassist.systems.arm.two_link_arm_plant import TwoLinkArmPlant
-from powerassist.systems.redundancy.resolution import MuscleLimits
+from powerassist.systems.redundancy.resolution import RESOLVERS, MuscleLimits
 
-CONTROLLERS = ("two_norm", "infinity_norm", "pdc", "nlpdc")
+#: The methods with a closed-loop arm controller (from the resolver registry,
+#: :data:`~powerassist.systems.redundancy.resolution.RESOLVERS`).
+CONTROLLERS = tuple(m.name for m in RESOLVERS.values() if m.arm_controller)
 
 #: Muscle maxima (Nm) for PDC/NLPDC: "designed big enough not to saturate" (NLPDC paper Sec. V);
 #: the result does not depend on the value since eq. (20) scales the activations.
@@ -71,11 +74,22 @@ def make_arm_diagram(
         raise ValueError(
             f"make_arm_diagram: controller must be one of {CONTROLLERS}; got {controller!r}"
         )
+    entry = RESOLVERS[controller]
+    num_arms = check_num_arms(num_arms, "make_arm_diagram")
     p = params or TwoLinkArmParameters()
+    if plant is not None and getattr(plant, "num_arms", 1) != num_arms:
+        raise ValueError(
+            f"make_arm_diagram: the plant holds {getattr(plant, 'num_arms', 1)} arm(s), the "
+            f"diagram num_arms = {num_arms}"
+        )
+    if limits is not None and not isinstance(limits, MuscleLimits):
+        raise TypeError(
+            f"make_arm_diagram: limits must be a MuscleLimits; got {type(limits).__name__}"
+        )
     b = DiagramBuilder()
     pl = b.AddNamedSystem("plant", plant if plant is not None else TwoLinkArmPlant(p, num_arms))
     tr = b.AddNamedSystem("transmission", BiarticularTransmission(num_arms))
-    if controller in ("two_norm", "infinity_norm"):
+    if entry.arm_controller == "operational_space":
         ctl = b.AddNamedSystem(
             "controller",
             OperationalSpacePdController(controller, p, gains, tau_max, limit_mode, num_arms),
@@ -205,10 +219,14 @@ def simulate_arms(
         way, naming the signal or configuration and the time.
     """
     p = params or TwoLinkArmParameters()
+    t_final = positive([t_final], "simulate_arms: t_final [s]", 1)[0]
+    accuracy = positive([accuracy], "simulate_arms: accuracy", 1)[0]
     plant = diagram.GetSubsystemByName("plant")
     n = getattr(plant, "num_arms", 1)
-    q0 = np.broadcast_to(np.asarray(q0, dtype=float), (n, 2))
-    X_des = np.broadcast_to(np.asarray(X_des, dtype=float), (n, 2))
+    q0, X_des = (
+        np.broadcast_to(as_array(v, f"simulate_arms: {name}", last_dim=2), (n, 2))
+        for v, name in ((q0, "q0 [rad]"), (X_des, "X_des [m]"))
+    )
     x0 = np.column_stack([q0, np.zeros((n, 2))])
     check_in_workspace(X_des, p.lengths, "simulate_arms")
     sim = Simulator(diagram)
@@ -276,6 +294,7 @@ def settling(run: ArmRun, dist: float, band: float = 0.02, dt: float = 1e-3):
     ``err(t) = |X_des - X(t)|`` is evaluated from the dense output every ``dt``;
     :func:`settling_of_samples` gives ``st`` and ``errtot`` (arms not settled by the end get NaN).
     """
+    dist, band, dt = positive([dist, band, dt], "settling: (dist [m], band, dt [s])", 3)
     n_t = int(np.floor((run.t_final + 0.5 * dt) / dt)) + 1
     err = np.empty((run.desired_position.shape[0], n_t))
     for j in range(n_t):

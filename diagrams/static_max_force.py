@@ -9,16 +9,7 @@ from __future__ import annotations
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from powerassist.systems.redundancy.end_effector_statics import EndEffectorStatics
-from powerassist.systems.redundancy.lp_resolver import LinearProgrammingResolver
-from powerassist.systems.redundancy.nlpdc_resolver import NlpdcResolver
-from powerassist.systems.redundancy.pdc_resolver import PdcResolver
-from powerassist.systems.redundancy.resolution import METHODS, MuscleLimits
-
-_MAX_FORCE_RESOLVERS = {
-    "pdc": PdcResolver,
-    "nlpdc": NlpdcResolver,
-    "lp": LinearProgrammingResolver,
-}
+from powerassist.systems.redundancy.resolution import MuscleLimits, resolver_method
 
 
 def make_static_max_force_diagram(method: str, limits: MuscleLimits, lengths=(1.0, 1.0)) -> Diagram:
@@ -27,7 +18,8 @@ def make_static_max_force_diagram(method: str, limits: MuscleLimits, lengths=(1.
     Parameters
     ----------
     method : {"pdc", "nlpdc", "lp"}
-        The muscle-level resolver (Fig. 6.12). The 2-norm and infinity norm resolve a given
+        The muscle-level resolver (Fig. 6.12): a ``"max_force"`` entry of
+        :data:`~powerassist.systems.redundancy.resolution.RESOLVERS`. The 2-norm and infinity norm resolve a given
         force rather than a direction (Fig. 6.13); compose them with their own
         ``joint_torque`` input instead.
     limits : MuscleLimits
@@ -42,13 +34,13 @@ def make_static_max_force_diagram(method: str, limits: MuscleLimits, lengths=(1.
         ``end_effector_force`` (N), ``joint_torque`` (Nm), ``actuator_torque`` (Nm) and
         ``muscle_activation`` (N). Subsystems are named ``resolver`` and ``statics``.
     """
-    if method not in _MAX_FORCE_RESOLVERS:
-        raise ValueError(
-            f"make_static_max_force_diagram: method must be one of {sorted(_MAX_FORCE_RESOLVERS)} "
-            f"(of {METHODS}); got {method!r}"
+    entry = resolver_method(method, "make_static_max_force_diagram", kind="max_force")
+    if not isinstance(limits, MuscleLimits):
+        raise TypeError(
+            f"make_static_max_force_diagram: limits must be a MuscleLimits; got {type(limits).__name__}"
         )
     builder = DiagramBuilder()
-    resolver = builder.AddNamedSystem("resolver", _MAX_FORCE_RESOLVERS[method](limits, lengths))
+    resolver = builder.AddNamedSystem("resolver", entry.drake_system()(limits, lengths))
     statics = builder.AddNamedSystem("statics", EndEffectorStatics(lengths))
     builder.Connect(
         resolver.GetOutputPort("actuator_torque"), statics.GetInputPort("actuator_torque")

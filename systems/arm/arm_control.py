@@ -18,6 +18,7 @@ from powerassist.systems.arm.arm_dynamics import (
     mass_matrix_entries,
 )
 from powerassist.systems.arm.arm_kinematics import (
+    NEAR_SINGULAR_SIN_TOL,
     check_nonsingular,
     jacobian,
     kinematics_entries,
@@ -29,10 +30,11 @@ from powerassist.systems.redundancy import resolution as rr
 #: Step of the papers' scaling loop: T_inp (1 - 0.001 j), j = 0, 1, ...
 SCALING_STEP = 1e-3
 
-#: The closed-loop controllers stop (ValueError) when |sin theta2| falls below this: within
-#: 0.06 deg of a singular configuration the commanded torques grow without bound, and an
+#: The closed-loop controllers stop (ValueError) when |sin theta2| falls below this (the
+#: near-singularity threshold :data:`~powerassist.systems.arm.arm_kinematics.NEAR_SINGULAR_SIN_TOL`):
+#: within 0.06 deg of a singular configuration the commanded torques grow without bound, and an
 #: integrator would only fail later with a less clear message.
-SINGULAR_MARGIN = 1e-3
+SINGULAR_MARGIN = NEAR_SINGULAR_SIN_TOL
 
 
 # --------------------------------------------------------------------------------------------
@@ -122,7 +124,9 @@ def resolve_with_limit(T, method: str, tau_max: float, mode: str) -> np.ndarray:
         ``T (1 - 0.001 j)`` for the first j that respects the limit. ``"exact"``: the largest
         scaling ``min(1, tau_max / max |tau|)`` (the resolvers are homogeneous).
     """
-    resolver = {"two_norm": rr.two_norm_torques, "infinity_norm": rr.infinity_norm_torques}[method]
+    resolver = rr.resolver_method(
+        method, "resolve_with_limit", arm_controller="operational_space"
+    ).joint_torques
     w = (1.0, 1.0, 1.0)
     tau = resolver(T, w)
     if mode == "none":

@@ -5,17 +5,36 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from powerassist.core.validation import as_array, positive
 from powerassist.systems.arm.arm_control import (
     max_force_activations,
     operational_space_pd,
     resolve_with_limit,
 )
 from powerassist.systems.arm.arm_dynamics import TwoLinkArmParameters
+from powerassist.systems.arm.arm_kinematics import check_num_arms
 from powerassist.systems.ports import errors_named, eval_input
-from powerassist.systems.redundancy.resolution import MuscleLimits
+from powerassist.systems.redundancy.resolution import MuscleLimits, resolver_method
 
 #: P and D gains of both papers (Tab. I/II; zeta = D / (2 sqrt(P)) = 0.708, ERRATA 1).
 PAPER_GAINS = (39.5, 8.9)
+
+
+def check_gains(gains, where: str) -> tuple[float, float]:
+    """``(P, D)`` in 1/s^2 and 1/s, checked finite and > 0 (``ValueError`` naming them)."""
+    P, D = positive(gains, f"{where}: gains (P [1/s^2], D [1/s])", 2)
+    return float(P), float(D)
+
+
+def check_params(params, where: str) -> TwoLinkArmParameters:
+    """``params`` or the papers' arm; ``TypeError`` for anything but TwoLinkArmParameters."""
+    if params is None:
+        return TwoLinkArmParameters()
+    if not isinstance(params, TwoLinkArmParameters):
+        raise TypeError(
+            f"{where}: params must be a TwoLinkArmParameters; got {type(params).__name__}"
+        )
+    return params
 
 
 class OperationalSpacePdController(LeafSystem):
@@ -45,19 +64,24 @@ class OperationalSpacePdController(LeafSystem):
         num_arms: int = 1,
     ):
         super().__init__()
-        if method not in ("two_norm", "infinity_norm"):
-            raise ValueError(
-                f"OperationalSpacePdController: method must be 'two_norm' or 'infinity_norm'; got {method!r}"
-            )
+        resolver_method(method, "OperationalSpacePdController", arm_controller="operational_space")
         if limit_mode not in ("none", "loop", "exact"):
             raise ValueError(
                 f"OperationalSpacePdController: limit_mode must be 'none', 'loop' or 'exact'; got {limit_mode!r}"
             )
         self._method, self._mode = method, limit_mode
-        self._tau_max = np.broadcast_to(np.asarray(tau_max, dtype=float), (int(num_arms),)).copy()
-        self._p = params or TwoLinkArmParameters()
-        self._P, self._D = (float(g) for g in gains)
-        self._n = int(num_arms)
+        self._n = check_num_arms(num_arms, "OperationalSpacePdController")
+        tau = positive(
+            np.ravel(tau_max), "OperationalSpacePdController: tau_max [Nm] (actuator limit)"
+        )
+        if tau.size not in (1, self._n):
+            raise ValueError(
+                "OperationalSpacePdController: tau_max [Nm] must be one number or one per arm "
+                f"({self._n}); got {tau.size}"
+            )
+        self._tau_max = np.broadcast_to(tau, (self._n,)).copy()
+        self._p = check_params(params, "OperationalSpacePdController")
+        self._P, self._D = check_gains(gains, "OperationalSpacePdController")
         self._x = self.DeclareVectorInputPort("state", 4 * self._n)
         self._xd = self.DeclareVectorInputPort("desired_position", 2 * self._n)
         self.DeclareVectorOutputPort("actuator_torque", 3 * self._n, self._calc_tau)
@@ -100,15 +124,16 @@ class MaxForceArmController(LeafSystem):
         num_arms: int = 1,
     ):
         super().__init__()
-        if method not in ("pdc", "nlpdc"):
-            raise ValueError(
-                f"MaxForceArmController: method must be 'pdc' or 'nlpdc'; got {method!r}"
-            )
+        resolver_method(method, "MaxForceArmController", arm_controller="max_force")
         self._method = method
-        self._p = params or TwoLinkArmParameters()
+        self._p = check_params(params, "MaxForceArmController")
+        if limits is not None and not isinstance(limits, MuscleLimits):
+            raise TypeError(
+                f"MaxForceArmController: limits must be a MuscleLimits; got {type(limits).__name__}"
+            )
         self._limits = limits or MuscleLimits.symmetric()
-        self._P, self._D = (float(g) for g in gains)
-        self._n = int(num_arms)
+        self._P, self._D = check_gains(gains, "MaxForceArmController")
+        self._n = check_num_arms(num_arms, "MaxForceArmController")
         self._x = self.DeclareVectorInputPort("state", 4 * self._n)
         self._xd = self.DeclareVectorInputPort("desired_position", 2 * self._n)
         self.DeclareVectorOutputPort(
@@ -132,11 +157,15 @@ class MaxForceArmController(LeafSystem):
 def desired_positions(
     q0, theta_des, dist: float, params: TwoLinkArmParameters | None = None
 ) -> np.ndarray:
-    """``X_des = X_ini + dist (cos theta_des, sin theta_des)`` (papers' eq. (14)/(18)), per arm."""
+    """``X_des = X_ini + dist (cos theta_des, sin theta_des)`` (papers' eq. (14)/(18)), per arm.
+
+    ``q0`` in rad (``(N, 2)`` or ``(2,)``), ``theta_des`` in rad, ``dist`` in m (> 0).
+    """
     from powerassist.systems.arm.arm_dynamics import forward_kinematics
 
-    p = params or TwoLinkArmParameters()
-    q0 = np.atleast_2d(q0)
-    th = np.atleast_1d(theta_des)
+    p = check_params(params, "desired_positions")
+    q0 = np.atleast_2d(as_array(q0, "desired_positions: q0 [rad]", last_dim=2))
+    th = np.atleast_1d(as_array(theta_des, "desired_positions: theta_des [rad]"))
+    dist = positive([dist], "desired_positions: dist [m]", 1)[0]
     X0 = forward_kinematics(q0, p.lengths)
     return X0 + dist * np.stack([np.cos(th), np.sin(th)], -1)

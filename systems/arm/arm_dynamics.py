@@ -25,6 +25,9 @@ from powerassist.systems.arm.arm_kinematics import (
     position_entries,
 )
 
+#: The plant state of one arm, in this order (rad, rad, rad/s, rad/s).
+STATE_NAMES = ("theta1", "theta2", "theta1_dot", "theta2_dot")
+
 
 @dataclass(frozen=True)
 class TwoLinkArmParameters:

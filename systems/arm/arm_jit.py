@@ -99,12 +99,12 @@ PAR_MARGIN = 19
 #: Status codes of :func:`closed_loop_rhs` and the batch integrator.
 OK, SINGULAR, NONFINITE, MAX_STEPS, STEP_TOO_SMALL = 0, 1, 2, 3, 4
 
-#: Method codes (the resolution kernels').
-METHODS = {"pdc": rr.PDC, "nlpdc": rr.NLPDC}
+#: Kernel codes of the methods the compiled closed loop runs (from the resolver registry).
+METHODS = {m.name: m.kernel for m in rr.RESOLVERS.values() if m.kernel is not None}
 
 
 def method_code(method: str, where: str) -> int:
-    """The kernel code of ``"pdc"`` / ``"nlpdc"``; ``ValueError`` naming ``where`` otherwise."""
+    """The kernel code of a compiled method; ``ValueError`` naming ``where`` otherwise."""
     if method not in METHODS:
         raise ValueError(f"{where}: method must be one of {tuple(METHODS)}; got {method!r}")
     return METHODS[method]

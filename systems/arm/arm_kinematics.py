@@ -31,6 +31,29 @@ NULL_DIRECTION = np.array([-1.0, -1.0, 1.0])
 #: theta2``); there the end-effector force is not determined by the joint torques.
 SINGULAR_SIN_TOL = 1e-9
 
+#: The near-singularity threshold on ``|sin(theta2)|`` (0.057 deg from theta2 = 0 or 180 deg).
+#: Below it PDC (thesis Tab. 5.2) and the closed-loop controllers refuse the configuration:
+#: PDC's force leaves the desired direction by a factor that grows like ``0.7 / |sin theta2|``
+#: (measured against the exact maximum force of NLPDC, LP and the infinity norm: 7x at
+#: theta2 = 0.1 rad, 700x at 1e-3 rad, 3.6e8x at 2e-9 rad, where it gives 1e9 N for 300 N),
+#: and the controllers' torques ``I J^-1 (...)`` grow without bound. NLPDC, LP, the 2-norm and
+#: the infinity norm solve for the direction exactly and stay accurate down to
+#: :data:`SINGULAR_SIN_TOL`.
+NEAR_SINGULAR_SIN_TOL = 1e-3
+
+#: Largest accepted ``|theta1|``, ``|theta2|`` (rad). Beyond ~1e15 rad the spacing of doubles
+#: exceeds 2 pi and ``theta1 + theta2`` loses ``theta2`` entirely (``max_force`` returned inf
+#: or NaN at theta1 = 1e300); 1e6 rad keeps theta2 to 1e-10 rad.
+MAX_JOINT_ANGLE = 1e6
+
+
+def check_num_arms(num_arms, where: str) -> int:
+    """``num_arms`` as an int >= 1; ``ValueError`` naming ``where``, the value and the range."""
+    ok = isinstance(num_arms, (int, np.integer)) and not isinstance(num_arms, bool)
+    if not ok or num_arms < 1:
+        raise ValueError(f"{where}: num_arms must be an integer >= 1; got {num_arms!r}")
+    return int(num_arms)
+
 
 # --------------------------------------------------------------------------------------------
 # Kernels: scalars (or arrays elementwise), no validation, no numpy calls beyond ufuncs
@@ -112,9 +135,11 @@ def check_in_workspace(X, lengths=(1.0, 1.0), where: str = "") -> None:
 
 
 def check_nonsingular(
-    q, lengths=(1.0, 1.0), where: str = "", tol: float = SINGULAR_SIN_TOL
+    q, lengths=(1.0, 1.0), where: str = "", tol: float = SINGULAR_SIN_TOL, why: str = ""
 ) -> np.ndarray:
     """Raise ``ValueError`` if any configuration ``q`` is singular (theta2 = 0 or 180 deg).
+
+    Also refuses joint angles beyond :data:`MAX_JOINT_ANGLE` (round-off loses theta2).
 
     Parameters
     ----------
@@ -125,7 +150,11 @@ def check_nonsingular(
     where : str
         Context for the error message (e.g. ``"PDC resolver"``).
     tol : float
-        Threshold on ``|sin theta2|`` (default :data:`SINGULAR_SIN_TOL`).
+        Threshold on ``|sin theta2|`` (default :data:`SINGULAR_SIN_TOL`; see also
+        :data:`NEAR_SINGULAR_SIN_TOL`).
+    why : str
+        Why the threshold applies, appended to the message (default: the Jacobian's
+        singularity).
 
     Returns
     -------
@@ -134,16 +163,28 @@ def check_nonsingular(
     """
     q = as_array(q, "joint_position (theta1, theta2) [rad]", last_dim=2)
     check_lengths(lengths)
-    s2 = np.sin(values_of(q)[..., 1])
+    prefix = f"{where}: " if where else ""
+    qv = values_of(q)
+    big = np.abs(qv) > MAX_JOINT_ANGLE
+    if big.any():
+        v = qv.ravel()[int(np.argmax(big.ravel()))]
+        raise ValueError(
+            f"{prefix}joint_position (theta1, theta2) must lie in [-{MAX_JOINT_ANGLE:g}, "
+            f"{MAX_JOINT_ANGLE:g}] rad; got {v:.6g} rad (beyond it round-off loses theta2 "
+            "in theta1 + theta2)"
+        )
+    s2 = np.sin(qv[..., 1])
     bad = np.abs(s2) < tol
     if bad.any():
-        qv = values_of(q).reshape(-1, 2)[int(np.argmax(bad.ravel()))]
-        prefix = f"{where}: " if where else ""
+        qb = qv.reshape(-1, 2)[int(np.argmax(bad.ravel()))]
+        reason = why or (
+            "theta2 = 0 or 180 deg makes the Jacobian singular, so the end-effector force is "
+            "not determined by the joint torques"
+        )
         raise ValueError(
-            f"{prefix}singular arm configuration theta = ({np.degrees(qv[0]):.6g}, "
-            f"{np.degrees(qv[1]):.6g}) deg: theta2 = 0 or 180 deg makes the Jacobian singular "
-            f"(|sin theta2| = {abs(np.sin(qv[1])):.3g} < {tol:.3g}), so the "
-            "end-effector force is not determined by the joint torques"
+            f"{prefix}singular arm configuration theta = ({np.degrees(qb[0]):.6g}, "
+            f"{np.degrees(qb[1]):.6g}) deg: |sin theta2| = {abs(np.sin(qb[1])):.3g} < "
+            f"{tol:.3g}; {reason}"
         )
     return q
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydrake.systems.framework import LeafSystem
 
-from powerassist.systems.arm.arm_kinematics import TRANSMISSION
+from powerassist.systems.arm.arm_kinematics import TRANSMISSION, check_num_arms
 from powerassist.systems.ports import eval_input
 
 
@@ -19,7 +19,7 @@ class BiarticularTransmission(LeafSystem):
 
     def __init__(self, num_arms: int = 1):
         super().__init__()
-        self._n = int(num_arms)
+        self._n = check_num_arms(num_arms, "BiarticularTransmission")
         self._tau = self.DeclareVectorInputPort("actuator_torque", 3 * self._n)
         self.DeclareVectorOutputPort("joint_torque", 2 * self._n, self._calc)
 

@@ -5,8 +5,13 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from powerassist.systems.arm.arm_kinematics import check_num_arms
 from powerassist.systems.ports import eval_input
-from powerassist.systems.redundancy.resolution import MuscleLimits, activations_to_torques
+from powerassist.systems.redundancy.resolution import (
+    MuscleLimits,
+    activations_to_torques,
+    saturate_activation,
+)
 
 
 class MuscleModel(LeafSystem):
@@ -21,8 +26,12 @@ class MuscleModel(LeafSystem):
 
     def __init__(self, limits: MuscleLimits, num_arms: int = 1):
         super().__init__()
+        if not isinstance(limits, MuscleLimits):
+            raise TypeError(
+                f"MuscleModel: limits must be a MuscleLimits; got {type(limits).__name__}"
+            )
         self._limits = limits
-        self._n = int(num_arms)
+        self._n = check_num_arms(num_arms, "MuscleModel")
         self._upper = np.tile(np.ravel(np.column_stack([limits.e, limits.f])), (self._n, 1))
         self._act = self.DeclareVectorInputPort("muscle_activation", 6 * self._n)
         self.DeclareVectorOutputPort("actuator_torque", 3 * self._n, self._calc)
@@ -32,7 +41,7 @@ class MuscleModel(LeafSystem):
         return eval_input(self, self._act, context).reshape(self._n, 6)
 
     def _calc(self, context, output):
-        a = np.clip(self._activations(context), 0.0, self._upper)
+        a = saturate_activation(self._activations(context), self._upper)
         output.SetFromVector(activations_to_torques(a, self._limits.moment_arm).ravel())
 
     def _calc_sat(self, context, output):

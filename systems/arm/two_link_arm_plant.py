@@ -3,24 +3,29 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
 
+from powerassist.core.validation import values_of
 from powerassist.systems.arm.arm_dynamics import (
+    STATE_NAMES,
     TwoLinkArmParameters,
-    forward_dynamics,
-    forward_kinematics,
+    joint_accelerations,
 )
-from powerassist.systems.arm.arm_kinematics import jacobian
+from powerassist.systems.arm.arm_kinematics import check_num_arms, kinematics_entries
 from powerassist.systems.ports import eval_input
 
 
-class TwoLinkArmPlant(LeafSystem):
+@TemplateSystem.define("TwoLinkArmPlant_", T_list=[float, AutoDiffXd])
+def TwoLinkArmPlant_(T):
     """Planar two-link arm, horizontal plane, no gravity, no friction (papers' Table I/II).
 
     ``num_arms`` independent arms share one system (ports of size ``num_arms x k``, arm-major),
     so a sweep of many cases is one simulation; ``num_arms = 1`` is the ordinary arm.
 
-    State per arm ``(theta1, theta2, theta1_dot, theta2_dot)`` (rad, rad/s).
+    State per arm :data:`~powerassist.systems.arm.arm_dynamics.STATE_NAMES`
+    ``(theta1, theta2, theta1_dot, theta2_dot)`` (rad, rad/s).
 
     Ports
     -----
@@ -29,69 +34,100 @@ class TwoLinkArmPlant(LeafSystem):
     Output ``end_effector_position``: ``(x, y)`` per arm, m.
     Output ``end_effector_velocity``: ``(xdot, ydot)`` per arm, m/s.
 
-    A non-finite joint torque or state stops the simulation with an error naming the signal,
-    the arm and the time.
+    Instantiated for float and AutoDiffXd (``ToAutoDiffXd()``, so a loop with this plant
+    linearises by AutoDiff). The equations are the kernels of
+    :mod:`~powerassist.systems.arm.arm_dynamics` and
+    :mod:`~powerassist.systems.arm.arm_kinematics`. A non-finite joint torque or state stops the
+    simulation with an error naming the signal, the arm and the time.
 
     References
     ----------
     Infinity-norm paper Sec. V, Tab. I; NLPDC paper Sec. V, Tab. II; ERRATA (I = 5/3 kg m^2).
     """
 
-    def __init__(self, params: TwoLinkArmParameters | None = None, num_arms: int = 1):
-        super().__init__()
-        self._p = params or TwoLinkArmParameters()
-        if int(num_arms) < 1:
-            raise ValueError(f"TwoLinkArmPlant: num_arms must be >= 1; got {num_arms}")
-        self._n = int(num_arms)
-        n = self._n
-        self._state = self.DeclareContinuousState(
-            BasicVector(np.tile([0.0, np.pi / 2, 0.0, 0.0], n)), 2 * n, 2 * n, 0
-        )
-        self._torque = self.DeclareVectorInputPort("joint_torque", 2 * n)
-        self.DeclareStateOutputPort("state", self._state)
-        ticket = {self.all_state_ticket()}
-        self.DeclareVectorOutputPort(
-            "end_effector_position", 2 * n, self._calc_position, prerequisites_of_calc=ticket
-        )
-        self.DeclareVectorOutputPort(
-            "end_effector_velocity", 2 * n, self._calc_velocity, prerequisites_of_calc=ticket
-        )
-
-    @property
-    def params(self) -> TwoLinkArmParameters:
-        return self._p
-
-    @property
-    def num_arms(self) -> int:
-        return self._n
-
-    def arm_states(self, context) -> np.ndarray:
-        """The states as an array of shape ``(num_arms, 4)``."""
-        return context.get_continuous_state_vector().CopyToVector().reshape(self._n, 4)
-
-    def set_arm_states(self, context, x) -> None:
-        """Set the states from an array of shape ``(num_arms, 4)`` (or ``(4,)`` for every arm)."""
-        x = np.broadcast_to(np.asarray(x, dtype=float), (self._n, 4))
-        if not np.all(np.isfinite(x)):
-            raise ValueError("TwoLinkArmPlant.set_arm_states: states must be finite")
-        context.get_mutable_continuous_state_vector().SetFromVector(x.ravel())
-
-    def _calc_position(self, context, output):
-        x = self.arm_states(context)
-        output.SetFromVector(forward_kinematics(x[:, :2], self._p.lengths).ravel())
-
-    def _calc_velocity(self, context, output):
-        x = self.arm_states(context)
-        J = jacobian(x[:, :2], self._p.lengths)
-        output.SetFromVector(np.einsum("nij,nj->ni", J, x[:, 2:]).ravel())
-
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        x = self.arm_states(context)
-        T = eval_input(self, self._torque, context).reshape(self._n, 2)
-        if not np.all(np.isfinite(x)):
-            k = int(np.argmax(~np.all(np.isfinite(x), axis=1)))
-            raise ValueError(
-                f"TwoLinkArmPlant: state of arm {k} is not finite at t = {context.get_time():.6g} s: {x[k]}"
+    class Impl(LeafSystem_[T]):
+        def _construct(
+            self, params: TwoLinkArmParameters | None = None, num_arms: int = 1, converter=None
+        ):
+            LeafSystem_[T].__init__(self, converter)
+            if params is not None and not isinstance(params, TwoLinkArmParameters):
+                raise TypeError(
+                    f"TwoLinkArmPlant: params must be a TwoLinkArmParameters; got {type(params).__name__}"
+                )
+            self._p = params or TwoLinkArmParameters()
+            self._n = check_num_arms(num_arms, "TwoLinkArmPlant")
+            n = self._n
+            x0 = BasicVector_[T](np.tile([0.0, np.pi / 2, 0.0, 0.0], n))
+            self._state = self.DeclareContinuousState(x0, 2 * n, 2 * n, 0)
+            self._torque = self.DeclareVectorInputPort("joint_torque", 2 * n)
+            self.DeclareStateOutputPort("state", self._state)
+            ticket = {self.all_state_ticket()}
+            self.DeclareVectorOutputPort(
+                "end_effector_position", 2 * n, self._calc_position, prerequisites_of_calc=ticket
             )
-        acc = forward_dynamics(x[:, :2], x[:, 2:], T, self._p)
-        derivatives.get_mutable_vector().SetFromVector(np.column_stack([x[:, 2:], acc]).ravel())
+            self.DeclareVectorOutputPort(
+                "end_effector_velocity", 2 * n, self._calc_velocity, prerequisites_of_calc=ticket
+            )
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._p, other._n, converter=converter)
+
+        @property
+        def params(self) -> TwoLinkArmParameters:
+            return self._p
+
+        @property
+        def num_arms(self) -> int:
+            return self._n
+
+        def arm_states(self, context) -> np.ndarray:
+            """The states as an array of shape ``(num_arms, 4)`` (columns :data:`STATE_NAMES`)."""
+            return context.get_continuous_state_vector().CopyToVector().reshape(self._n, 4)
+
+        def set_arm_states(self, context, x) -> None:
+            """Set the states from an array of shape ``(num_arms, 4)`` (or ``(4,)`` for every arm)."""
+            x = np.asarray(x)
+            if x.shape not in ((4,), (self._n, 4)) or not np.all(np.isfinite(values_of(x))):
+                raise ValueError(
+                    f"TwoLinkArmPlant.set_arm_states: states must be finite, shape (4,) or "
+                    f"({self._n}, 4) ({', '.join(STATE_NAMES)}); got shape {x.shape}"
+                )
+            x = np.broadcast_to(x, (self._n, 4))
+            context.get_mutable_continuous_state_vector().SetFromVector(x.ravel())
+
+        def _kinematics(self, context):
+            x = self.arm_states(context)
+            l1, l2 = self._p.lengths
+            return kinematics_entries(x[:, 0], x[:, 1], x[:, 2], x[:, 3], l1, l2), x
+
+        def _calc_position(self, context, output):
+            (X, Y, *_), _ = self._kinematics(context)
+            output.SetFromVector(np.column_stack([X, Y]).ravel())
+
+        def _calc_velocity(self, context, output):
+            (_, _, a, b, c, d, _, _), x = self._kinematics(context)
+            w1, w2 = x[:, 2], x[:, 3]
+            output.SetFromVector(np.column_stack([a * w1 + b * w2, c * w1 + d * w2]).ravel())
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            x = self.arm_states(context)
+            Tq = eval_input(self, self._torque, context).reshape(self._n, 2)
+            finite = np.all(np.isfinite(values_of(x)), axis=1)
+            if not finite.all():
+                k = int(np.argmax(~finite))
+                t = float(values_of(context.get_time()))
+                raise ValueError(
+                    f"TwoLinkArmPlant: state of arm {k} is not finite at t = {t:.6g} s: "
+                    f"{values_of(x[k])}"
+                )
+            a1, a2 = joint_accelerations(
+                x[:, 1], x[:, 2], x[:, 3], Tq[:, 0], Tq[:, 1], self._p.dynamics_constants()
+            )
+            xdot = np.column_stack([x[:, 2], x[:, 3], a1, a2])
+            derivatives.get_mutable_vector().SetFromVector(xdot.ravel())
+
+    return Impl
+
+
+#: The float instantiation.
+TwoLinkArmPlant = TwoLinkArmPlant_[None]

@@ -33,6 +33,7 @@ from scipy.optimize import linprog
 
 from powerassist.core.validation import as_array, positive, values_of
 from powerassist.systems.arm.arm_kinematics import (
+    NEAR_SINGULAR_SIN_TOL,
     TRANSMISSION,
     actuator_to_joint_torque_entries,
     check_nonsingular,
@@ -42,9 +43,6 @@ from powerassist.systems.arm.arm_kinematics import (
     joint_torque_direction,
     solve_2x2_transpose,
 )
-
-#: The five methods, in the column order of thesis Tab. 6.3.
-METHODS = ("pdc", "two_norm", "lp", "infinity_norm", "nlpdc")
 
 #: Order of the muscle activation vector.
 MUSCLES = ("e1", "f1", "e2", "f2", "e3", "f3")
@@ -286,7 +284,10 @@ def two_norm_torques(joint_torque, tau_max=(1.0, 1.0, 1.0)) -> np.ndarray:
         Actuator torques ``(tau1, tau2, tau3)`` in Nm.
     """
     T = _joint_torque(joint_torque)
-    m1, m2, m3 = _tau_max(tau_max) ** 2
+    m = _tau_max(tau_max)
+    # only the ratios of the weights matter: scale them to max 1 so that squaring neither
+    # overflows (limits above ~1e77 Nm) nor underflows (below ~1e-82 Nm)
+    m1, m2, m3 = (m / np.max(m)) ** 2
     T1, T2 = T[..., 0], T[..., 1]
     den = m1 * m2 + m1 * m3 + m2 * m3
     tau1 = ((T1 - T2) * m1 * m3 + T1 * m1 * m2) / den
@@ -300,7 +301,8 @@ def two_norm_torques(joint_torque, tau_max=(1.0, 1.0, 1.0)) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 def infinity_norm_coefficients(tau_max=(1.0, 1.0, 1.0)) -> tuple[float, float, float]:
     """The constants ``c1, c2, c3`` of eqs. (5.41)-(5.43)."""
-    m1, m2, m3 = _tau_max(tau_max)
+    m = _tau_max(tau_max)
+    m1, m2, m3 = m / np.max(m)  # only the ratios matter
     return (m3 - m1) / (m3 + m2), (m3 + m2) / (m3 + m1), (m3 - m2) / (m3 + m1)
 
 
@@ -337,7 +339,8 @@ def infinity_norm_torques(joint_torque, tau_max=(1.0, 1.0, 1.0)) -> np.ndarray:
         Actuator torques in Nm.
     """
     T = _joint_torque(joint_torque)
-    m1, m2, m3 = _tau_max(tau_max)
+    m = _tau_max(tau_max)
+    m1, m2, m3 = m / np.max(m)  # only the ratios matter; sums of huge limits cannot overflow
     case = infinity_norm_cases(T, tau_max)
     T1, T2 = T[..., 0], T[..., 1]
     # (B.2): tau1/m1 = -tau2/m2;  (B.3): tau2/m2 = tau3/m3;  (B.4): tau1/m1 = tau3/m3
@@ -357,11 +360,6 @@ def infinity_norm_torques(joint_torque, tau_max=(1.0, 1.0, 1.0)) -> np.ndarray:
 # Maximum force for the F -> tau methods (2-norm, infinity norm), appendix C
 # --------------------------------------------------------------------------------------------
 Resolver = Callable[[np.ndarray, np.ndarray], np.ndarray]
-
-_RESOLVERS: dict[str, Resolver] = {
-    "two_norm": two_norm_torques,
-    "infinity_norm": infinity_norm_torques,
-}
 
 
 def max_force_closed_form(method: str, theta_f, q, lengths=(1.0, 1.0), tau_max=(1.0, 1.0, 1.0)):
@@ -423,12 +421,7 @@ def max_force_search(
 
 
 def _resolver(method: str) -> Resolver:
-    try:
-        return _RESOLVERS[method]
-    except KeyError:
-        raise ValueError(
-            f"unknown F -> tau resolver {method!r}; expected one of {sorted(_RESOLVERS)}"
-        ) from None
+    return resolver_method(method, "F -> tau resolver", kind="joint_torque").joint_torques
 
 
 # --------------------------------------------------------------------------------------------
@@ -531,11 +524,21 @@ def hexagon_sector(theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0)):
 # --------------------------------------------------------------------------------------------
 # PDC, Table 5.2
 # --------------------------------------------------------------------------------------------
+_PDC_NEAR_SINGULAR = (
+    "PDC's force leaves the desired direction by a factor growing like 0.7 / |sin theta2| "
+    "near theta2 = 0 or 180 deg (the near-singularity threshold NEAR_SINGULAR_SIN_TOL); use "
+    "NLPDC, LP or the infinity norm, which stay exact there"
+)
+
+
 def pdc_activations(theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0)) -> np.ndarray:
     """Phase Different Control muscle activations (N), Table 5.2.
 
     Within each sector the activations vary linearly with the force angle between their values
-    at the two bounding hexagon vertices.
+    at the two bounding hexagon vertices. Configurations with ``|sin theta2|`` below the
+    near-singularity threshold
+    :data:`~powerassist.systems.arm.arm_kinematics.NEAR_SINGULAR_SIN_TOL` (1e-3) raise
+    ``ValueError``: there PDC's force error grows without bound.
 
     Parameters
     ----------
@@ -553,6 +556,7 @@ def pdc_activations(theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0)) -> np.
     numpy.ndarray, shape (..., 6)
         ``(e1, f1, e2, f2, e3, f3)`` in N.
     """
+    check_nonsingular(q, lengths, where="PDC", tol=NEAR_SINGULAR_SIN_TOL, why=_PDC_NEAR_SINGULAR)
     sector, frac = hexagon_sector(theta_f, q, limits, lengths)
     V = vertex_activations(limits)
     start = V[sector]
@@ -811,31 +815,166 @@ def max_force(method: str, theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0))
     - ``"nlpdc"``: Table 5.3 with zero sum modes;
     - ``"pdc"``: Table 5.2; the force it produces, which is not exactly along ``theta_f``.
     """
+    entry = resolver_method(method, "max_force")
     theta_f = as_array(theta_f, "force_direction theta_f [rad]")
     q = check_nonsingular(q, lengths, where=f"{method} maximum force")
-    if method in _RESOLVERS:
-        F, tau = max_force_closed_form(
-            method, theta_f, q, lengths, limits.symmetric_torque_limits(method)
-        )
+    return entry.max_force(theta_f, q, limits, lengths)
+
+
+def _closed_form_max_force(method):
+    def fn(theta_f, q, limits, lengths):
+        tau_max = limits.symmetric_torque_limits(method)
+        F, tau = max_force_closed_form(method, theta_f, q, lengths, tau_max)
         return MaxForce(F[..., None] * direction_vector(theta_f), tau)
-    if method == "lp":
-        F, tau = lp_max_force(theta_f, q, limits, lengths)
-        return MaxForce(F[..., None] * direction_vector(theta_f), tau)
-    if method in ("pdc", "nlpdc"):
-        fn = pdc_activations if method == "pdc" else nlpdc_activations
-        tau = activations_to_torques(fn(theta_f, q, limits, lengths), limits.moment_arm)
-        T = tau @ TRANSMISSION.T
-        return MaxForce(end_effector_force(T, q, lengths), tau)
-    raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
+
+    return fn
+
+
+def _lp_max_force(theta_f, q, limits, lengths):
+    F, tau = lp_max_force(theta_f, q, limits, lengths)
+    return MaxForce(F[..., None] * direction_vector(theta_f), tau)
+
+
+def _activations_max_force(activations):
+    def fn(theta_f, q, limits, lengths):
+        tau = activations_to_torques(activations(theta_f, q, limits, lengths), limits.moment_arm)
+        return MaxForce(end_effector_force(tau @ TRANSMISSION.T, q, lengths), tau)
+
+    return fn
+
+
+# --------------------------------------------------------------------------------------------
+# The registry of redundancy-resolution methods: the one place that names a method
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ResolverMethod:
+    """One redundancy-resolution method and every form of it the package offers.
+
+    Attributes
+    ----------
+    name : str
+        The method's name everywhere (``make_arm_diagram``, ``max_force``, the studies).
+    kind : {"joint_torque", "max_force"}
+        ``"joint_torque"``: resolves given joint torques (Fig. 6.13, ``joint_torque`` ->
+        ``actuator_torque``); ``"max_force"``: the largest force in a direction (Fig. 6.12,
+        ``force_direction``, ``joint_position`` -> ``muscle_activation``).
+    source : str
+        The document and equations.
+    max_force : callable
+        ``(theta_f, q, limits, lengths) -> MaxForce`` (inputs validated by :func:`max_force`).
+    system : str
+        The Drake system, ``"module:Class"`` (imported on use: :meth:`drake_system`).
+    joint_torques : callable or None
+        ``(T, tau_max) -> tau`` for the ``"joint_torque"`` kind.
+    arm_controller : {"operational_space", "max_force", ""}
+        The closed-loop arm controller that uses it (infinity-norm paper eq. (17); NLPDC paper
+        eqs. (19)-(20)); ``""``: none.
+    kernel : int or None
+        Its code in :func:`max_force_direction_activations` (the compiled closed loop).
+    """
+
+    name: str
+    kind: str
+    source: str
+    max_force: Callable
+    system: str
+    joint_torques: Callable | None = None
+    arm_controller: str = ""
+    kernel: int | None = None
+
+    def drake_system(self):
+        """The Drake system class (float instantiation) of the method."""
+        import importlib
+
+        module, cls = self.system.split(":")
+        return getattr(importlib.import_module(module), cls)
+
+
+_SYSTEMS = "powerassist.systems.redundancy."
+
+#: Every method, in the column order of thesis Tab. 6.3. To add a method, add its entry here.
+RESOLVERS: dict[str, ResolverMethod] = {
+    m.name: m
+    for m in (
+        ResolverMethod(
+            "pdc",
+            "max_force",
+            "thesis Tab. 5.2; NLPDC paper Tab. I",
+            _activations_max_force(pdc_activations),
+            _SYSTEMS + "pdc_resolver:PdcResolver",
+            arm_controller="max_force",
+            kernel=PDC,
+        ),
+        ResolverMethod(
+            "two_norm",
+            "joint_torque",
+            "thesis eqs. (5.21)-(5.27), appendix A",
+            _closed_form_max_force("two_norm"),
+            _SYSTEMS + "two_norm_resolver:TwoNormResolver",
+            joint_torques=two_norm_torques,
+            arm_controller="operational_space",
+        ),
+        ResolverMethod(
+            "lp",
+            "max_force",
+            "thesis eq. (5.39)",
+            _lp_max_force,
+            _SYSTEMS + "lp_resolver:LinearProgrammingResolver",
+        ),
+        ResolverMethod(
+            "infinity_norm",
+            "joint_torque",
+            "thesis eqs. (5.40)-(5.52), appendix B; infinity-norm paper",
+            _closed_form_max_force("infinity_norm"),
+            _SYSTEMS + "infinity_norm_resolver:InfinityNormResolver",
+            joint_torques=infinity_norm_torques,
+            arm_controller="operational_space",
+        ),
+        ResolverMethod(
+            "nlpdc",
+            "max_force",
+            "thesis Tab. 5.3, eqs. (5.57)-(5.63); NLPDC paper",
+            _activations_max_force(nlpdc_activations),
+            _SYSTEMS + "nlpdc_resolver:NlpdcResolver",
+            arm_controller="max_force",
+            kernel=NLPDC,
+        ),
+    )
+}
+
+#: The five methods' names, in the column order of thesis Tab. 6.3.
+METHODS = tuple(RESOLVERS)
+
+
+def resolver_methods(*, kind: str | None = None, arm_controller: str | None = None) -> tuple:
+    """Names of the registered methods of a ``kind`` and/or ``arm_controller`` (Tab. 6.3 order)."""
+    return tuple(
+        m.name
+        for m in RESOLVERS.values()
+        if (kind is None or m.kind == kind)
+        and (arm_controller is None or m.arm_controller == arm_controller)
+    )
+
+
+def resolver_method(
+    name: str, where: str, *, kind: str | None = None, arm_controller: str | None = None
+) -> ResolverMethod:
+    """The registry entry of ``name``; ``ValueError`` naming ``where`` and the allowed names."""
+    allowed = resolver_methods(kind=kind, arm_controller=arm_controller)
+    if name not in allowed:
+        raise ValueError(f"{where}: unknown method {name!r}: method must be one of {allowed}")
+    return RESOLVERS[name]
 
 
 __all__ = [
     "METHODS",
     "MUSCLES",
+    "RESOLVERS",
     "SECTOR_NAMES",
     "VERTEX_NAMES",
     "MaxForce",
     "MuscleLimits",
+    "ResolverMethod",
     "activations_to_torques",
     "hexagon_sector",
     "hexagon_vertices",
@@ -853,6 +992,8 @@ __all__ = [
     "nlpdc_sigma_range",
     "nlpdc_simplified_torques",
     "pdc_activations",
+    "resolver_method",
+    "resolver_methods",
     "torques_to_activations",
     "two_norm_torques",
     "vertex_activations",

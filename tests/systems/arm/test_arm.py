@@ -235,3 +235,30 @@ def test_scalar_kernel_equals_the_general_resolvers(method):
     np.testing.assert_allclose(act, ref, atol=1e-10)
     Fref = rr.max_force(method, th, q, lim, (1.0, 0.8)).force
     np.testing.assert_allclose(F, Fref, rtol=1e-9, atol=1e-9)
+
+
+def test_plant_converts_to_autodiff_and_linearises():
+    # TwoLinkArmPlant is a TemplateSystem: its AutoDiffXd copy gives the exact Jacobian of the
+    # dynamics (checked against central differences of the float plant)
+    from pydrake.systems.primitives import FirstOrderTaylorApproximation
+
+    plant = TwoLinkArmPlant(P)
+    assert plant.ToAutoDiffXd().num_continuous_states() == 4
+    ctx = plant.CreateDefaultContext()
+    x0, u0 = STATES[0], np.array([0.4, -0.2])
+    plant.set_arm_states(ctx, x0)
+    plant.GetInputPort("joint_torque").FixValue(ctx, u0)
+    lin = FirstOrderTaylorApproximation(plant, ctx)
+
+    def f(x, u):
+        c = plant.CreateDefaultContext()
+        plant.set_arm_states(c, x)
+        plant.GetInputPort("joint_torque").FixValue(c, u)
+        return plant.EvalTimeDerivatives(c).CopyToVector()
+
+    h = 1e-6
+    A = np.column_stack([(f(x0 + h * e, u0) - f(x0 - h * e, u0)) / (2 * h) for e in np.eye(4)])
+    B = np.column_stack([(f(x0, u0 + h * e) - f(x0, u0 - h * e)) / (2 * h) for e in np.eye(2)])
+    np.testing.assert_allclose(lin.A(), A, atol=1e-7)
+    np.testing.assert_allclose(lin.B(), B, atol=1e-7)
+    np.testing.assert_allclose(lin.A()[:2], np.c_[np.zeros((2, 2)), np.eye(2)])
