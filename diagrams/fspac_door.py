@@ -340,9 +340,6 @@ def simulate_fspac(
     RuntimeError
         If the simulation fails or a signal becomes non-finite, naming the signal and time.
     """
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.primitives import LogVectorOutput
-
     if initial_angle is None:
         apparatus = getattr(diagram, "apparatus", None)
         if apparatus is None:
@@ -351,15 +348,20 @@ def simulate_fspac(
                 "make_fspac_door_diagram did not build (no apparatus to take the release angle from)"
             )
         initial_angle = float(np.radians(apparatus.release_angle_deg))
-    b = DiagramBuilder()
-    d = b.AddNamedSystem("closed_loop", diagram)
-    if diagram.HasInputPort("external_torque"):
-        b.ExportInput(d.GetInputPort("external_torque"), "external_torque")
-    names = [diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())]
-    loggers = {n: LogVectorOutput(d.GetOutputPort(n), b, log_period) for n in names}
-    root = b.Build()
-    sim = Simulator(root)
+    check_run_arguments(
+        duration=duration,
+        initial_angle=initial_angle,
+        initial_velocity=initial_velocity,
+        log_period=log_period,
+        accuracy=accuracy,
+        external_torque=external_torque,
+    )
+    root, sim, loggers = _simulator(diagram, log_period)
     ctx = sim.get_mutable_context()
+    root.SetDefaultContext(ctx)  # a reused diagram starts every run from its defaults
+    ctx.SetTime(0.0)
+    for lg in loggers.values():
+        lg.FindMutableLog(ctx).Clear()
     plant = diagram.GetSubsystemByName("plant")
     plant.set_door_state(plant.GetMyMutableContextFromRoot(ctx), initial_angle, initial_velocity)
     if diagram.HasInputPort("external_torque"):
@@ -374,6 +376,7 @@ def simulate_fspac(
     if initialize is not None:
         initialize(diagram, ctx)
     integ = sim.get_mutable_integrator()
+    integ.Reset()  # forget the step sizes of a previous run of this diagram
     integ.set_target_accuracy(accuracy)
     integ.set_maximum_step_size(log_period)
     sim.Initialize()
@@ -401,6 +404,56 @@ def simulate_fspac(
             )
         out[n] = data
     return out
+
+
+#: Root diagram, Simulator and log sinks of every door diagram simulated in this process.
+#: pydrake never frees Python systems (drake#22515): a diagram is built once and reused.
+_SIMULATORS: dict[int, tuple] = {}
+
+
+def _simulator(diagram: Diagram, log_period: float):
+    """The (root, Simulator, loggers) of ``diagram``, built on its first run and then reused."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.primitives import LogVectorOutput
+
+    got = _SIMULATORS.get(id(diagram))
+    if got is not None and got[0] is diagram:
+        if got[4] != log_period:
+            raise ValueError(
+                f"simulate_fspac: {diagram.get_name()!r} was first simulated with log_period "
+                f"{got[4]} s; a diagram keeps its log period (build another one for "
+                f"log_period {log_period} s)"
+            )
+        return got[1:4]
+    b = DiagramBuilder()
+    d = b.AddNamedSystem("closed_loop", diagram)
+    if diagram.HasInputPort("external_torque"):
+        b.ExportInput(d.GetInputPort("external_torque"), "external_torque")
+    names = [diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())]
+    loggers = {n: LogVectorOutput(d.GetOutputPort(n), b, log_period) for n in names}
+    root = b.Build()
+    sim = Simulator(root)
+    _SIMULATORS[id(diagram)] = (diagram, root, sim, loggers, log_period)
+    return root, sim, loggers
+
+
+def check_run_arguments(**kwargs) -> None:
+    """Refuse non-finite or out-of-range run arguments before Drake sees them.
+
+    ``duration``, ``log_period`` and ``accuracy`` must be finite and > 0; angles, velocities
+    and torques finite (Drake would abort with SystemExit on some of these).
+    """
+    for name, v in kwargs.items():
+        if v is None:
+            continue
+        try:
+            x = float(v)
+        except (TypeError, ValueError):
+            raise ValueError(f"simulate_fspac: {name} must be a number; got {v!r}") from None
+        if not np.isfinite(x):
+            raise ValueError(f"simulate_fspac: {name} must be finite; got {x}")
+        if name in ("duration", "log_period", "accuracy") and x <= 0:
+            raise ValueError(f"simulate_fspac: {name} must be > 0; got {x}")
 
 
 #: Units of the closed loop's signals (SI; torques about the hinge).

@@ -25,6 +25,7 @@ Run it with ``powerassist run fspac_door [--quick] [--out DIR]``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -78,7 +79,21 @@ def _to_lists(log):
 
 
 def _simulate(app_name, gain, user, duration, start_deg, plant="native"):
-    from powerassist.diagrams.fspac_door import make_fspac_door_diagram, simulate_fspac
+    from powerassist.diagrams.fspac_door import simulate_fspac
+
+    app = door_apparatus(app_name)
+    th0 = np.radians(app.release_angle_deg if user == "weight" else start_deg)
+    return simulate_fspac(_diagram(app_name, gain, user, plant), duration, th0)
+
+
+@cache
+def _diagram(app_name, gain, user, plant="native"):
+    """One closed-loop diagram per case kind and process, reused by every run of that kind.
+
+    pydrake never frees Python systems (drake#22515): building a diagram per case would grow
+    the process by ~2 MB per case; ``simulate_fspac`` resets the reused diagram's Context.
+    """
+    from powerassist.diagrams.fspac_door import make_fspac_door_diagram
 
     app = door_apparatus(app_name)
     if plant in ("fmu", "fmu3"):
@@ -86,13 +101,10 @@ def _simulate(app_name, gain, user, duration, start_deg, plant="native"):
         from powerassist.systems.door.fmu_door_plant import FmuDoorPlant
 
         fmu = ensure_fmu("door", fmi_version="3.0" if plant == "fmu3" else "2.0")
-        d = make_fspac_door_diagram(app, gain, user, plant=FmuDoorPlant(app.plant, fmu))
-    elif plant == "native":
-        d = make_fspac_door_diagram(app, gain, user)
-    else:
-        raise ValueError(f"plant must be 'native', 'fmu' or 'fmu3'; got {plant!r}")
-    th0 = np.radians(app.release_angle_deg if user == "weight" else start_deg)
-    return simulate_fspac(d, duration, th0)
+        return make_fspac_door_diagram(app, gain, user, plant=FmuDoorPlant(app.plant, fmu))
+    if plant == "native":
+        return make_fspac_door_diagram(app, gain, user)
+    raise ValueError(f"plant must be 'native', 'fmu' or 'fmu3'; got {plant!r}")
 
 
 def _sign_changes(x, deadband):
