@@ -32,7 +32,7 @@ import numpy as np
 
 
 def _abcd(L):
-    sys = control.ss(L)
+    sys = L if isinstance(L, control.StateSpace) else control.ss(L)  # no copy on the hot path
     return np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C), np.asarray(sys.D)
 
 
@@ -217,9 +217,25 @@ def loop_frequencies(L, n: int = 4000) -> np.ndarray:
 
 
 def frequency_response(L, omega: np.ndarray) -> np.ndarray:
-    """Complex ``L(e^{j omega dt})`` (discrete) or ``L(j omega)`` (continuous), SISO."""
-    resp = control.frequency_response(L, omega)
-    return np.asarray(resp.complex).reshape(-1)
+    """Complex ``L(e^{j omega dt})`` (discrete) or ``L(j omega)`` (continuous), SISO.
+
+    ``C (zI - A)^-1 B + D`` by one batched solve over all frequencies (python-control's
+    ``frequency_response`` evaluates them one by one, ~100x slower for these loops); the same
+    numbers, checked against it in the tests.
+    """
+    omega = np.asarray(omega, dtype=float)
+    if not isinstance(L, control.StateSpace):
+        resp = control.frequency_response(L, omega)
+        return np.asarray(resp.complex).reshape(-1)
+    A, B, C, D = _abcd(L)
+    if B.shape[1] != 1 or C.shape[0] != 1:
+        raise ValueError(f"frequency_response: L must be SISO; got {C.shape[0]} x {B.shape[1]}")
+    z = np.exp(1j * omega * L.dt) if _is_discrete(L) else 1j * omega
+    if not A.size:
+        return np.full(len(z), complex(D[0, 0]))
+    M = z[:, None, None] * np.eye(A.shape[0]) - A
+    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (len(z), *B.shape)))
+    return (C @ X)[:, 0, 0] + D[0, 0]
 
 
 def margins_from_response(H: np.ndarray, omega: np.ndarray) -> tuple[float, float, float, float]:

@@ -5,7 +5,8 @@
     powerassist studies                       list the studies and what they reproduce
     powerassist run STUDY|all [--quick] [--out DIR]
     powerassist report [--out DIR]            REPORT.md and report.html from DIR/*/results.json
-    powerassist analyze fspac --apparatus low|high [--out DIR] [--plant native|fmu|fmu3]
+    powerassist analyze fspac --apparatus low|high [--gain K] [--vdtg v1,v2,v3,VGmax] [--out DIR]
+    powerassist analyze MODULE:FACTORY --break-at SYSTEM.PORT [--operating-point MODULE:FUNC]
     powerassist diagram NAME [--svg|--png|--dot] [--depth N] [--out FILE]   a diagram's picture
     powerassist fmu info FMU | fmu simulate FMU [--interface me|cs] [--stop-time T] [--step H]
                                                 [--start NAME=VALUE ...] [--out FILE.csv]
@@ -17,8 +18,6 @@ import argparse
 import sys
 import time
 from pathlib import Path
-
-import numpy as np
 
 from powerassist import __version__
 
@@ -59,6 +58,11 @@ def run_study(
     kwargs = {}
     if "executor" in params:
         kwargs.update(executor=executor, resume=resume, work_dir=study_dir)
+    elif resume:
+        print(
+            f"{name}: --resume has no effect: this study keeps no sweep store (it runs in full)",
+            file=sys.stderr,
+        )
     if plant != "native":
         if "plant" not in params:
             raise SystemExit(f"powerassist run: study {name!r} has no --plant option (only native)")
@@ -111,20 +115,25 @@ def _cmd_run(args) -> int:
             file=sys.stderr,
         )
         return 2
-    for name in names:
-        verdicts = run_study(
-            name,
-            args.out,
-            quick=args.quick,
-            executor=args.executor,
-            resume=args.resume,
-            log=args.log,
-            plant=args.plant,
-        )
-        failed |= any(v == "fail" for v in verdicts.values())
-    if args.study == "all":
-        md, html = write_report(args.out)
-        print(f"report: {md} and {html}")
+    from powerassist.app.cli_guard import check_out_dir, out_lock
+    from powerassist.core.sweep import check_executor_spec
+
+    check_executor_spec(args.executor)  # before any work
+    with out_lock(check_out_dir(args.out)):  # one run at a time per --out
+        for name in names:
+            verdicts = run_study(
+                name,
+                args.out,
+                quick=args.quick,
+                executor=args.executor,
+                resume=args.resume,
+                log=args.log,
+                plant=args.plant,
+            )
+            failed |= any(v == "fail" for v in verdicts.values())
+        if args.study == "all":
+            md, html = write_report(args.out)
+            print(f"report: {md} and {html}")
     return 1 if (failed and args.strict) else 0
 
 
@@ -137,44 +146,6 @@ def _cmd_report(args) -> int:
         print(f"powerassist report: {err}", file=sys.stderr)
         return 2
     print(f"report: {md} and {html}")
-    return 0
-
-
-def _cmd_analyze_fspac(args) -> int:
-    from powerassist.studies.fspac_stability import analyze, write_analysis
-
-    out = args.out or Path("out") / f"analyze_fspac_{args.apparatus}"
-    t0 = time.perf_counter()
-    res = analyze(
-        args.apparatus,
-        n_velocities=args.velocities,
-        validate=not args.no_validate,
-        plant=args.plant,
-    )
-    files = write_analysis(res, out)
-    m = res.margins_json()
-    print(
-        f"FSPAC {args.apparatus} friction, loop broken at the feedback gain ({time.perf_counter() - t0:.1f} s):"
-    )
-    print(
-        f"  constant gain {res.constant_gain:g} N m s/rad at v = {res.nominal_velocity:g} rad/s: "
-        f"gain margin {res.gain_margin:.4g} ({m['gain_margin_dB']:.1f} dB), phase margin "
-        f"{'none (|K L| < 1)' if not np.isfinite(res.phase_margin_deg) else f'{res.phase_margin_deg:.1f} deg'}"
-    )
-    active = res.velocities >= res.v1
-    print(
-        f"  K_max over [v1, v3] = [{res.v1:g}, {res.v3:g}] rad/s: min {np.min(res.k_max[active]):.4g} N m s/rad "
-        f"(VGmax = {res.vg_max:g})"
-    )
-    print(
-        f"  circle criterion, sector [0, {res.vg_max:g}]: {'holds' if res.circle_holds else 'does not hold'} "
-        f"(certifies up to {res.circle_sector:.4g})"
-    )
-    print(f"  describing function: {len(res.df_intersections)} limit cycle(s) predicted")
-    for k, v in res.validation.items():
-        if isinstance(v, dict):
-            print(f"  simulation, {k} (K = {v['gain']:.4g}): {v['verdict']}")
-    print(f"  wrote {', '.join(files)} and margins.json to {out}/")
     return 0
 
 
@@ -223,41 +194,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.set_defaults(func=_cmd_run)
 
-    an = sub.add_parser("analyze", help="frequency-domain stability analyses")
-    an_sub = an.add_subparsers(dest="what", required=True, metavar="WHAT")
-    fs = an_sub.add_parser(
-        "fspac",
-        help="FSPAC door: Bode, Nyquist, margins, K_max(v), circle criterion, describing function",
-        description="Linearise the FSPAC closed loop from its Drake diagram at operating velocities "
-        "across [0, v3], break it at the feedback gain, and write bode.png, nyquist.png, "
-        "gain_vs_margin.png and margins.json. Gains in N m s/rad, velocities in rad/s.",
-    )
-    fs.add_argument(
-        "--apparatus",
-        choices=["low", "high"],
-        required=True,
-        help="low: linear motor (low friction); high: ballscrew (high friction)",
-    )
-    fs.add_argument(
-        "--out",
-        type=Path,
-        default=None,
-        help="output folder (default: out/analyze_fspac_APPARATUS)",
-    )
-    fs.add_argument(
-        "--velocities", type=int, default=40, help="number of operating velocities (default 40)"
-    )
-    fs.add_argument(
-        "--no-validate", action="store_true", help="skip the validating non-linear simulations"
-    )
-    fs.add_argument(
-        "--plant",
-        choices=["native", "fmu", "fmu3"],
-        default="native",
-        help="door plant: native DoorPlant or the door FMU, FMI 2.0 (fmu) or 3.0 (fmu3), "
-        "linearised through its FMI directional derivatives",
-    )
-    fs.set_defaults(func=_cmd_analyze_fspac)
+    from powerassist.app.analyze_cli import add_parser as add_analyze_parser
+
+    add_analyze_parser(sub)
 
     from powerassist.app.fmu_cli import add_parser as add_fmu_parser
 
@@ -276,8 +215,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line; every error is one line on stderr and a non-zero status."""
+    from powerassist.app.cli_guard import guarded
+
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    return guarded(args.command, args.func, args)
 
 
 if __name__ == "__main__":

@@ -322,3 +322,43 @@ def test_own_gain_example_predicts_k_max_confirmed_by_simulation(tmp_path, monke
     assert out["k_max_factor"] * example.K_PEAK == pytest.approx(k_const, rel=1e-6)
     assert (out["sim_0.9"], out["sim_1.1"]) == ("settled", "oscillating")
     assert (tmp_path / "own_gain_bode.png").stat().st_size > 10_000
+
+
+# ---- powerassist analyze MODULE:FACTORY ---------------------------------------------------------
+
+
+def test_analyze_your_own_factory_cli(tmp_path, monkeypatch, capsys):
+    import json
+
+    from powerassist.app.cli import main
+
+    monkeypatch.syspath_prepend(str(Path(__file__).parent))
+    argv = [
+        "analyze",
+        "user_loop_factory:make_loop",
+        "--break-at",
+        "negate.y0",
+        "--operating-point",
+        "user_loop_factory:operating_points",
+        "--gain",
+        "2",
+        "--out",
+        str(tmp_path),
+    ]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "loop cut at negate.y0" in out and "x = 1" in out
+    m = json.loads((tmp_path / "margins.json").read_text())
+    assert [p["label"] for p in m["operating_points"]] == ["x = 0", "x = 1"]
+    # a linear loop: the same K_max at both points, and the margins of 2 L are half of L's
+    k = m["operating_points"][0]["k_max"]
+    assert m["operating_points"][1]["k_max"] == pytest.approx(k, rel=1e-9)
+    assert m["operating_points"][0]["gain_margin"] == pytest.approx(k / 2, rel=2e-3)
+    assert (tmp_path / "bode.png").exists() and (tmp_path / "nyquist.png").exists()
+    # bad input: clear one-line errors, exit status 2
+    assert main(["analyze", "user_loop_factory:make_loop"]) == 2
+    assert "needs --break-at" in capsys.readouterr().err
+    assert main(["analyze", "user_loop_factory:make_loop", "--break-at", "negate.nope"]) == 2
+    assert "no port 'nope'" in capsys.readouterr().err
+    assert main(["analyze", "no_such_module:f", "--break-at", "a.b"]) == 2
+    assert "cannot import module 'no_such_module'" in capsys.readouterr().err

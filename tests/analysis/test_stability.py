@@ -116,3 +116,13 @@ def test_simulation_confirms_k_max():
     assert validate_by_simulation("low", 0.9 * K, v)["verdict"] == "settled"
     assert validate_by_simulation("low", 1.1 * K, v)["verdict"] == "oscillating"
     assert validate_by_simulation("low", "vdtg", v)["verdict"] == "settled"
+
+
+@pytest.mark.parametrize("dt", [0.0, DT], ids=["continuous", "discrete"])
+def test_frequency_response_equals_python_control(dt):
+    L = control.ss(control.tf([1.0, 0.5], [1.0, 1.2, 0.8, 0.1]))
+    if dt:
+        L = control.c2d(L, dt)
+    w = np.logspace(-2, np.log10(np.pi / DT), 300)
+    ref = np.asarray(control.frequency_response(L, w).complex).reshape(-1)
+    np.testing.assert_allclose(st.frequency_response(L, w), ref, rtol=1e-10)

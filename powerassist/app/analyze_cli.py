@@ -1,0 +1,279 @@
+"""``powerassist analyze``: frequency-domain stability of the FSPAC loop or of your own diagram.
+
+::
+
+    powerassist analyze fspac --apparatus low|high [--gain K] [--vdtg v1,v2,v3,VGmax]
+                              [--velocities N] [--no-validate] [--plant native|fmu|fmu3] [--out DIR]
+    powerassist analyze MODULE:FACTORY --break-at SYSTEM.PORT [--break-at ...]
+                              [--operating-point MODULE:FUNC] [--gain K] [--hold SYSTEM.PORT ...]
+                              [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+DESCRIPTION = """\
+Linearise a closed loop from its Drake diagram, cut it at a connection and write Bode and
+Nyquist plots and margins.json.
+
+analyze fspac: the built-in FSPAC door loop, cut at the feedback gain, at operating velocities
+across [0, v3]: gain and phase margins, K_max(v), the circle criterion for the VD-TG's sector,
+describing-function limit cycles, and validating non-linear simulations. Gains in N m s/rad,
+velocities in rad/s. It takes about 8-10 s with the simulations and 40 velocities on a 2-core
+machine (about 3 s with --no-validate --velocities 10).
+
+analyze MODULE:FACTORY: your own diagram. FACTORY() returns a Diagram (or a DiagramBuilder);
+--break-at names the connection to cut as SYSTEM.PORT (nested systems joined with /, an input
+port cuts its connection, an output port all of its connections). L is the loop transfer in
+negative-feedback convention (L = -returned/injected; the diagram's own loop is gain 1), so the
+gain margin is the factor by which the loop may be scaled. --operating-point MODULE:FUNC names a
+function called as FUNC(diagram) that returns the diagram's Context at the operating point, or a
+dict {label: Context} for several (K_max over all of them); default: the default Context, with
+unconnected inputs at zero. Continuous, discrete and sampled-data diagrams (the exact
+zero-order-hold model at the sample period) and FMU systems all work.
+"""
+
+
+def add_parser(sub) -> None:
+    """The ``analyze`` subcommand on the main parser's subparsers."""
+    an = sub.add_parser(
+        "analyze",
+        help="stability of the FSPAC loop or of your own diagram cut at a connection",
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    an.add_argument(
+        "target", metavar="fspac|MODULE:FACTORY", help="the built-in FSPAC loop, or your factory"
+    )
+    an.add_argument(
+        "--out", type=Path, default=None, help="output folder (default: out/analyze_NAME)"
+    )
+    an.add_argument(
+        "--gain",
+        type=float,
+        default=None,
+        help="fspac: the constant gain K (N m s/rad; default the apparatus'); "
+        "your diagram: margins of K L (a factor; default 1)",
+    )
+    f = an.add_argument_group("fspac")
+    f.add_argument(
+        "--apparatus",
+        choices=["low", "high"],
+        help="low: linear motor (low friction); high: ballscrew (high friction)",
+    )
+    f.add_argument(
+        "--vdtg",
+        default=None,
+        metavar="v1,v2,v3,VGmax",
+        help="VD-TG parameters instead of the apparatus' (rad/s, rad/s, rad/s, N m s/rad)",
+    )
+    f.add_argument(
+        "--velocities", type=int, default=40, help="number of operating velocities (default 40)"
+    )
+    f.add_argument(
+        "--no-validate", action="store_true", help="skip the validating non-linear simulations"
+    )
+    f.add_argument(
+        "--plant",
+        choices=["native", "fmu", "fmu3"],
+        default="native",
+        help="door plant: native DoorPlant or the door FMU, FMI 2.0 (fmu) or 3.0 (fmu3), "
+        "linearised through its FMI directional derivatives",
+    )
+    g = an.add_argument_group("your diagram (MODULE:FACTORY)")
+    g.add_argument(
+        "--break-at",
+        action="append",
+        default=[],
+        metavar="SYSTEM.PORT",
+        help="the connection to cut (repeat for a MIMO loop: disk margins)",
+    )
+    g.add_argument(
+        "--operating-point",
+        default=None,
+        metavar="MODULE:FUNC",
+        help="FUNC(diagram) -> Context, or {label: Context} for several operating points",
+    )
+    g.add_argument(
+        "--hold",
+        action="append",
+        default=[],
+        metavar="SYSTEM.PORT",
+        help="an input held at its operating value (frozen-parameter analysis); repeatable",
+    )
+    an.set_defaults(func=_cmd_analyze)
+
+
+def _fail(msg: str) -> int:
+    print(f"powerassist analyze: {msg}", file=sys.stderr)
+    return 2
+
+
+def _cmd_analyze(args) -> int:
+    if args.target == "fspac":
+        if args.break_at or args.operating_point or args.hold:
+            return _fail(
+                "--break-at, --operating-point and --hold are for MODULE:FACTORY, not fspac"
+            )
+        if args.apparatus is None:
+            return _fail("analyze fspac needs --apparatus low|high")
+        return _analyze_fspac(args)
+    if args.apparatus or args.vdtg:
+        return _fail("--apparatus and --vdtg are for analyze fspac")
+    if not args.break_at:
+        return _fail(f"analyze {args.target} needs --break-at SYSTEM.PORT (the connection to cut)")
+    try:
+        return _analyze_factory(args)
+    except (ValueError, TypeError) as err:
+        return _fail(str(err))
+
+
+def _analyze_fspac(args) -> int:
+    from powerassist.analysis.fspac_analysis import analyze, write_analysis
+
+    vdtg = None
+    if args.vdtg is not None:
+        try:
+            vdtg = [float(x) for x in args.vdtg.split(",")]
+        except ValueError:
+            return _fail(f"--vdtg is v1,v2,v3,VGmax (four numbers); got {args.vdtg!r}")
+    out = args.out or Path("out") / f"analyze_fspac_{args.apparatus}"
+    t0 = time.perf_counter()
+    try:
+        res = analyze(
+            args.apparatus,
+            n_velocities=args.velocities,
+            validate=not args.no_validate,
+            plant=args.plant,
+            gain=args.gain,
+            vdtg=vdtg,
+        )
+    except ValueError as err:
+        return _fail(str(err))
+    files = write_analysis(res, out)
+    m = res.margins_json()
+    print(
+        f"FSPAC {args.apparatus} friction, loop broken at the feedback gain ({time.perf_counter() - t0:.1f} s):"
+    )
+    print(
+        f"  constant gain {res.constant_gain:g} N m s/rad at v = {res.nominal_velocity:g} rad/s: "
+        f"gain margin {res.gain_margin:.4g} ({m['gain_margin_dB']:.1f} dB), phase margin "
+        f"{'none (|K L| < 1)' if not np.isfinite(res.phase_margin_deg) else f'{res.phase_margin_deg:.1f} deg'}"
+    )
+    active = res.velocities >= res.v1
+    print(
+        f"  K_max over [v1, v3] = [{res.v1:g}, {res.v3:g}] rad/s: min {np.min(res.k_max[active]):.4g} N m s/rad "
+        f"(VGmax = {res.vg_max:g})"
+    )
+    print(
+        f"  circle criterion, sector [0, {res.vg_max:g}]: {'holds' if res.circle_holds else 'does not hold'} "
+        f"(certifies up to {res.circle_sector:.4g})"
+    )
+    print(f"  describing function: {len(res.df_intersections)} limit cycle(s) predicted")
+    for k, v in res.validation.items():
+        if isinstance(v, dict):
+            print(f"  simulation, {k} (K = {v['gain']:.4g}): {v['verdict']}")
+    print(f"  wrote {', '.join(files)} and margins.json to {out}/")
+    return 0
+
+
+def _contexts(args, diagram) -> dict:
+    from pydrake.systems.framework import Context
+
+    from powerassist.analysis.loops import load_factory
+
+    if args.operating_point is None:
+        return {"default": diagram.CreateDefaultContext()}
+    got = load_factory(args.operating_point)(diagram)
+    if isinstance(got, Context):
+        return {"operating point": got}
+    if isinstance(got, dict) and got and all(isinstance(c, Context) for c in got.values()):
+        return {str(k): c for k, c in got.items()}
+    raise ValueError(
+        f"--operating-point {args.operating_point}: FUNC(diagram) must return a Context or a "
+        f"non-empty dict {{label: Context}}; got {type(got).__name__}"
+    )
+
+
+def _analyze_factory(args) -> int:
+    from powerassist.analysis.loops import _build, load_factory, open_loop, parse_break
+    from powerassist.core.plotting import pyplot, save
+
+    t0 = time.perf_counter()
+    diagram = _build(load_factory(args.target))
+    gain = 1.0 if args.gain is None else float(args.gain)
+    if not np.isfinite(gain) or gain <= 0:
+        raise ValueError(f"--gain must be a positive factor; got {args.gain}")
+    hold = [parse_break(h) for h in args.hold]
+    contexts = _contexts(args, diagram)
+    loops, points = {}, []
+    for label, ctx in contexts.items():
+        lp = open_loop(diagram, args.break_at, ctx, hold=hold)
+        loops[label] = lp
+        entry = {"label": label, "dt_s": lp.dt, "states": lp.L.nstates}
+        if lp.L.ninputs == 1:
+            k, ok = lp.gain_limit()
+            entry.update(k_max=k, open_loop_stable=ok, **lp.margins(gain))
+        dm = lp.disk_margins(gain)
+        entry["disk_margin"] = {
+            "alpha": dm.disk_margin,
+            "gain_factor": dm.gain_margin,
+            "gain_dB": dm.gain_margin_dB,
+            "phase_deg": dm.phase_margin_deg,
+            "frequency_rad_s": dm.frequency,
+        }
+        points.append(entry)
+    name = args.target.split(":")[-1]
+    out = args.out or Path("out") / f"analyze_{name}"
+    out.mkdir(parents=True, exist_ok=True)
+    plt = pyplot()
+    import control
+
+    first = next(iter(loops.values()))
+    cp = control.bode_plot(
+        [gain * lp.L for lp in loops.values()],
+        lp.frequencies(),
+        label=list(loops),
+        display_margins=len(loops) == 1 and first.L.ninputs == 1,
+        title=f"Bode of $K\\,L$ cut at {', '.join(first.at)} ($K = {gain:g}$)",
+    )
+    files = [save(cp.figure, out, "bode.png")]
+    if first.L.ninputs == 1:
+        fig, ax = plt.subplots(figsize=(7, 6))
+        for label, lp in loops.items():
+            control.nyquist_response(gain * lp.L).plot(
+                ax=ax, label=label, title=f"Nyquist of $K\\,L$ ($K = {gain:g}$)"
+            )
+        files.append(save(fig, out, "nyquist.png"))
+    from powerassist.analysis.fspac_analysis import _clean
+
+    report = {
+        "diagram": diagram.get_name() or args.target,
+        "factory": args.target,
+        "break_at": first.at,
+        "convention": "L = -(returned / injected): negative feedback, the diagram's own loop is K = 1",
+        "gain": gain,
+        "units": {"frequency": "rad/s", "phase": "deg", "gain": "factor on the loop"},
+        "operating_points": points,
+        "seconds": time.perf_counter() - t0,
+    }
+    (out / "margins.json").write_text(json.dumps(_clean(report), indent=2) + "\n")
+    print(f"{report['diagram']}: loop cut at {', '.join(first.at)} ({report['seconds']:.1f} s)")
+    for e in points:
+        line = f"  {e['label']}: "
+        if "k_max" in e:
+            line += (
+                f"K_max {e['k_max']:.4g} (L stable: {e['open_loop_stable']}), gain margin "
+                f"{e['gain_margin']:.4g}, phase margin {e['phase_margin_deg']:.4g} deg, "
+            )
+        line += f"disk margin: gain x{e['disk_margin']['gain_factor']:.4g}, phase {e['disk_margin']['phase_deg']:.1f} deg"
+        print(line)
+    print(f"  wrote {', '.join(files)} and margins.json to {out}/")
+    return 0
