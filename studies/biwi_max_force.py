@@ -174,6 +174,7 @@ def run(config: BiwiConfig | None = None, quick: bool = False) -> Results:
         "thesis eq. (5.67), NLPDC paper eq. (16)",
         5e-4,
         "the documents round to 0.6; re-derived value 0.6022 (issue #2)",
+        says="0.6",
     )
 
     # ---- per configuration ------------------------------------------------------------------

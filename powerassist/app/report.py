@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import html
 import json
+import re
 from pathlib import Path
 
 from powerassist import __version__
@@ -53,8 +54,46 @@ def load_all(out_dir: Path) -> list[dict]:
     return found
 
 
+#: A phrase the documents say, quoted in a check's source or note: 'about 0.35'.
+_QUOTED = re.compile(r"(?:^|(?<=[\s:(]))'([^']{1,80}?)'(?=[\s,.;:)]|$)")
+
+
+def document_says(check: dict) -> str:
+    """What the document says of a metric, in its words where the check quotes them.
+
+    A check's ``says`` wins; else the phrases quoted in its source or note ("about 0.35",
+    "always positive"); else the document's own number (``abs``, ``rel``, ``equal``) or, for a
+    bound, the claim after the source's colon ("Tab. 6.3 row F^m: the same F^m").
+    """
+    if check.get("says"):
+        return str(check["says"])
+    for text in (check.get("source", ""), check.get("note", "")):
+        quoted = _QUOTED.findall(text or "")
+        if quoted:
+            return "; ".join(f"“{q}”" for q in quoted)
+    if check["comparison"] in ("abs", "rel", "equal"):
+        doc = check.get("document")
+        return _fmt(doc) if doc is not None else ""
+    # a bound we set (lt, ge, ...) is not the document's number: its claim is after the colon
+    source = check.get("source", "")
+    return source.rsplit(": ", 1)[1] if ": " in source else ""
+
+
+def target(check: dict) -> str:
+    """The value a reproduction is checked against, with its comparison and tolerance."""
+    cmp, doc, tol = check["comparison"], check.get("document"), check.get("tolerance")
+    if cmp == "abs":
+        return f"{_fmt(doc)} ± {_fmt(tol, 3)}"
+    if cmp == "rel":
+        return f"{_fmt(doc)} ± {_fmt(100 * tol, 3)} %"
+    symbol = {"lt": "<", "le": "≤", "ge": "≥", "equal": "="}.get(cmp)
+    if symbol:
+        return f"{symbol} {_fmt(doc)}"
+    return {"increasing": "strictly increasing", "report": "—"}[cmp]
+
+
 def rows(data: dict) -> list[dict]:
-    """One row per checked metric: document vs reproduced, tolerance, verdict, source."""
+    """One row per checked metric: what the document says, the target, the reproduced value."""
     out = []
     for name, check in data.get("checks", {}).items():
         value = data["metrics"].get(name)
@@ -62,6 +101,8 @@ def rows(data: dict) -> list[dict]:
             {
                 "metric": name,
                 "document": check.get("document"),
+                "says": document_says(check),
+                "target": target(check),
                 "reproduced": value,
                 "tolerance": _tolerance(check),
                 "verdict": verdict(value, check),
@@ -72,94 +113,263 @@ def rows(data: dict) -> list[dict]:
     return out
 
 
-def write_report(out_dir: Path) -> tuple[Path, Path]:
-    """Write ``REPORT.md`` and ``report.html`` into ``out_dir``; return both paths."""
+def _figure_caption(study_dir: Path, name: str) -> str:
+    """The caption stored beside the figure, else one made from its file name."""
+    from powerassist.core.figure_data import caption_of
+
+    caption = caption_of(study_dir / name)
+    if caption:
+        return caption
+    stem = Path(name).stem
+    m = re.match(r"fig([A-Z]?\d+)((?:_\d+)*)_?(.*)", stem)
+    if not m:
+        return stem.replace("_", " ")
+    head, nums, rest = m.group(1), [n for n in m.group(2).split("_") if n], m.group(3)
+    if nums:
+        numbers = ", ".join(f"{head}.{n}" for n in nums)
+        label = f"Fig{'s' if len(nums) > 1 else ''}. {numbers}"
+    else:
+        label = f"Fig. {head}"
+    return f"{label}: {rest.replace('_', ' ')}".rstrip(": ")
+
+
+def _figures(data: dict, out_dir: Path, number: int) -> list[dict]:
+    """The study's figures with their report number, caption and data files (those present)."""
+    study_dir = out_dir / data["_dir"]
+    figs = []
+    for k, name in enumerate(data.get("figures", []), start=1):
+        beside = (study_dir / Path(name).with_suffix(s) for s in (".csv", ".json"))
+        figs.append(
+            {
+                "file": name,
+                "number": f"{number}.{k}",
+                "caption": _figure_caption(study_dir, name),
+                "links": [p.name for p in beside if p.exists()],
+            }
+        )
+    diagram = study_dir / "diagram.svg"
+    if diagram.exists():
+        figs.append(
+            {
+                "file": diagram.name,
+                "number": f"{number}.{len(figs) + 1}",
+                "caption": "Block diagram of the simulated system, drawn by powerassist "
+                f"diagram {data['study']} (multiplexers and gain matrices folded into the edges "
+                "and summing junctions)",
+                "links": [],
+            }
+        )
+    return figs
+
+
+def _short(caption: str) -> str:
+    """A caption without what it compares (curves, panels), for the table of contents."""
+    return re.split(r"\. (?=Curves: |Panels: )", caption, maxsplit=1)[0]
+
+
+def _sentence(text: str) -> str:
+    text = text.strip()
+    return text if text.endswith((".", "?", "!")) else text + "."
+
+
+def _anchor(study: str) -> str:
+    return "study-" + re.sub(r"[^a-z0-9]+", "-", study.lower()).strip("-")
+
+
+def draw_study_diagrams(out_dir: Path, studies: list[dict]) -> list[str]:
+    """Render ``DIR/STUDY/diagram.svg`` for the studies with a registered diagram.
+
+    Needs Graphviz's ``dot``; without it (or on any failure) the study has no picture and the
+    reason is returned, one line per study.
+    """
+    from powerassist.app.diagram_cli import STUDY_DIAGRAMS, dot_available, load_diagram, render
+
+    if not dot_available():
+        return ["diagram pictures need Graphviz's dot (apt-get install graphviz)"]
+    problems = []
+    for data in studies:
+        name = STUDY_DIAGRAMS.get(data["study"])
+        if name is None:
+            continue
+        try:
+            render(load_diagram(name), out_dir / data["_dir"] / "diagram.svg", "svg")
+        except (RuntimeError, ValueError) as err:
+            problems.append(f"{data['study']}: no diagram picture: {err}")
+    return problems
+
+
+COLUMNS = ("metric", "document says", "target", "reproduced", "verdict", "source", "note")
+
+INTRO = (
+    "One table per study: what the documents say, the target it is checked against "
+    "(re-derived where the documents round or read values off plots), the reproduced value "
+    "and the verdict."
+)
+
+
+def _markdown(per_study, summary: str, problems: list[str]) -> str:
+    md = [
+        f"# powerassist report\n\npowerassist {__version__}. {INTRO}\n",
+        f"**{summary}.**\n",
+        "## Contents\n",
+    ]
+    for i, data, _rs, counts, figs in per_study:
+        md.append(
+            f"{i}. [{data['study']}: {data.get('title', '')}](#{_anchor(data['study'])}) "
+            f"({counts['pass']} pass, {counts['fail']} fail, {counts['n/a']} reported)"
+        )
+        md += [
+            f"    - [Figure {f['number']}](#fig-{f['number']}): {_short(f['caption'])}"
+            for f in figs
+        ]
+    md.append("")
+    for i, data, rs, _counts, figs in per_study:
+        d = data["_dir"]
+        files = ["results.json", *data.get("series", [])]
+        md.append(f'\n<a id="{_anchor(data["study"])}"></a>\n')
+        md.append(f"## {i}. {data['study']}: {data.get('title', '')}\n")
+        md.append(
+            f"commit `{data.get('commit', '?')}`, version {data.get('version', '?')}; data: "
+            + ", ".join(f"[{f}]({d}/{f})" for f in files)
+            + "\n"
+        )
+        md.append("| " + " | ".join(COLUMNS) + " |")
+        md.append("|" + "---|" * len(COLUMNS))
+        for r in rs:
+            mark = {"pass": "✅ pass", "fail": "❌ fail", "n/a": "n/a"}[r["verdict"]]
+            md.append(
+                f"| `{r['metric']}` | {r['says']} | {r['target']} | {_fmt(r['reproduced'])} | "
+                f"{mark} | {r['source']} | {r['note']} |"
+            )
+        if data.get("notes"):
+            md.append("\n**Notes**\n")
+            md += [f"- {n}" for n in data["notes"]]
+        for f in figs:
+            links = ", ".join(f"[{x}]({d}/{x})" for x in f["links"])
+            md.append(f'\n<a id="fig-{f["number"]}"></a>\n')
+            md.append(f"![Figure {f['number']}]({d}/{f['file']})\n")
+            md.append(
+                f"*Figure {f['number']}.* {_sentence(f['caption'])}"
+                + (f" Data: {links}." if links else "")
+            )
+    if problems:
+        md.append("\n## Not drawn\n")
+        md += [f"- {p}" for p in problems]
+    md.append("\n## Comparisons\n")
+    md += [f"- `{k}`: {v}" for k, v in COMPARISONS.items()]
+    return "\n".join(md) + "\n"
+
+
+_CSS = (
+    "body{font-family:sans-serif;max-width:1400px;margin:auto;padding:1em;line-height:1.4}"
+    "table{border-collapse:collapse;font-size:13px}td,th{border:1px solid #ccc;padding:3px 6px;"
+    "vertical-align:top}th{background:#f3f3f3}.pass{background:#e6f6e6}.fail{background:#fbe3e3}"
+    "figure{margin:18px 0}img{max-width:100%}figcaption{font-size:14px;color:#333;max-width:1000px}"
+    "nav li{margin:2px 0}nav ul{font-size:13px}code{font-size:12px}.says{font-style:italic}"
+)
+
+
+def _html(per_study, summary: str, problems: list[str]) -> str:
+    esc = html.escape
+    h = [
+        "<!doctype html><html lang='en'><head><meta charset='utf-8'>"
+        f"<title>powerassist report</title><style>{_CSS}</style></head><body>",
+        "<h1>powerassist report</h1>",
+        f"<p>powerassist {esc(__version__)}: <b>{esc(summary)}</b>. {esc(INTRO)}</p>",
+        "<nav><h2>Contents</h2><ol>",
+    ]
+    for _i, data, _rs, counts, figs in per_study:
+        h.append(
+            f"<li><a href='#{_anchor(data['study'])}'>{esc(data['study'])}: "
+            f"{esc(data.get('title', ''))}</a> ({counts['pass']} pass, {counts['fail']} fail, "
+            f"{counts['n/a']} reported)<ul>"
+            + "".join(
+                f"<li><a href='#fig-{f['number']}'>Figure {f['number']}</a>: "
+                f"{esc(_short(f['caption']))}</li>"
+                for f in figs
+            )
+            + "</ul></li>"
+        )
+    h.append("</ol></nav>")
+    for i, data, rs, _counts, figs in per_study:
+        d = esc(data["_dir"])
+        files = ["results.json", *data.get("series", [])]
+        h.append(
+            f"<h2 id='{_anchor(data['study'])}'>{i}. {esc(data['study'])}: "
+            f"{esc(data.get('title', ''))}</h2>"
+        )
+        h.append(
+            f"<p>commit <code>{esc(str(data.get('commit', '?')))}</code>; data: "
+            + ", ".join(f"<a href='{d}/{esc(x)}'>{esc(x)}</a>" for x in files)
+            + "</p>"
+        )
+        h.append("<table><tr>" + "".join(f"<th>{c}</th>" for c in COLUMNS) + "</tr>")
+        for r in rs:
+            cls = {"pass": "pass", "fail": "fail"}.get(r["verdict"], "")
+            cells = (
+                f"<td><code>{esc(r['metric'])}</code></td>",
+                f"<td class='says'>{esc(r['says'])}</td>",
+                f"<td>{esc(r['target'])}</td>",
+                f"<td>{esc(_fmt(r['reproduced']))}</td>",
+                f"<td>{esc(r['verdict'])}</td>",
+                f"<td>{esc(r['source'])}</td>",
+                f"<td>{esc(r['note'])}</td>",
+            )
+            h.append(f"<tr class='{cls}'>" + "".join(cells) + "</tr>")
+        h.append("</table>")
+        if data.get("notes"):
+            h.append("<ul>" + "".join(f"<li>{esc(n)}</li>" for n in data["notes"]) + "</ul>")
+        for f in figs:
+            links = ", ".join(f"<a href='{d}/{esc(x)}'>{esc(x)}</a>" for x in f["links"])
+            h.append(
+                f"<figure id='fig-{f['number']}'><img src='{d}/{esc(f['file'])}' "
+                f"alt='Figure {f['number']}: {esc(_short(f['caption']))}'><figcaption><b>Figure "
+                f"{f['number']}.</b> {esc(_sentence(f['caption']))}"
+                + (f" Data: {links}." if links else "")
+                + "</figcaption></figure>"
+            )
+    if problems:
+        h.append(
+            "<h2>Not drawn</h2><ul>" + "".join(f"<li>{esc(p)}</li>" for p in problems) + "</ul>"
+        )
+    h.append(
+        "<h2>Comparisons</h2><ul>"
+        + "".join(f"<li><code>{esc(k)}</code>: {esc(v)}</li>" for k, v in COMPARISONS.items())
+        + "</ul></body></html>"
+    )
+    return "\n".join(h) + "\n"
+
+
+def write_report(out_dir: Path, diagrams: bool = True) -> tuple[Path, Path]:
+    """Write ``REPORT.md`` and ``report.html`` into ``out_dir``; return both paths.
+
+    With ``diagrams``, each study's block diagram is drawn first (``diagram.svg``, needs
+    Graphviz). The report has a table of contents, one table per study (what the document
+    says, the re-derived target, the reproduced value and the verdict) and numbered figures
+    with captions and links to their data.
+    """
     out_dir = Path(out_dir)
     studies = load_all(out_dir)
     if not studies:
         raise FileNotFoundError(
             f"no study results under {out_dir}/*/results.json; run `powerassist run all --out {out_dir}` first"
         )
-    md = [
-        f"# powerassist report\n\npowerassist {__version__}. One table per study: the documents' "
-        "value against the reproduced one, with the tolerance and the verdict.\n"
-    ]
+    problems = draw_study_diagrams(out_dir, studies) if diagrams else []
     total = {"pass": 0, "fail": 0, "n/a": 0}
-    body = []
-    for data in studies:
+    per_study = []
+    for i, data in enumerate(studies, start=1):
         rs = rows(data)
+        counts = {"pass": 0, "fail": 0, "n/a": 0}
         for r in rs:
+            counts[r["verdict"]] += 1
             total[r["verdict"]] += 1
-        body.append(f"\n## {data['study']}: {data.get('title', '')}\n")
-        body.append(f"commit `{data.get('commit', '?')}`, version {data.get('version', '?')}\n")
-        body.append("| metric | document | reproduced | tolerance | verdict | source | note |")
-        body.append("|---|---|---|---|---|---|---|")
-        for r in rs:
-            mark = {"pass": "✅ pass", "fail": "❌ fail", "n/a": "n/a"}[r["verdict"]]
-            body.append(
-                f"| `{r['metric']}` | {_fmt(r['document'])} | {_fmt(r['reproduced'])} | "
-                f"{r['tolerance']} | {mark} | {r['source']} | {r['note']} |"
-            )
-        if data.get("notes"):
-            body.append("\n**Notes**\n")
-            body += [f"- {n}" for n in data["notes"]]
-        if data.get("figures"):
-            body.append("\n**Figures**\n")
-            body += [f"![{f}]({data['_dir']}/{f})" for f in data["figures"]]
-    md.append(
-        f"**{total['pass']} pass, {total['fail']} fail, {total['n/a']} reported without verdict** "
-        f"over {len(studies)} studies.\n"
+        per_study.append((i, data, rs, counts, _figures(data, out_dir, i)))
+    summary = (
+        f"{total['pass']} pass, {total['fail']} fail, {total['n/a']} reported without verdict "
+        f"over {len(studies)} studies"
     )
-    md += body
-    md.append("\n## Comparisons\n")
-    md += [f"- `{k}`: {v}" for k, v in COMPARISONS.items()]
     md_path = out_dir / "REPORT.md"
-    md_path.write_text("\n".join(md) + "\n")
-
-    h = [
-        "<!doctype html><html><head><meta charset='utf-8'><title>powerassist report</title>",
-        "<style>body{font-family:sans-serif;max-width:1400px;margin:auto;padding:1em}"
-        "table{border-collapse:collapse;font-size:13px}td,th{border:1px solid #ccc;padding:3px 6px}"
-        ".pass{background:#e6f6e6}.fail{background:#fbe3e3}img{max-width:100%;margin:8px 0}"
-        "code{font-size:12px}</style></head><body>",
-        "<h1>powerassist report</h1>",
-        f"<p>powerassist {html.escape(__version__)}: <b>{total['pass']} pass, {total['fail']} fail, "
-        f"{total['n/a']} reported</b> over {len(studies)} studies.</p>",
-    ]
-    for data in studies:
-        h.append(f"<h2>{html.escape(data['study'])}: {html.escape(data.get('title', ''))}</h2>")
-        h.append(f"<p>commit <code>{html.escape(str(data.get('commit', '?')))}</code></p>")
-        h.append(
-            "<table><tr><th>metric</th><th>document</th><th>reproduced</th><th>tolerance</th>"
-            "<th>verdict</th><th>source</th><th>note</th></tr>"
-        )
-        for r in rows(data):
-            h.append(
-                f"<tr class='{'pass' if r['verdict'] == 'pass' else 'fail' if r['verdict'] == 'fail' else ''}'>"
-                + "".join(
-                    f"<td>{html.escape(str(c))}</td>"
-                    for c in (
-                        r["metric"],
-                        _fmt(r["document"]),
-                        _fmt(r["reproduced"]),
-                        r["tolerance"],
-                        r["verdict"],
-                        r["source"],
-                        r["note"],
-                    )
-                )
-                + "</tr>"
-            )
-        h.append("</table>")
-        if data.get("notes"):
-            h.append(
-                "<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in data["notes"]) + "</ul>"
-            )
-        for f in data.get("figures", []):
-            h.append(
-                f"<div><img src='{html.escape(data['_dir'])}/{html.escape(f)}' alt='{html.escape(f)}'></div>"
-            )
-    h.append("</body></html>")
+    md_path.write_text(_markdown(per_study, summary, problems))
     html_path = out_dir / "report.html"
-    html_path.write_text("\n".join(h) + "\n")
+    html_path.write_text(_html(per_study, summary, problems))
     return md_path, html_path

@@ -16,11 +16,18 @@ def pyplot():
 
 
 def save(fig, out_dir: Path, name: str, dpi: int = 100) -> str:
-    """Write ``fig`` to ``out_dir/name`` as PNG, close it, and return ``name``."""
+    """Write ``fig`` to ``out_dir/name`` as PNG, close it, and return ``name``.
+
+    Beside it go the plotted data and the caption (``NAME.csv``, ``NAME.json``; see
+    :mod:`powerassist.core.figure_data`), which the report links.
+    """
     import matplotlib.pyplot as plt
+
+    from powerassist.core.figure_data import write_figure_data
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fig.savefig(out_dir / name, dpi=dpi)
+    write_figure_data(fig, out_dir / name)
     plt.close(fig)
     return name

@@ -55,6 +55,10 @@ class Check:
         For ``"abs"`` and ``"rel"``.
     note : str
         Known deviation and why, or how the value was derived.
+    says : str
+        What the document says, in its words, where that differs from ``document`` (the
+        target, re-derived): e.g. ``"0.6"`` for a target of 0.6022 the documents round. The
+        report shows it in its own column.
     """
 
     document: Any
@@ -62,6 +66,7 @@ class Check:
     source: str
     tolerance: float | None = None
     note: str = ""
+    says: str = ""
 
     def __post_init__(self):
         if self.comparison not in COMPARISONS:

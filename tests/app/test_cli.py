@@ -48,7 +48,9 @@ def test_run_all_quick_writes_results_and_report(tmp_path):
         (tmp_path / "biwi_max_force" / f).exists() for f in data["figures"]
     )
     md = (tmp_path / "REPORT.md").read_text()
-    assert "| `fdiff_max_I` | 0.333333 |" in md and "❌" not in md
+    # what the thesis says, the re-derived target, the reproduced value
+    assert "| `fdiff_max_I` | “about 0.35” | 0.333333 ± 1e-12 | 0.333333 |" in md
+    assert "❌" not in md
     html = (tmp_path / "report.html").read_text()
     assert "<img src='biwi_max_force/fig6_20_fcal_err.png'" in html
     # `report` alone rebuilds the same report from results.json

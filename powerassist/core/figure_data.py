@@ -1,0 +1,130 @@
+"""Each figure's data and caption beside it: ``NAME.csv`` (what is plotted) and ``NAME.json``.
+
+:func:`write_figure_data` is called by :func:`powerassist.core.plotting.save` for every figure,
+so a reader of the report can take the numbers of any curve without re-running the study:
+
+- ``NAME.csv``: every line and scatter of every panel in long format, columns ``panel``
+  (the panel's title, or its number), ``series`` (the legend label, or ``line K``), ``x`` and
+  ``y`` (in the units of the panel's axis labels);
+- ``NAME.json``: the caption (the figure's title: the document's figure number and what is
+  compared), each panel's title, axis labels and series, and the CSV's name.
+
+:func:`caption_of` reads the caption back for the report.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+
+
+def _caption(fig) -> str:
+    sup = getattr(fig, "_suptitle", None)
+    if sup is not None and sup.get_text().strip():
+        return sup.get_text().strip()
+    titles = [ax.get_title().strip() for ax in fig.axes if ax.get_title().strip()]
+    return titles[0] if len(titles) == 1 else ""
+
+
+def _series(ax):
+    """``(label, x, y)`` of the lines and scatters of one axes."""
+    out = []
+    for k, line in enumerate(ax.get_lines()):
+        label = line.get_label()
+        if not label or label.startswith("_"):
+            label = f"line {k}"
+        x, y = (np.asarray(v, dtype=float).ravel() for v in line.get_data(orig=False))
+        if x.size:
+            out.append((label, x, y))
+    for k, coll in enumerate(ax.collections):
+        offsets = np.asarray(coll.get_offsets(), dtype=float)
+        if offsets.ndim == 2 and offsets.shape[1] == 2 and offsets.shape[0] > 0:
+            label = coll.get_label()
+            if not label or label.startswith("_"):
+                label = f"points {k}"
+            out.append((label, offsets[:, 0], offsets[:, 1]))
+    return out
+
+
+def write_figure_data(fig, png_path) -> tuple[Path, Path]:
+    """Write ``NAME.csv`` and ``NAME.json`` beside ``png_path`` for ``fig``; return both paths."""
+    png_path = Path(png_path)
+    csv_path, json_path = png_path.with_suffix(".csv"), png_path.with_suffix(".json")
+    panels = []
+    with open(csv_path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["panel", "series", "x", "y"])
+        for i, ax in enumerate(fig.axes):
+            if not ax.get_visible():
+                continue
+            name = " ".join(ax.get_title().split()) or f"panel {i}"
+            series = _series(ax)
+            for label, x, y in series:
+                for xv, yv in zip(x, y, strict=False):
+                    w.writerow(
+                        [name, label]
+                        + [repr(float(v)) if math.isfinite(v) else "" for v in (xv, yv)]
+                    )
+            panels.append(
+                {
+                    "panel": name,
+                    "xlabel": ax.get_xlabel(),
+                    "ylabel": ax.get_ylabel(),
+                    "series": [label for label, _, _ in series],
+                }
+            )
+    meta = {
+        "figure": png_path.name,
+        "caption": " ".join(_caption(fig).split()),
+        "compared": _compared(panels),
+        "data": csv_path.name,
+        "results": "results.json",
+        "panels": panels,
+    }
+    json_path.write_text(json.dumps(meta, indent=2, ensure_ascii=False) + "\n")
+    return csv_path, json_path
+
+
+def _compared(panels: list[dict], most: int = 8) -> str:
+    """What a figure compares, from its legend labels and panel titles."""
+
+    def unique(items):
+        seen = []
+        for it in items:
+            it = it.replace("$", "").strip()
+            if it and it not in seen:
+                seen.append(it)
+        return seen
+
+    generic = re.compile(r"^(line|points|panel) \d+$")
+    curves = unique(c for p in panels for c in p["series"] if not generic.match(c))
+    titles = unique(p["panel"] for p in panels if not generic.match(p["panel"]))
+    parts = []
+    if curves:
+        parts.append(
+            "Curves: " + ", ".join(curves[:most]) + (", ..." if len(curves) > most else "")
+        )
+    if len(titles) > 1:
+        parts.append(
+            "Panels: " + "; ".join(titles[:most]) + ("; ..." if len(titles) > most else "")
+        )
+    return ". ".join(parts)
+
+
+def caption_of(png_path) -> str:
+    """The caption recorded beside a figure (its ``.json``), with what it compares, or ``""``."""
+    meta_path = Path(png_path).with_suffix(".json")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, ValueError):
+        return ""
+    caption = str(meta.get("caption", ""))
+    compared = str(meta.get("compared", ""))
+    if caption and compared:
+        return f"{caption.rstrip('.')}. {compared}."
+    return caption or compared
