@@ -22,7 +22,8 @@ from scipy.integrate import solve_ivp
 
 from powerassist.core.sweep import run_sweep
 from powerassist.diagrams.arm_batch import warm_up
-from powerassist.studies.nlpdc_dynamic import NlpdcConfig, _sweep
+from powerassist.diagrams.arm_closed_loop import settling_of_samples
+from powerassist.studies.nlpdc_dynamic import NlpdcConfig, sweep_case
 from powerassist.systems.arm.arm_control import max_force_activations
 from powerassist.systems.arm.arm_controllers import PAPER_GAINS, desired_positions
 from powerassist.systems.arm.arm_dynamics import (
@@ -41,7 +42,8 @@ FULL_GRID = 2 * 31 * 360
 
 
 def baseline_case(method, theta2_deg, theta_des_deg, p, lim, rtol):
-    """One case with scipy: RK45 with dense output, settling from a 1 ms grid."""
+    """One case with scipy: RK45 with dense output, settling from its 1 ms samples (the study's
+    settling_of_samples, so both sides compute the metric alike)."""
     q0 = np.radians([0.0, theta2_deg])
     Xd = desired_positions(q0, np.radians(theta_des_deg), DIST)
 
@@ -56,8 +58,7 @@ def baseline_case(method, theta2_deg, theta_des_deg, p, lim, rtol):
     ts = np.arange(0.0, DURATION + 5e-4, 1e-3)
     y = sol.sol(ts)
     err = np.hypot(*(Xd[0] - forward_kinematics(y[:2].T, p.lengths)).T)
-    out = np.nonzero(err > 0.02 * DIST)[0]
-    return ts[min(out[-1] + 1, len(ts) - 1)]
+    return settling_of_samples(err, 1e-3, 0.02 * DIST)[0]
 
 
 def main():
@@ -93,7 +94,7 @@ def main():
     ours, base, full = [], [], []
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        run_sweep(_sweep, cases(args.theta2, args.step), desc="powerassist sweep (sample)")
+        run_sweep(sweep_case, cases(args.theta2, args.step), desc="powerassist sweep (sample)")
         ours.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         for m in ("pdc", "nlpdc"):
@@ -103,7 +104,7 @@ def main():
         base.append(time.perf_counter() - t0)
         if not args.no_full:
             t0 = time.perf_counter()
-            run_sweep(_sweep, cases(cfg.theta2_deg, 1.0), desc="powerassist sweep (full grid)")
+            run_sweep(sweep_case, cases(cfg.theta2_deg, 1.0), desc="powerassist sweep (full grid)")
             full.append(time.perf_counter() - t0)
     t_ours, t_base = statistics.median(ours), statistics.median(base)
     r_ours, r_base = n_runs / t_ours, n_runs / t_base

@@ -11,7 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
+from pydrake.trajectories import PiecewisePolynomial
 
 from powerassist.core.validation import as_array, positive
 from powerassist.systems.arm.arm_controllers import (
@@ -239,18 +240,39 @@ def simulate_arms(
     diagram.GetInputPort("desired_position").FixValue(ctx, X_des.ravel())
     integ = sim.get_mutable_integrator()
     integ.set_target_accuracy(accuracy)
-    if log is not None:
-        sim.set_monitor(_arm_logger(diagram, log, p, np.asarray(X_des)))
+    logger = _arm_logger(diagram, log, p, np.asarray(X_des)) if log is not None else None
+    # a plant without continuous state (an FMU as Co-Simulation) has no dense output: its
+    # state is recorded at every step (its communication points) and held in between
+    discrete = diagram.num_continuous_states() == 0
+    samples = []
+
+    def monitor(context):
+        if discrete:
+            samples.append(
+                (context.get_time(), diagram.GetOutputPort("state").Eval(context).copy())
+            )
+        return logger(context) if logger is not None else EventStatus.Succeeded()
+
+    if logger is not None or discrete:
+        sim.set_monitor(monitor)
     sim.Initialize()
-    integ.StartDenseIntegration()
+    if not discrete:
+        integ.StartDenseIntegration()
     try:
         sim.AdvanceTo(t_final)
     except (RuntimeError, ValueError) as err:
-        integ.StopDenseIntegration()
+        if not discrete:
+            integ.StopDenseIntegration()
         raise RuntimeError(
             f"{diagram.get_name()}: simulation failed at t = {ctx.get_time():.4f} s: {err}"
         ) from err
-    traj = integ.StopDenseIntegration()
+    if discrete:
+        last = dict(samples)  # the last sample at each time (the state after its update)
+        times = np.array([*last, t_final + 1.0])
+        values = np.column_stack([*last.values(), samples[-1][1]])
+        traj = PiecewisePolynomial.ZeroOrderHold(times, values)
+    else:
+        traj = integ.StopDenseIntegration()
     return ArmRun(diagram, traj, np.array(X_des), x0, t_final, p)
 
 
@@ -304,3 +326,39 @@ def settling(run: ArmRun, dist: float, band: float = 0.02, dt: float = 1e-3):
 
     out = settling_rows(err, dt, band * dist)
     return out[:, 0], out[:, 1]
+
+
+def settling_over_directions(
+    method: str,
+    theta2_deg: float,
+    step_deg: float,
+    dist: float,
+    duration: float,
+    tol: float,
+    engine: str = "compiled",
+):
+    """Settling times (s) and total errors (m s) of steps in every direction at theta = (0, theta2).
+
+    The NLPDC paper's Fig. 8/9 case: from rest at ``(0, theta2_deg)`` deg, a step of ``dist`` m
+    towards ``theta_des = 0, step_deg, ... < 360`` deg, ``duration`` s. ``engine="compiled"``:
+    :func:`~powerassist.diagrams.arm_batch.simulate_settling` (per-arm Dormand-Prince,
+    ``rtol = tol``, ``atol = tol / 100``); ``"drake"``: one Drake ensemble diagram (RK3 at
+    accuracy ``tol``) and :func:`settling`.
+    """
+    from powerassist.systems.arm.arm_controllers import desired_positions
+
+    if engine not in ("compiled", "drake"):
+        raise ValueError(
+            f"settling_over_directions: engine must be 'compiled' or 'drake'; got {engine!r}"
+        )
+    step_deg = positive([step_deg], "settling_over_directions: step_deg [deg]", 1)[0]
+    th = np.radians(np.arange(0.0, 360.0, step_deg))
+    q0 = np.tile(np.radians([0.0, theta2_deg]), (len(th), 1))
+    Xd = desired_positions(q0, th, dist)
+    if engine == "compiled":
+        from powerassist.diagrams.arm_batch import simulate_settling
+
+        r = simulate_settling(method, q0, Xd, duration, dist, rtol=tol, atol=tol * 1e-2)
+        return r.st, r.errtot
+    run = simulate_arms(make_arm_diagram(method, len(th)), q0, Xd, duration, tol)
+    return settling(run, dist)

@@ -94,17 +94,10 @@ def _diagram(app_name, gain, user, plant="native"):
     the process by ~2 MB per case; ``simulate_fspac`` resets the reused diagram's Context.
     """
     from powerassist.diagrams.fspac_door import make_fspac_door_diagram
+    from powerassist.diagrams.plants import make_plant
 
     app = door_apparatus(app_name)
-    if plant in ("fmu", "fmu3"):
-        from powerassist.fmus.build import ensure_fmu
-        from powerassist.systems.door.fmu_door_plant import FmuDoorPlant
-
-        fmu = ensure_fmu("door", fmi_version="3.0" if plant == "fmu3" else "2.0")
-        return make_fspac_door_diagram(app, gain, user, plant=FmuDoorPlant(app.plant, fmu))
-    if plant == "native":
-        return make_fspac_door_diagram(app, gain, user)
-    raise ValueError(f"plant must be 'native', 'fmu' or 'fmu3'; got {plant!r}")
+    return make_fspac_door_diagram(app, gain, user, plant=make_plant("door", plant, app.plant))
 
 
 def _sign_changes(x, deadband):
@@ -132,11 +125,9 @@ def run(
     from powerassist.core.sweep import run_sweep
 
     cfg = config or (FspacDoorConfig.quick() if quick else FspacDoorConfig())
-    if plant in ("fmu", "fmu3"):
-        from powerassist.fmus.build import ensure_fmu
+    from powerassist.diagrams.plants import plant_fmu
 
-        # build once here, not in every worker
-        ensure_fmu("door", fmi_version="3.0" if plant == "fmu3" else "2.0")
+    plant_fmu("door", plant)  # checks the kind; builds the FMU here once, not in every worker
     cases = {}
     for a in APPARATUS:
         for u in INPUTS:

@@ -56,7 +56,8 @@ class InfnormConfig:
     response_time: float = 2.0  # s
     sweep_time: float = 0.3  # s: the peaks are at the step (t = 0) or within 0.05 s
     dt: float = 1e-3  # s, evaluation grid of the dense output
-    plant: str = "native"  # of the single (Figs. 5-6) runs: "native", "multibody" (URDF) or "fmu"
+    # the plant of the single (Figs. 5-6) runs: a kind of diagrams.plants.make_plant("arm", ...)
+    plant: str = "native"
 
     @classmethod
     def quick(cls):
@@ -111,7 +112,7 @@ def run(
     config: InfnormConfig | None = None, quick: bool = False, *, plant: str | None = None
 ) -> Results:
     """Time responses (single runs, on ``plant``) and the Fig. 7 sweeps (native ensembles)."""
-    from powerassist.studies.nlpdc_dynamic import _plant
+    from powerassist.diagrams.plants import make_plant
 
     cfg = config or (InfnormConfig.quick() if quick else InfnormConfig())
     if plant is not None:
@@ -127,7 +128,7 @@ def run(
         for m in ("two_norm", "infinity_norm"):
             r = simulate_arms(
                 make_arm_diagram(
-                    m, 1, limit_mode=mode, tau_max=cfg.tau_limit, plant=_plant(cfg.plant)
+                    m, 1, limit_mode=mode, tau_max=cfg.tau_limit, plant=make_plant("arm", cfg.plant)
                 ),
                 q0,
                 Xd,

@@ -55,57 +55,30 @@ class NlpdcConfig:
     rtol_pdc: float = 1e-8
     rtol_nlpdc: float = 1e-7
     accuracy: float = 1e-6
-    plant: str = (
-        "native"  # of the single (Fig. 7) runs: "native" or "multibody" (MultibodyPlant from URDF)
-    )
+    # the plant of the single (Fig. 7) runs: a kind of diagrams.plants.make_plant("arm", ...)
+    # ("native", "multibody", "fmu", "fmu3", "cs" or an .fmu path)
+    plant: str = "native"
 
     @classmethod
     def quick(cls):
         return cls(theta2_deg=(15, 75, 135), theta_des_step_deg=10.0)
 
 
-def _sweep(args):
-    """One theta2 of the grid: all directions of one method as one batch (or one Drake ensemble)."""
-    method, theta2_deg, step_deg, dist, duration, tol, engine = args
-    from powerassist.systems.arm.arm_controllers import desired_positions
+def sweep_case(args):
+    """One case of the grid for :func:`~powerassist.core.sweep.run_sweep`: one theta2, all directions.
 
-    th = np.radians(np.arange(0.0, 360.0, step_deg))
-    q0 = np.tile(np.radians([0.0, theta2_deg]), (len(th), 1))
-    Xd = desired_positions(q0, th, dist)
-    if engine == "compiled":
-        from powerassist.diagrams.arm_batch import simulate_settling
+    ``args = (method, theta2_deg, step_deg, dist, duration, tol, engine)``; see
+    :func:`~powerassist.diagrams.arm_closed_loop.settling_over_directions`.
+    """
+    from powerassist.diagrams.arm_closed_loop import settling_over_directions
 
-        r = simulate_settling(method, q0, Xd, duration, dist, rtol=tol, atol=tol * 1e-2)
-        st, et = r.st, r.errtot
-    elif engine == "drake":
-        from powerassist.diagrams.arm_closed_loop import make_arm_diagram, settling, simulate_arms
-
-        run = simulate_arms(make_arm_diagram(method, len(th)), q0, Xd, duration, tol)
-        st, et = settling(run, dist)
-    else:
-        raise ValueError(f"nlpdc_dynamic: engine must be 'compiled' or 'drake'; got {engine!r}")
+    st, et = settling_over_directions(*args)
     return {"st": st.tolist(), "errtot": et.tolist()}
-
-
-def _plant(name: str):
-    """``None`` (the native ``TwoLinkArmPlant``) or the MultibodyPlant version, for one arm."""
-    if name == "native":
-        return None
-    if name == "multibody":
-        from powerassist.systems.arm.multibody_arm_plant import MultibodyArmPlant
-
-        return MultibodyArmPlant()
-    if name in ("fmu", "fmu3"):
-        from powerassist.fmus.build import ensure_fmu
-        from powerassist.systems.arm.fmu_arm_plant import FmuArmPlant
-
-        version = "3.0" if name == "fmu3" else "2.0"
-        return FmuArmPlant(None, ensure_fmu("two_link_arm", fmi_version=version))
-    raise ValueError(f"plant must be 'native', 'multibody', 'fmu' or 'fmu3'; got {name!r}")
 
 
 def _single(method, dist, duration, log=None, plant="native"):
     from powerassist.diagrams.arm_closed_loop import make_arm_diagram, simulate_arms
+    from powerassist.diagrams.plants import make_plant
     from powerassist.systems.arm.arm_controllers import desired_positions
     from powerassist.systems.arm.arm_dynamics import forward_kinematics
 
@@ -114,7 +87,7 @@ def _single(method, dist, duration, log=None, plant="native"):
     if log is not None:
         log.begin_run(f"fig7_{method}")  # topics /fig7_pdc/arm0/..., /fig7_nlpdc/arm0/...
     run = simulate_arms(
-        make_arm_diagram(method, 1, plant=_plant(plant)), q0, Xd, duration, 1e-8, log=log
+        make_arm_diagram(method, 1, plant=make_plant("arm", plant)), q0, Xd, duration, 1e-8, log=log
     )
     ts = np.arange(0.0, duration + 5e-4, 1e-3)
     X = np.array([forward_kinematics(run.states(t)[:, :2], run.params.lengths)[0] for t in ts])
@@ -181,7 +154,7 @@ def run(
 
         warm_up()  # compile once here; forked workers inherit the compiled kernels
     res = run_sweep(
-        _sweep,
+        sweep_case,
         cases,
         store=store,
         executor=executor,

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from powerassist.core.results import Check, Results
-from powerassist.systems.arm.arm_kinematics import joint_torque_direction
+from powerassist.systems.arm.nonredundant_arm import max_force_two_actuators
 
 NAME = "nonredundant"
 TITLE = "Non-redundant arms: mono-mono vs mono-bi, statics and tracking with a disturbance"
@@ -54,67 +54,28 @@ class NonredundantConfig:
 
 
 def static_max_force(theta_f, q, lengths, limit: float, configuration: str):
-    """Largest force (N) in direction ``theta_f`` (rad) with two actuators of ``limit`` Nm."""
-    b = joint_torque_direction(theta_f, q, lengths)
-    with np.errstate(divide="ignore"):
-        if configuration == "mono-mono":  # |T1| <= tau1^m, |T2| <= tau2^m  (E.7)-(E.8)
-            return np.minimum(limit / np.abs(b[..., 0]), limit / np.abs(b[..., 1]))
-        # |T2| <= tau3^m, |T1 - T2| <= tau1^m  (E.9)-(E.10)
-        return np.minimum(limit / np.abs(b[..., 1]), limit / np.abs(b[..., 0] - b[..., 1]))
+    """Largest force (N) in direction ``theta_f`` (rad) with two actuators of ``limit`` Nm.
+
+    :func:`powerassist.systems.arm.nonredundant_arm.max_force_two_actuators`.
+    """
+    return max_force_two_actuators(theta_f, q, lengths, limit, configuration)
 
 
 def simulate_tracking(configuration: str, cfg: NonredundantConfig):
-    """The Fig. E.6 run: time (s), desired and actual joint angles (rad), joint torques (Nm)."""
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.controllers import PidController
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import Adder, LogVectorOutput
+    """The Fig. E.6 run with the study's parameters
+    (:func:`powerassist.diagrams.nonredundant_tracking.simulate_tracking`)."""
+    from powerassist.diagrams.nonredundant_tracking import simulate_tracking as simulate
 
-    from powerassist.systems.arm.arm_dynamics import TwoLinkArmParameters
-    from powerassist.systems.arm.nonredundant_arm import (
-        CartesianCubicPathSource,
-        NonRedundantSaturation,
-        TipForceDisturbance,
-        inverse_kinematics,
+    return simulate(
+        configuration,
+        inertia=cfg.inertia,
+        damping=cfg.damping,
+        pid=cfg.pid,
+        limit=cfg.dynamic_limit,
+        duration=cfg.duration,
+        disturbance_N=cfg.disturbance_N,
+        disturbance_window=cfg.disturbance_window,
     )
-    from powerassist.systems.arm.two_link_arm_plant import TwoLinkArmPlant
-
-    p = TwoLinkArmParameters(inertias=(cfg.inertia,) * 2, joint_damping=(cfg.damping,) * 2)
-    kp, ki, kd = cfg.pid
-    b = DiagramBuilder()
-    pl = b.AddNamedSystem("plant", TwoLinkArmPlant(p))
-    src = b.AddNamedSystem("path", CartesianCubicPathSource(1.0, 1.8, 5.0, p.lengths))
-    pid = b.AddNamedSystem("pid", PidController(np.full(2, kp), np.full(2, ki), np.full(2, kd)))
-    sat = b.AddNamedSystem(
-        "saturation", NonRedundantSaturation(configuration, (cfg.dynamic_limit,) * 2)
-    )
-    dist = b.AddNamedSystem(
-        "disturbance",
-        TipForceDisturbance([0.0, cfg.disturbance_N], *cfg.disturbance_window, p.lengths),
-    )
-    add = b.AddSystem(Adder(2, 2))
-    b.Connect(pl.GetOutputPort("state"), pid.get_input_port_estimated_state())
-    b.Connect(src.get_output_port(0), pid.get_input_port_desired_state())
-    b.Connect(pid.get_output_port_control(), sat.GetInputPort("desired_joint_torque"))
-    b.Connect(sat.GetOutputPort("joint_torque"), add.get_input_port(0))
-    b.Connect(pl.GetOutputPort("state"), dist.GetInputPort("state"))
-    b.Connect(dist.get_output_port(0), add.get_input_port(1))
-    b.Connect(add.get_output_port(0), pl.GetInputPort("joint_torque"))
-    logs = {
-        "x": LogVectorOutput(pl.GetOutputPort("state"), b, 0.01),
-        "xd": LogVectorOutput(src.get_output_port(0), b, 0.01),
-        "Td": LogVectorOutput(pid.get_output_port_control(), b, 0.01),
-        "T": LogVectorOutput(sat.GetOutputPort("joint_torque"), b, 0.01),
-    }
-    d = b.Build()
-    sim = Simulator(d)
-    ctx = sim.get_mutable_context()
-    q0 = inverse_kinematics(np.array([1.0, 0.0]), p.lengths)
-    pl.set_arm_states(pl.GetMyMutableContextFromRoot(ctx), np.r_[q0, 0.0, 0.0])
-    sim.AdvanceTo(cfg.duration)
-    out = {k: lg.FindLog(ctx).data() for k, lg in logs.items()}
-    out["t"] = logs["x"].FindLog(ctx).sample_times()
-    return out
 
 
 def run(config: NonredundantConfig | None = None, quick: bool = False) -> Results:
@@ -179,8 +140,8 @@ def run(config: NonredundantConfig | None = None, quick: bool = False) -> Result
         None,
         "|theta1 error| at the end of the run",
     )
-    from powerassist.systems.arm.arm_kinematics import jacobian
-    from powerassist.systems.arm.nonredundant_arm import cubic_path, inverse_kinematics
+    from powerassist.systems.arm.arm_kinematics import inverse_kinematics, jacobian
+    from powerassist.systems.arm.nonredundant_arm import cubic_path
 
     x3 = cubic_path(cfg.disturbance_window[0], 1.0, 1.8, 5.0)[0]
     q3 = inverse_kinematics(np.array([x3, 0.0]), (1.0, 1.0))

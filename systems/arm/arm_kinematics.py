@@ -248,3 +248,18 @@ def joint_torque_from_actuators(actuator_torque) -> np.ndarray:
     return np.stack(
         actuator_to_joint_torque_entries(tau[..., 0], tau[..., 1], tau[..., 2]), axis=-1
     )
+
+
+def inverse_kinematics(X, lengths=(1.0, 1.0), elbow: float = 1.0):
+    """Joint angles (rad) for end-effector ``X`` (m, shape ``(..., 2)``); ``elbow`` +1 or -1 picks the branch."""
+    X = as_array(X, "inverse_kinematics: X [m]", last_dim=2)
+    if elbow not in (1, -1):
+        raise ValueError(f"inverse_kinematics: elbow must be +1 or -1; got {elbow!r}")
+    l1, l2 = check_lengths(lengths)
+    x, y = X[..., 0], X[..., 1]
+    c2 = (x * x + y * y - l1 * l1 - l2 * l2) / (2 * l1 * l2)
+    if np.any(np.abs(c2) > 1):
+        raise ValueError(f"inverse_kinematics: target {X} is outside the workspace")
+    t2 = elbow * np.arccos(c2)
+    t1 = np.arctan2(y, x) - np.arctan2(l2 * np.sin(t2), l1 + l2 * np.cos(t2))
+    return np.stack([t1, t2], -1)

@@ -9,7 +9,11 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
 from powerassist.systems.arm.arm_dynamics import TwoLinkArmParameters
+from powerassist.systems.fmi.fmu_co_simulation_system import FmuCoSimulationSystem
 from powerassist.systems.fmi.fmu_model_exchange_system import FmuModelExchangeSystem
+
+#: The FMU's state variables, in the order of :data:`STATE_NAMES`.
+FMU_STATES = ("q1", "q2", "qd1", "qd2")
 
 
 def arm_fmu_parameters(p: TwoLinkArmParameters) -> dict[str, float]:
@@ -77,8 +81,59 @@ class FmuArmPlant(Diagram):
         return self._p
 
     def set_arm_states(self, context, x) -> None:
-        """Set ``(theta1, theta2, theta1_dot, theta2_dot)`` in this diagram's context."""
+        """Set the state (``theta1, theta2, theta1_dot, theta2_dot``) in this diagram's context."""
         self._fmu.set_continuous_state(
             self.GetMutableSubsystemContext(self._fmu, context),
             np.asarray(x, dtype=float).reshape(4),
+        )
+
+
+class FmuArmPlantCoSimulation(Diagram):
+    """The arm FMU as Co-Simulation (``doStep`` every ``step`` s), with the ports of ``TwoLinkArmPlant``.
+
+    Inputs are sampled at the communication points, outputs held in between, so the result
+    differs from the native plant by an error that shrinks with ``step``. One arm.
+    """
+
+    def __init__(self, params: TwoLinkArmParameters | None, fmu_path: Path, step: float):
+        super().__init__()
+        self._p = params or TwoLinkArmParameters()
+        self.num_arms = 1
+        b = DiagramBuilder()
+        fmu = b.AddNamedSystem(
+            "fmu",
+            FmuCoSimulationSystem(
+                fmu_path,
+                step,
+                inputs=["T1", "T2"],
+                outputs=[*FMU_STATES, "x", "y", "xdot", "ydot"],
+                parameters=arm_fmu_parameters(self._p),
+            ),
+        )
+        self._fmu = fmu
+        demux = b.AddSystem(Demultiplexer(2))
+        b.ExportInput(demux.get_input_port(0), "joint_torque")
+        b.Connect(demux.get_output_port(0), fmu.GetInputPort("T1"))
+        b.Connect(demux.get_output_port(1), fmu.GetInputPort("T2"))
+        for name, vars_ in (
+            ("state", FMU_STATES),
+            ("end_effector_position", ("x", "y")),
+            ("end_effector_velocity", ("xdot", "ydot")),
+        ):
+            mux = b.AddSystem(Multiplexer(len(vars_)))
+            for i, v in enumerate(vars_):
+                b.Connect(fmu.GetOutputPort(v), mux.get_input_port(i))
+            b.ExportOutput(mux.get_output_port(0), name)
+        b.BuildInto(self)
+
+    @property
+    def params(self) -> TwoLinkArmParameters:
+        return self._p
+
+    def set_arm_states(self, context, x) -> None:
+        """Restart the FMU at ``(theta1, theta2, theta1_dot, theta2_dot)``."""
+        x = np.asarray(x, dtype=float).reshape(4)
+        self._fmu.reinitialize(
+            self.GetMutableSubsystemContext(self._fmu, context),
+            dict(zip(FMU_STATES, x, strict=True)),
         )

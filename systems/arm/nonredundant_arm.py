@@ -5,8 +5,23 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from powerassist.systems.arm.arm_kinematics import jacobian
+from powerassist.systems.arm.arm_kinematics import (
+    inverse_kinematics,
+    jacobian,
+    joint_torque_direction,
+)
 from powerassist.systems.ports import eval_input
+
+__all__ = [
+    "CONFIGURATIONS",
+    "CartesianCubicPathSource",
+    "NonRedundantSaturation",
+    "TipForceDisturbance",
+    "cubic_path",
+    "inverse_kinematics",
+    "max_force_two_actuators",
+    "saturate",
+]
 
 CONFIGURATIONS = ("mono-mono", "mono-bi")
 
@@ -28,6 +43,21 @@ def saturate(T_des, configuration: str, tau_max=(1.0, 1.0)):
         t1 = np.clip(T_des[..., 0] - t3, -m_a, m_a)
         return np.stack([t1, t3], -1), np.stack([t1 + t3, t3], -1)
     raise ValueError(f"configuration must be one of {CONFIGURATIONS}; got {configuration!r}")
+
+
+def max_force_two_actuators(theta_f, q, lengths, limit: float, configuration: str):
+    """Largest force (N) in direction ``theta_f`` (rad) with two actuators of ``limit`` Nm.
+
+    mono-mono: ``|T1| <= tau1^m``, ``|T2| <= tau2^m`` (thesis (E.7)-(E.8)); mono-bi:
+    ``|T2| <= tau3^m``, ``|T1 - T2| <= tau1^m`` (E.9)-(E.10).
+    """
+    if configuration not in CONFIGURATIONS:
+        raise ValueError(f"configuration must be one of {CONFIGURATIONS}; got {configuration!r}")
+    b = joint_torque_direction(theta_f, q, lengths)
+    with np.errstate(divide="ignore"):
+        if configuration == "mono-mono":
+            return np.minimum(limit / np.abs(b[..., 0]), limit / np.abs(b[..., 1]))
+        return np.minimum(limit / np.abs(b[..., 1]), limit / np.abs(b[..., 0] - b[..., 1]))
 
 
 class NonRedundantSaturation(LeafSystem):
@@ -64,18 +94,6 @@ def cubic_path(t, x0, xf, tf):
         6 * d * t / tf**2 - 6 * d * t**2 / tf**3,
         6 * d / tf**2 - 12 * d * t / tf**3,
     )
-
-
-def inverse_kinematics(X, lengths, elbow: float = 1.0):
-    """Joint angles (rad) for end-effector ``X`` (m); ``elbow`` +1 or -1 picks the branch."""
-    l1, l2 = lengths
-    x, y = X[..., 0], X[..., 1]
-    c2 = (x * x + y * y - l1 * l1 - l2 * l2) / (2 * l1 * l2)
-    if np.any(np.abs(c2) > 1):
-        raise ValueError(f"inverse_kinematics: target {X} is outside the workspace")
-    t2 = elbow * np.arccos(c2)
-    t1 = np.arctan2(y, x) - np.arctan2(l2 * np.sin(t2), l1 + l2 * np.cos(t2))
-    return np.stack([t1, t2], -1)
 
 
 class CartesianCubicPathSource(LeafSystem):

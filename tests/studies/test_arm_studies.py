@@ -83,7 +83,7 @@ def test_nlpdc_grid_engines_agree():
         assert a.metrics[f"st_max_{m}"] == pytest.approx(b.metrics[f"st_max_{m}"], abs=1e-3)
         assert a.metrics[f"errconf_{m}"] == pytest.approx(b.metrics[f"errconf_{m}"], rel=1e-3)
     with pytest.raises(ValueError, match="engine must be"):
-        nlpdc_dynamic._sweep(("pdc", 30, 90.0, 0.01, 3.0, 1e-6, "gpu"))
+        nlpdc_dynamic.sweep_case(("pdc", 30, 90.0, 0.01, 3.0, 1e-6, "gpu"))
 
 
 @pytest.mark.parametrize("k", [1, 2, 3])
