@@ -193,6 +193,7 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         if needed or self._disc_in:
             self.DeclarePerStepUnrestrictedUpdateEvent(self._on_step)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._on_initialize)
+        self._fast_out = {}
         self._fast = self._fast_calls() if fast else None
 
     # ---- the FMI life cycle ------------------------------------------------------------------
@@ -403,8 +404,18 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
             self._set_input(n, self._input_value(context, n))
 
     def _get(self, context, name):
-        self._sync(context, self._deps[name])  # only the inputs this output depends on
         p = self._pout[name]
+        # the fast read only for outputs that depend on no input: evaluating inputs from an
+        # output would close algebraic loops through the diagram
+        raw = self._fast_out.get(name) if self._fast is not None and not self._deps[name] else None
+        if raw is not None and self._push_fast(context, inputs=False):
+            fn, vr, buf, n = raw
+            args = (self._fmu.component, vr, 1, buf) + ((n,) if self._fmi3 else ())
+            if fn(*args) <= 1:
+                v = np.array(buf[:n], dtype=float)
+                if np.all(np.isfinite(v)):
+                    return v
+        self._sync(context, self._deps[name])  # only the inputs this output depends on
         try:
             v = p.get(self._fmu)
         except Exception as err:
@@ -459,9 +470,20 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         self._n_in_values = sum(sizes)
         self._in_buf = (ctypes.c_double * max(self._n_in_values, 1))()
         self._xview = np.ctypeslib.as_array(self._xbuf)
+        get_real = funcs.get("fmi3GetFloat64" if self._fmi3 else "fmi2GetReal")
+        self._fast_out = {
+            n: (
+                get_real,
+                (ctypes.c_uint * 1)(p.value_reference),
+                (ctypes.c_double * p.size)(),
+                p.size,
+            )
+            for n, p in self._pout.items()
+            if p.type in ("Real", "Float64") and get_real is not None
+        }
         return (self._fmi3, *(funcs[n] for n in names))
 
-    def _push_fast(self, context) -> bool:
+    def _push_fast(self, context, inputs=True) -> bool:
         if self._mode != "continuous":
             return False
         fmi3, set_time, set_x, set_real, _, _ = self._fast
@@ -472,7 +494,7 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
             self._xview[: self._nx] = context.get_continuous_state_vector().CopyToVector()
             if set_x(c, self._xbuf, self._nx) > 1:
                 return False
-        if self._cont_in:
+        if self._cont_in and inputs:
             k = 0
             for n in self._cont_in:
                 try:

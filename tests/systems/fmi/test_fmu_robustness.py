@@ -1,0 +1,169 @@
+"""FMU wrappers: the public-API fallback, damaged FMUs, unzip folders, refusals (issues #9, #12)."""
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from powerassist.fmus.build import build_fmu
+from powerassist.systems.fmi.fmu_common import FmuError, live_folders
+from powerassist.systems.fmi.fmu_model_exchange_system import FmuModelExchangeSystem
+
+HERE = Path(__file__).resolve().parents[2]  # tests/
+
+
+@pytest.fixture(scope="module")
+def ball(tmp_path_factory):
+    return build_fmu(
+        HERE / "fmus" / "bouncing_ball", tmp_path_factory.mktemp("fmu") / "bouncing_ball.fmu", "3.0"
+    )
+
+
+def _run(system):
+    b = DiagramBuilder()
+    s = b.AddSystem(system)
+    lg = LogVectorOutput(s.GetOutputPort("h"), b, 1e-2)
+    sim = Simulator(b.Build())
+    sim.get_mutable_integrator().set_target_accuracy(1e-8)
+    sim.get_mutable_context().SetAccuracy(1e-8)
+    sim.Initialize()
+    sim.AdvanceTo(1.5)
+    out = lg.FindLog(sim.get_context()).data()[0].copy()
+    s.free()
+    return out
+
+
+def test_public_api_fallback_gives_identical_results(ball):
+    fast = FmuModelExchangeSystem(ball)
+    assert fast._fast is not None  # the private fmpy table is there (pinned range)
+    slow = FmuModelExchangeSystem(ball, fast=False)
+    assert slow._fast is None
+    np.testing.assert_array_equal(_run(fast), _run(slow))
+
+
+def test_unzip_folders_are_removed_when_freed(ball):
+    before = live_folders()
+    systems = [FmuModelExchangeSystem(ball) for _ in range(3)]
+    new = live_folders() - before
+    assert len(new) == 3 and all(Path(f).is_dir() for f in new)
+    for s in systems:
+        s.free()
+    assert not (live_folders() & new) and not any(Path(f).exists() for f in new)
+
+
+def _damage(src: Path, dst: Path, how: str) -> Path:
+    data = bytearray(src.read_bytes())
+    with zipfile.ZipFile(src) as zf:
+        info = zf.getinfo("modelDescription.xml")
+    # the member's data starts after its local header (30 bytes + name + extra)
+    start = info.header_offset + 30 + len(info.filename) + len(info.extra)
+    if how == "crc":  # stored the same length, one byte changed: a bad CRC
+        data[start + 10] ^= 0x01
+    else:  # garbage in the deflate stream: a zlib error
+        data[start : start + 8] = b"\xff" * 8
+    dst.write_bytes(bytes(data))
+    return dst
+
+
+@pytest.mark.parametrize("how", ["crc", "zlib"])
+def test_damaged_model_description_is_an_fmu_error(ball, tmp_path, how):
+    from powerassist.app.cli import main
+
+    bad = _damage(ball, tmp_path / "damaged.fmu", how)
+    assert zipfile.is_zipfile(bad)  # the zip itself is intact
+    with pytest.raises(FmuError, match=r"damaged\.fmu: .*modelDescription\.xml"):
+        FmuModelExchangeSystem(bad)
+    assert main(["fmu", "info", str(bad)]) == 2
+    assert main(["fmu", "simulate", str(bad)]) == 2
+
+
+def test_a_missing_interface_is_refused_cleanly(tmp_path, ball):
+    # an FMU with Co-Simulation only: Model Exchange is refused naming what it offers
+    src = zipfile.ZipFile(ball)
+    out = tmp_path / "cs_only.fmu"
+    with zipfile.ZipFile(out, "w") as zf:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                text = data.decode()
+                a = text.index("<ModelExchange")
+                b = text.index(">", a) + 1
+                data = (text[:a] + text[b:]).encode()
+            zf.writestr(item, data)
+    with pytest.raises(FmuError, match=r"has no Model Exchange interface.*offers Co-Simulation"):
+        FmuModelExchangeSystem(out)
+
+
+@pytest.mark.parametrize(
+    "args, says",
+    [
+        (["--stop-time", "inf"], "--stop-time must be a finite number"),
+        (["--stop-time", "nan"], "--stop-time must be a finite number"),
+        (["--stop-time", "-1"], "--stop-time must be after the start time"),
+        (["--step", "nan"], "--step must be a finite number"),
+        (["--step", "-0.1"], "--step must be > 0"),
+        (["--start", "e=abc"], "variable 'e' (Float64) takes a number; got 'abc'"),
+        (["--start", "h"], "--start expects NAME=VALUE"),
+        (["--start", "der(h)=1"], "cannot set 'der(h)'"),
+        (["--timeout", "0"], "--timeout must be > 0"),
+    ],
+    ids=[
+        "stop-inf",
+        "stop-nan",
+        "stop-negative",
+        "step-nan",
+        "step-negative",
+        "start-text",
+        "start-no-value",
+        "start-calculated",
+        "timeout-zero",
+    ],
+)
+def test_cli_bad_input_is_one_line_and_exit_2(ball, capsys, args, says):
+    from powerassist.app.cli import main
+
+    assert main(["fmu", "simulate", str(ball), *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert says in err and "\n" not in err and "Traceback" not in err
+
+
+def test_cli_step_not_dividing_the_stop_time_keeps_the_last_sample(ball, tmp_path, capsys):
+    from powerassist.app.cli import main
+
+    for step in ("3", "0.3"):  # larger than the stop time, and not dividing it
+        out = tmp_path / f"s{step}.csv"
+        assert (
+            main(
+                [
+                    "fmu",
+                    "simulate",
+                    str(ball),
+                    "--stop-time",
+                    "1",
+                    "--step",
+                    step,
+                    "--out",
+                    str(out),
+                ]
+            )
+            == 0
+        )
+        t = np.loadtxt(out, delimiter=",", skiprows=1, usecols=0, ndmin=1)
+        assert t[-1] == pytest.approx(1.0) and t[0] == 0.0
+        assert "does not divide the span" in capsys.readouterr().err
+
+
+def test_cli_an_integrator_that_cannot_advance_stops_with_an_error(capsys):
+    from powerassist.app.cli import main
+    from powerassist.fmus.build import ensure_fmu
+
+    # issue #12: 1e12 N on the door made the ME integrator crawl for ever; the minimum step
+    # (1e-9 of the span) stops it at once with a one-line error
+    door = ensure_fmu("door")
+    assert main(["fmu", "simulate", str(door), "--start", "actuator_force=1e12"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "simulation stopped at t = " in err and "minimum" in err and "\n" not in err
