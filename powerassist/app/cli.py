@@ -8,6 +8,7 @@
     powerassist analyze fspac --apparatus low|high [--gain K] [--vdtg v1,v2,v3,VGmax] [--out DIR]
     powerassist analyze MODULE:FACTORY --break-at SYSTEM.PORT [--operating-point MODULE:FUNC]
     powerassist diagram NAME [--svg|--png|--dot] [--depth N] [--out FILE]   a diagram's picture
+    powerassist replay out/STUDY/runs.mcap [--out DIR]   Meshcat replays of logged arm runs
     powerassist fmu info FMU | fmu simulate FMU [--interface me|cs] [--stop-time T] [--step H]
                                                 [--start NAME=VALUE ...] [--out FILE.csv]
 """
@@ -22,11 +23,23 @@ from pathlib import Path
 from powerassist import __version__
 
 
+def logging_studies() -> list[str]:
+    """The studies whose ``run`` takes a log (``--log``): those with single runs."""
+    import inspect
+
+    from powerassist.studies import all_studies
+
+    return [n for n, m in all_studies().items() if "log" in inspect.signature(m.run).parameters]
+
+
 def _cmd_studies(args) -> int:
     from powerassist.studies import all_studies
 
+    logs = set(logging_studies())
     for name, mod in all_studies().items():
-        print(f"{name}: {mod.TITLE}")
+        print(
+            f"{name}: {mod.TITLE}" + (" [--log: single runs to runs.mcap]" if name in logs else "")
+        )
         for art in mod.ARTEFACTS:
             print(f"    - {art}")
     return 0
@@ -71,10 +84,15 @@ def run_study(
         with McapLog(study_dir / "runs.mcap") as mlog:
             results = mod.run(quick=quick, log=mlog, **kwargs)
         print(f"{name}: {mlog.count} log messages -> {study_dir}/runs.mcap")
+        from powerassist.app.meshcat_replay import write_replays
+
+        for page in write_replays(study_dir / "runs.mcap", study_dir):
+            print(f"{name}: Meshcat replay -> {page}")
     else:
         if log:
             print(
-                f"{name}: this study has no single runs to log (--log applies to nlpdc_dynamic)",
+                f"{name}: this study has no single runs to log (--log applies to "
+                f"{', '.join(logging_studies())})",
                 file=sys.stderr,
             )
         results = mod.run(quick=quick, **kwargs)
@@ -182,7 +200,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--log",
         action="store_true",
-        help="write the single runs' signals to out/STUDY/runs.mcap (Foxglove)",
+        help="write the single runs' signals to out/STUDY/runs.mcap (Foxglove), for the studies "
+        "`powerassist studies` marks [--log]; arm studies also get Meshcat replays "
+        "(out/STUDY/replay_*.html)",
     )
     r.add_argument(
         "--plant",
@@ -205,6 +225,10 @@ def build_parser() -> argparse.ArgumentParser:
     from powerassist.app.diagram_cli import add_parser as add_diagram_parser
 
     add_diagram_parser(sub)
+
+    from powerassist.app.meshcat_replay import add_parser as add_replay_parser
+
+    add_replay_parser(sub)
 
     rep = sub.add_parser(
         "report", help="write DIR/REPORT.md and DIR/report.html from DIR/*/results.json"
