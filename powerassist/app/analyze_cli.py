@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from powerassist.app.cli_guard import positive_int
+
 DESCRIPTION = """\
 Linearise a closed loop from its Drake diagram, cut it at a connection and write Bode and
 Nyquist plots and margins.json.
@@ -75,7 +77,10 @@ def add_parser(sub) -> None:
         help="VD-TG parameters instead of the apparatus' (rad/s, rad/s, rad/s, N m s/rad)",
     )
     f.add_argument(
-        "--velocities", type=int, default=40, help="number of operating velocities (default 40)"
+        "--velocities",
+        type=positive_int,
+        default=40,
+        help="number of operating velocities (default 40)",
     )
     f.add_argument(
         "--no-validate", action="store_true", help="skip the validating non-linear simulations"

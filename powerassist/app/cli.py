@@ -136,7 +136,7 @@ def _cmd_run(args) -> int:
     from powerassist.app.cli_guard import check_out_dir, out_lock
     from powerassist.core.sweep import check_executor_spec
 
-    check_executor_spec(args.executor)  # before any work
+    check_executor_spec(args.executor, probe=True)  # before any work
     with out_lock(check_out_dir(args.out)):  # one run at a time per --out
         for name in names:
             verdicts = run_study(
@@ -156,8 +156,10 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_report(args) -> int:
+    from powerassist.app.cli_guard import check_results_files
     from powerassist.app.report import write_report
 
+    check_results_files(args.out)  # a corrupt results.json: one line naming it
     try:
         md, html = write_report(args.out)
     except FileNotFoundError as err:

@@ -45,8 +45,12 @@ class SweepInterrupted(KeyboardInterrupt):
     """Raised in the main process by SIGTERM (see :func:`terminate_as_interrupt`)."""
 
 
-def check_executor_spec(spec: str | None) -> str:
-    """Return ``spec`` normalised, or raise ``ValueError`` naming the allowed forms (no work done)."""
+def check_executor_spec(spec: str | None, probe: bool = False) -> str:
+    """Return ``spec`` normalised, or raise ``ValueError`` naming the allowed forms (no work done).
+
+    With ``probe``, a ``dask://`` scheduler must also accept a TCP connection within 3 s
+    (``RuntimeError`` otherwise), so an unreachable one is refused before any work.
+    """
     spec = spec or "local"
     if spec in ("local", "dask-local"):
         return spec
@@ -54,6 +58,15 @@ def check_executor_spec(spec: str | None) -> str:
         host, _, port = spec.removeprefix("dask://").rpartition(":")
         if not host or not port.isdigit() or not 0 < int(port) < 65536:
             raise ValueError(f"executor {spec!r}: expected dask://HOST:PORT with a port 1-65535")
+        if probe:
+            import socket
+
+            try:
+                socket.create_connection((host, int(port)), timeout=3).close()
+            except OSError as err:
+                raise RuntimeError(
+                    f"executor {spec!r}: no dask scheduler answers at {host}:{port} ({err})"
+                ) from err
         return spec
     raise ValueError(
         f"unknown executor {spec!r}; expected 'local', 'dask-local' or 'dask://HOST:PORT'"

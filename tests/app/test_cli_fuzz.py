@@ -1,0 +1,367 @@
+"""CLI fuzz (issue #12): bad input is one line on stderr and a non-zero exit, never a traceback.
+
+Every case runs ``main()`` in-process (fast) under a 20 s alarm (a hang counts as one), and a
+few run as subprocesses to check the real exit status and stderr. The figures the issue asks
+for: tracebacks 0, hangs 0, invalid input exiting 0: 0. ``python tests/app/test_cli_fuzz.py``
+prints them.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+from contextlib import redirect_stderr, redirect_stdout
+from pathlib import Path
+
+import pytest
+
+from powerassist.app.cli import main
+from powerassist.app.cli_guard import out_lock
+
+HANG_SECONDS = 20
+
+GOOD_RESULTS = {
+    "study": "tiny",
+    "title": "a hand-written results.json",
+    "metrics": {"x": 1.0},
+    "checks": {"x": {"document": 1.0, "comparison": "abs", "source": "here", "tolerance": 0.1}},
+}
+
+
+def _results_dir(tmp: Path, name: str, content: bytes) -> Path:
+    d = tmp / name
+    (d / "tiny").mkdir(parents=True)
+    (d / "tiny" / "results.json").write_bytes(content)
+    return d
+
+
+def _setup(tmp: Path) -> dict[str, str]:
+    """Files the cases point at; returns the placeholders of the argv templates."""
+    (tmp / "afile").write_text("not a folder\n")
+    bad = {
+        "trunc": b'{"study": "tiny", "metrics": {',
+        "list": b"[1, 2, 3]",
+        "number": b"123",
+        "null": b"null",
+        "string": b'"results"',
+        "empty": b"",
+        "utf8": b'{"study": "\xff\xfe"}',
+        "nometrics": b'{"study": "tiny"}',
+        "metricslist": b'{"study": "tiny", "metrics": [1, 2]}',
+        "studynum": b'{"study": 5, "metrics": {}}',
+        "badcheck": json.dumps(
+            {**GOOD_RESULTS, "checks": {"x": {"comparison": "bogus", "document": 1}}}
+        ).encode(),
+        "checkextra": json.dumps(
+            {**GOOD_RESULTS, "checks": {"x": {"document": 1, "comparison": "abs"}}}
+        ).encode(),
+        "checklist": json.dumps({**GOOD_RESULTS, "checks": [1]}).encode(),
+    }
+    places = {"tmp": str(tmp)}
+    for name, content in bad.items():
+        places[name] = str(_results_dir(tmp, f"res_{name}", content))
+    full = _results_dir(tmp, "res_full", json.dumps(GOOD_RESULTS).encode())
+    (full / "REPORT.md").symlink_to("/dev/full")  # a disk-full write
+    places["full"] = str(full)
+    (tmp / "locked").mkdir()
+    return places
+
+
+#: (id, argv template, whether the input is valid)
+CASES = [
+    # top level
+    ("no-command", [], False),
+    ("unknown-command", ["bogus"], False),
+    ("version", ["--version"], True),
+    # run: names, options, --out, executors
+    ("run-no-study", ["run"], False),
+    ("run-unknown-study", ["run", "nope", "--out", "{tmp}/o1"], False),
+    ("run-empty-study", ["run", "", "--out", "{tmp}/o1"], False),
+    ("run-unknown-flag", ["run", "biwi_max_force", "--bogus"], False),
+    ("run-bad-plant", ["run", "fspac_door", "--plant", "bogus"], False),
+    ("run-plant-for-all", ["run", "all", "--plant", "fmu", "--out", "{tmp}/o1"], False),
+    (
+        "run-plant-not-offered",
+        ["run", "biwi_max_force", "--plant", "fmu", "--out", "{tmp}/o9"],
+        False,
+    ),
+    (
+        "run-executor-bogus",
+        ["run", "biwi_max_force", "--executor", "bogus", "--out", "{tmp}/o2"],
+        False,
+    ),
+    (
+        "run-executor-empty-dask",
+        ["run", "fspac_door", "--executor", "dask://", "--out", "{tmp}/o2"],
+        False,
+    ),
+    (
+        "run-executor-no-port",
+        ["run", "fspac_door", "--executor", "dask://host", "--out", "{tmp}/o2"],
+        False,
+    ),
+    (
+        "run-executor-port-0",
+        ["run", "fspac_door", "--executor", "dask://h:0", "--out", "{tmp}/o2"],
+        False,
+    ),
+    (
+        "run-executor-port-word",
+        ["run", "fspac_door", "--executor", "dask://h:xx", "--out", "{tmp}/o2"],
+        False,
+    ),
+    (
+        "run-executor-unreachable",
+        ["run", "fspac_door", "--executor", "dask://127.0.0.1:9", "--out", "{tmp}/o2"],
+        False,
+    ),
+    ("run-executor-all-bogus", ["run", "all", "--executor", "gpu", "--out", "{tmp}/o2"], False),
+    ("run-out-is-file", ["run", "biwi_max_force", "--out", "{tmp}/afile"], False),
+    ("run-out-under-file", ["run", "biwi_max_force", "--out", "{tmp}/afile/sub"], False),
+    ("run-out-dev-full", ["run", "biwi_max_force", "--out", "/dev/full"], False),
+    ("run-out-dev-null-sub", ["run", "biwi_max_force", "--out", "/dev/null/x"], False),
+    ("run-out-unwritable", ["run", "biwi_max_force", "--out", "/proc/powerassist_out"], False),
+    ("run-out-sys", ["run", "biwi_max_force", "--out", "/sys/powerassist_out"], False),
+    ("run-out-locked", ["run", "biwi_max_force", "--out", "{tmp}/locked"], False),
+    ("run-all-out-locked", ["run", "all", "--out", "{tmp}/locked"], False),
+    # report: missing, corrupt and non-object results, disk full
+    ("report-nothing", ["report", "--out", "{tmp}/empty_dir"], False),
+    ("report-out-is-file", ["report", "--out", "{tmp}/afile"], False),
+    ("report-truncated-json", ["report", "--out", "{trunc}"], False),
+    ("report-json-list", ["report", "--out", "{list}"], False),
+    ("report-json-number", ["report", "--out", "{number}"], False),
+    ("report-json-null", ["report", "--out", "{null}"], False),
+    ("report-json-string", ["report", "--out", "{string}"], False),
+    ("report-empty-file", ["report", "--out", "{empty}"], False),
+    ("report-invalid-utf8", ["report", "--out", "{utf8}"], False),
+    ("report-no-metrics", ["report", "--out", "{nometrics}"], False),
+    ("report-metrics-list", ["report", "--out", "{metricslist}"], False),
+    ("report-study-number", ["report", "--out", "{studynum}"], False),
+    ("report-bad-comparison", ["report", "--out", "{badcheck}"], False),
+    ("report-check-no-source", ["report", "--out", "{checkextra}"], False),
+    ("report-checks-list", ["report", "--out", "{checklist}"], False),
+    ("report-disk-full", ["report", "--out", "{full}"], False),
+    ("report-unknown-flag", ["report", "--bogus"], False),
+    # analyze: option validation
+    ("analyze-nothing", ["analyze"], False),
+    ("analyze-no-apparatus", ["analyze", "fspac"], False),
+    ("analyze-bad-apparatus", ["analyze", "fspac", "--apparatus", "mid"], False),
+    (
+        "analyze-velocities-negative",
+        ["analyze", "fspac", "--apparatus", "low", "--velocities", "-3", "--out", "{tmp}/a1"],
+        False,
+    ),
+    (
+        "analyze-velocities-zero",
+        ["analyze", "fspac", "--apparatus", "low", "--velocities", "0", "--out", "{tmp}/a1"],
+        False,
+    ),
+    (
+        "analyze-velocities-word",
+        ["analyze", "fspac", "--apparatus", "low", "--velocities", "many"],
+        False,
+    ),
+    (
+        "analyze-velocities-float",
+        ["analyze", "fspac", "--apparatus", "low", "--velocities", "2.5"],
+        False,
+    ),
+    ("analyze-bad-plant", ["analyze", "fspac", "--apparatus", "low", "--plant", "bogus"], False),
+    # fmu: missing and damaged files, bad options
+    ("fmu-nothing", ["fmu"], False),
+    ("fmu-info-missing", ["fmu", "info", "{tmp}/missing.fmu"], False),
+    ("fmu-info-not-a-zip", ["fmu", "info", "{tmp}/afile"], False),
+    ("fmu-info-dev-null", ["fmu", "info", "/dev/null"], False),
+    ("fmu-info-a-folder", ["fmu", "info", "{tmp}"], False),
+    ("fmu-simulate-missing", ["fmu", "simulate", "{tmp}/missing.fmu"], False),
+    ("fmu-simulate-not-a-zip", ["fmu", "simulate", "{tmp}/afile", "--stop-time", "1"], False),
+    ("fmu-simulate-bad-interface", ["fmu", "simulate", "{tmp}/afile", "--interface", "xx"], False),
+    ("fmu-simulate-stop-word", ["fmu", "simulate", "{tmp}/afile", "--stop-time", "soon"], False),
+    # diagram
+    ("diagram-unknown", ["diagram", "no_such_diagram"], False),
+    ("diagram-bad-factory", ["diagram", "no.such.module:factory"], False),
+    ("diagram-bad-depth", ["diagram", "fspac_door", "--depth", "-2"], False),
+]
+
+#: The door FMU cases need the built FMU (the test session builds it on first use).
+FMU_CASES = [
+    ("fmu-stop-time-inf", ["--stop-time", "inf"]),
+    ("fmu-stop-time-nan", ["--stop-time", "nan"]),
+    ("fmu-stop-time-negative", ["--stop-time", "-1"]),
+    ("fmu-step-zero", ["--step", "0"]),
+    ("fmu-step-negative", ["--step", "-0.01"]),
+    ("fmu-step-nan", ["--step", "nan"]),
+    ("fmu-start-no-equals", ["--start", "door_inertia"]),
+    ("fmu-start-unknown-variable", ["--start", "no_such_variable=1"]),
+    ("fmu-start-not-a-number", ["--start", "door_inertia=abc"]),
+    ("fmu-start-nan", ["--start", "door_inertia=nan"]),
+    ("fmu-start-inf-inertia", ["--start", "door_inertia=inf"]),
+    ("fmu-start-negative-inertia", ["--start", "door_inertia=-5"]),
+    ("fmu-out-dev-full", ["--stop-time", "0.01", "--out", "/dev/full"]),
+    ("fmu-out-under-file", ["--stop-time", "0.01", "--out", "{tmp}/afile/x.csv"]),
+]
+
+
+class Hang(BaseException):
+    """Raised by the alarm: the case ran longer than HANG_SECONDS."""
+
+
+def run_case(argv: list[str]) -> dict:
+    """Run ``main(argv)`` in-process; what came out, and whether it hung or raised."""
+    out, err = io.StringIO(), io.StringIO()
+
+    def alarm(signum, frame):
+        raise Hang
+
+    old = signal.signal(signal.SIGALRM, alarm)
+    signal.alarm(HANG_SECONDS)
+    rc, escaped, hung = None, None, False
+    try:
+        with redirect_stdout(out), redirect_stderr(err):
+            rc = main(argv)
+    except SystemExit as exc:  # argparse's own exits
+        rc = exc.code if isinstance(exc.code, int) else 1
+        if not isinstance(exc.code, int | None):
+            err.write(str(exc.code) + "\n")
+    except Hang:
+        hung = True
+    except BaseException as exc:  # an exception out of main() is a traceback for the user
+        escaped = exc
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+    return {"rc": rc, "stderr": err.getvalue(), "escaped": escaped, "hung": hung}
+
+
+def _fill(argv, places):
+    return [a.format(**places) for a in argv]
+
+
+def _verdict(res: dict, valid: bool) -> str | None:
+    """None if the case behaved, else what went wrong."""
+    if res["hung"]:
+        return "hang"
+    if res["escaped"] is not None or "Traceback (most recent call last)" in res["stderr"]:
+        return f"traceback: {res['escaped']!r}"
+    if not valid and res["rc"] == 0:
+        return "invalid input exited 0"
+    if not valid:
+        lines = [ln for ln in res["stderr"].splitlines() if ln.strip()]
+        if not lines or not lines[-1].startswith("powerassist"):
+            return f"no one-line error: {res['stderr']!r}"
+        ours = [ln for ln in lines if not ln.startswith("usage:") and not ln.startswith(" ")]
+        if len(ours) != 1:
+            return f"more than one error line: {res['stderr']!r}"
+    return None
+
+
+@pytest.fixture(scope="module")
+def places(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("fuzz")
+    p = _setup(tmp)
+    with out_lock(tmp / "locked"):  # another run holds this --out
+        yield p
+
+
+@pytest.fixture(scope="module")
+def door_fmu():
+    from powerassist.fmus.build import ensure_fmu
+
+    return str(ensure_fmu("door"))
+
+
+@pytest.mark.parametrize(("argv", "valid"), [c[1:] for c in CASES], ids=[c[0] for c in CASES])
+def test_cli_case(argv, valid, places):
+    res = run_case(_fill(argv, places))
+    assert _verdict(res, valid) is None, _verdict(res, valid)
+
+
+@pytest.mark.parametrize("extra", [c[1] for c in FMU_CASES], ids=[c[0] for c in FMU_CASES])
+def test_cli_fmu_case(extra, places, door_fmu):
+    res = run_case(["fmu", "simulate", door_fmu, *_fill(extra, places)])
+    assert _verdict(res, False) is None, _verdict(res, False)
+
+
+def test_bad_executor_is_refused_before_any_work(places):
+    import time
+
+    t0 = time.perf_counter()
+    res = run_case(["run", "all", "--executor", "bogus", "--out", places["tmp"] + "/o3"])
+    assert res["rc"] == 2 and "unknown executor 'bogus'" in res["stderr"]
+    assert time.perf_counter() - t0 < 2.0
+    assert not (Path(places["tmp"]) / "o3" / "biwi_max_force").exists()
+
+
+def test_locked_out_names_the_holder(places):
+    res = run_case(["run", "biwi_max_force", "--out", places["tmp"] + "/locked"])
+    assert res["rc"] == 1
+    assert f"pid {os.getpid()}" in res["stderr"] and "choose another --out" in res["stderr"]
+
+
+SUBPROCESS_CASES = [
+    ("run-out-is-file", ["run", "biwi_max_force", "--out", "{tmp}/afile"], 2),
+    ("run-executor-bogus", ["run", "biwi_max_force", "--executor", "bogus"], 2),
+    ("report-json-list", ["report", "--out", "{list}"], 2),
+    ("report-disk-full", ["report", "--out", "{full}"], 1),
+    ("argparse", ["run"], 2),
+]
+
+
+@pytest.mark.parametrize(
+    ("argv", "status"), [c[1:] for c in SUBPROCESS_CASES], ids=[c[0] for c in SUBPROCESS_CASES]
+)
+def test_cli_subprocess_exit_status_and_stderr(argv, status, places):
+    p = subprocess.run(
+        [sys.executable, "-m", "powerassist", *_fill(argv, places)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=places["tmp"],
+    )
+    assert p.returncode == status
+    assert "Traceback" not in p.stderr
+    assert p.stderr.strip().splitlines()[-1].startswith("powerassist")
+
+
+def figures(tmp: Path) -> dict[str, int]:
+    """Run every case and count: cases, clean errors, tracebacks, hangs, invalid exiting 0."""
+    from powerassist.fmus.build import ensure_fmu
+
+    places = _setup(tmp)
+    fmu = str(ensure_fmu("door"))
+    all_cases = [(c[1], c[2]) for c in CASES] + [
+        (["fmu", "simulate", fmu, *c[1]], False) for c in FMU_CASES
+    ]
+    count = {
+        "cases": 0,
+        "clean errors": 0,
+        "tracebacks": 0,
+        "hangs": 0,
+        "invalid exit 0": 0,
+        "other": 0,
+    }
+    with out_lock(tmp / "locked"):
+        for argv, valid in all_cases:
+            res = run_case(_fill(argv, places))
+            v = _verdict(res, valid)
+            count["cases"] += 1
+            if v is None and not valid:
+                count["clean errors"] += 1
+            elif v is not None:
+                key = {"hang": "hangs", "invalid input exited 0": "invalid exit 0"}.get(
+                    v, "tracebacks" if v.startswith("traceback") else "other"
+                )
+                count[key] += 1
+                print(f"  {argv}: {v}", file=sys.__stderr__)
+    return count
+
+
+if __name__ == "__main__":
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        print(figures(Path(d)))
