@@ -1,5 +1,6 @@
 /* FSPAC door apparatus (thesis ch. 4): door + rail-and-link drive, viscous + Coulomb + Stribeck
- * friction. The same equations as powerassist.systems.door.door_plant (tested to agree). */
+ * friction. A copy of powerassist.systems.door.door_plant / door_linkage, pinned to them at random
+ * states, inputs and parameters, defaults included, by tests/systems/arm/test_fmu_models_pinned.py. */
 #define MODEL_GUID "{5b0c7f44-1d7e-4f57-9d1b-0a6f2f3c1d00}"
 #define NR 21
 #define NX 2

@@ -1,5 +1,7 @@
 /* Two-link planar arm of the infinity-norm and NLPDC papers (horizontal plane, no gravity).
- * The same equations as powerassist.systems.arm.two_link_arm_plant (tested to agree). */
+ * A copy of the Python kernels (systems/arm/arm_dynamics.py, arm_kinematics.py), pinned to them
+ * at random states, inputs and parameters, defaults included, by
+ * tests/systems/arm/test_fmu_models_pinned.py. */
 #define MODEL_GUID "{a3f1c2d4-7b6e-4e2a-8c19-52d0b7e6f300}"
 #define NR 24
 #define NX 4
