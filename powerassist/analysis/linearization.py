@@ -353,17 +353,20 @@ def _jacobians_fmu(leaf, sub, step: float, who: str) -> Jacobians:
 
 
 def _leaf_jacobians(leaf, sub, method: str, step: float, who: str) -> Jacobians:
+    from powerassist.systems.fmi.fmu_co_simulation_system import FmuCoSimulationSystem
+
     _check_ports(leaf, who)
     fmu = _is_fmu_me(leaf)
-    if sub.num_abstract_states() and not fmu:
-        from powerassist.systems.fmi.fmu_co_simulation_system import FmuCoSimulationSystem
-
-        kind = (
-            "a Co-Simulation FMU (its state is inside the FMU)"
-            if isinstance(leaf, FmuCoSimulationSystem)
-            else "abstract state"
+    if isinstance(leaf, FmuCoSimulationSystem):
+        # its state is inside the FMU (serialised in the Context), and its doStep is an
+        # unrestricted update that Drake runs before the discrete updates of the same instant
+        raise ValueError(
+            f"linearize: {who} is a Co-Simulation FMU: its state is inside the FMU, so its step "
+            "cannot be linearised here; use the FMU's Model Exchange interface "
+            "(FmuModelExchangeSystem) for analysis"
         )
-        raise ValueError(f"linearize: {who} has {kind}; it cannot be linearised")
+    if sub.num_abstract_states() and not fmu:
+        raise ValueError(f"linearize: {who} has abstract state; it cannot be linearised")
     period = _period_of(leaf, sub, who)
     if method == "finite_difference":
         jac = _jacobians_fd(leaf, sub, step, who)
@@ -519,8 +522,9 @@ def compose(
         Inputs held at their operating value (cut from their source, no input added).
     freeze_states : list of (leaf path, state index)
         Continuous or discrete states (index into the leaf's ``[x_c; x_d]``) whose effect on
-        that leaf's own dynamics is left out (a frozen-parameter analysis); they are still
-        outputs.
+        that leaf's dynamics is left out (a frozen-parameter analysis): each becomes a pure
+        integrator of the other states (``dx/dt`` or ``x+ - x`` independent of ``x``) and still
+        reaches the outputs.
     """
     flat = flatten(system)
     nleaf = len(flat.leaves)
@@ -543,11 +547,14 @@ def compose(
     for path, idx in freeze_states:
         k, _ = _find_leaf(flat, path)
         j = jacs[k]
-        if not 0 <= int(idx) < j.nc + j.nd:
+        idx = int(idx)
+        if not 0 <= idx < j.nc + j.nd:
             raise ValueError(
                 f"linearize: {path} has {j.nc + j.nd} states; freeze index {idx} is out of range"
             )
-        j.A[:, int(idx)] = 0.0
+        j.A[:, idx] = 0.0
+        # it stays a pure integrator of the others: x' = ... (continuous), x+ = x + ... (discrete)
+        j.A[idx, idx] = 0.0 if idx < j.nc else 1.0
     periods = {j.period for j in jacs if j.period is not None}
     if len(periods) > 1:
         raise ValueError(
@@ -657,11 +664,12 @@ def compose(
     names = [nm for j in jacs for nm in j.state_names[: j.nc]] + [
         nm for j in jacs for nm in j.state_names[j.nc :]
     ]
+    Af, Bf = A + Bl @ Ux, Bl @ Uu
     return Composed(
         nc,
         nd,
-        A + Bl @ Ux,
-        Bl @ Uu,
+        Af,
+        Bf,
         S @ (Cl + Dl @ Ux),
         S @ Dl @ Uu,
         next(iter(periods)) if periods else None,

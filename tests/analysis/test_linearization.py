@@ -362,3 +362,13 @@ def test_analyze_your_own_factory_cli(tmp_path, monkeypatch, capsys):
     assert "no port 'nope'" in capsys.readouterr().err
     assert main(["analyze", "no_such_module:f", "--break-at", "a.b"]) == 2
     assert "cannot import module 'no_such_module'" in capsys.readouterr().err
+
+
+def test_a_cosimulation_plant_is_refused_clearly(door_fmu):
+    # not supported (the FMU's state is inside the FMU): a clear error, not a wrong model
+    from powerassist.systems.door.fmu_door_plant import FmuDoorPlantCoSimulation
+
+    plant = FmuDoorPlantCoSimulation(HIGH_FRICTION.plant, door_fmu, 1e-3)
+    with pytest.raises(ValueError, match="plant is a Co-Simulation FMU"):
+        fspac_loop(HIGH_FRICTION, 0.08, with_vdtg=False, plant=plant)
+    plant.free()
