@@ -126,3 +126,20 @@ def test_frequency_response_equals_python_control(dt):
     w = np.logspace(-2, np.log10(np.pi / DT), 300)
     ref = np.asarray(control.frequency_response(L, w).complex).reshape(-1)
     np.testing.assert_allclose(st.frequency_response(L, w), ref, rtol=1e-10)
+
+
+def test_configure_apparatus_gain_and_vdtg():
+    # analyze fspac --gain K --vdtg v1,v2,v3,VGmax
+    from powerassist.analysis.fspac_analysis import configure_apparatus
+
+    app = configure_apparatus("high", 2.5, (0.01, 0.1, 0.7, 5.0))
+    assert app.controller.constant_gain == 2.5
+    v = app.controller.vdtg
+    assert (v.v1, v.v2, v.v3, v.vg_max) == (0.01, 0.1, 0.7, 5.0)
+    assert configure_apparatus("low") is LOW_FRICTION
+    with pytest.raises(ValueError, match="four numbers"):
+        configure_apparatus("low", vdtg=(0.01, 0.1))
+    with pytest.raises(ValueError, match="need v1 < v2"):
+        configure_apparatus("low", vdtg=(0.2, 0.1, 0.7, 1.0))
+    with pytest.raises(ValueError, match="positive number of N m s/rad"):
+        configure_apparatus("low", gain=-1.0)
