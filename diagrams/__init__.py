@@ -11,6 +11,8 @@ function                              job
 ``make_arm_diagram``, ``simulate_arms``  the closed-loop arm of both papers, an ensemble of arms
 ``settling``                          settling time and total error of an arm run
 ``simulate_settling``                 the compiled per-arm batch of the arm sweeps (numba)
+``make_plant``                        a plant by model and kind (native, multibody, FMU ME/CS)
+``simulate_tracking``                 appendix E's non-redundant arm tracking a path
 ``make_fspac_door_diagram``           the FSPAC door loop: plant, encoder, controller, user input
 ``make_fspac_controller``             the digital FSPAC controller alone
 ``simulate_fspac``                    run a door diagram, signals as arrays (and an MCAP log)
@@ -30,6 +32,8 @@ _EXPORTS = {
     "settling": "arm_closed_loop",
     "ArmRun": "arm_closed_loop",
     "simulate_settling": "arm_batch",
+    "make_plant": "plants",
+    "simulate_tracking": "nonredundant_tracking",
     "make_fspac_door_diagram": "fspac_door",
     "make_fspac_controller": "fspac_door",
     "simulate_fspac": "fspac_door",

@@ -45,6 +45,7 @@ _EXPORTS = {
     # the arm
     "TwoLinkArmParameters": "arm.arm_dynamics",
     "TwoLinkArmPlant": "arm.two_link_arm_plant",
+    "TwoLinkArmPlant_": "arm.two_link_arm_plant",
     "MultibodyArmPlant": "arm.multibody_arm_plant",
     "FmuArmPlant": "arm.fmu_arm_plant",
     "BiarticularTransmission": "arm.biarticular_transmission",

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from powerassist.core.validation import values_of
 from powerassist.systems.arm.arm_dynamics import (
@@ -14,10 +13,10 @@ from powerassist.systems.arm.arm_dynamics import (
     joint_accelerations,
 )
 from powerassist.systems.arm.arm_kinematics import check_num_arms, kinematics_entries
-from powerassist.systems.ports import eval_input
+from powerassist.systems.ports import SystemTemplate, eval_input
 
 
-@TemplateSystem.define("TwoLinkArmPlant_", T_list=[float, AutoDiffXd])
+@SystemTemplate.define("TwoLinkArmPlant_", T_list=[float, AutoDiffXd])
 def TwoLinkArmPlant_(T):
     """Planar two-link arm, horizontal plane, no gravity, no friction (papers' Table I/II).
 
