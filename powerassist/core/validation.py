@@ -57,3 +57,68 @@ def positive(x, name: str, size: int | None = None) -> np.ndarray:
         i = int(np.argmax(vals <= 0))
         raise ValueError(f"{name} must be > 0; got {vals.ravel()[i]} at index {i}")
     return arr
+
+
+def _range_text(lo, hi, lo_open, hi_open) -> str:
+    if lo is not None and hi is not None:
+        return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    if lo is not None:
+        return f"{'>' if lo_open else '>='} {lo:g}"
+    if hi is not None:
+        return f"{'<' if hi_open else '<='} {hi:g}"
+    return "(any finite value)"
+
+
+def in_range(
+    value,
+    name: str,
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    unit: str = "",
+) -> float:
+    """Return ``value`` as a float if it is a finite real number within the range, else raise.
+
+    The ``ValueError`` names the parameter, the allowed range (with ``unit``) and the value,
+    e.g. ``DoorApparatus.home_angle_deg must be a finite number in [15, 110] deg; got nan``.
+    """
+    rng = _range_text(lo, hi, lo_open, hi_open) + (f" {unit}" if unit else "")
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.number):
+        raise ValueError(f"{name} must be a finite number {rng}; got {value!r}")
+    x = float(value)
+    ok = np.isfinite(x)
+    if ok and lo is not None:
+        ok = x > lo if lo_open else x >= lo
+    if ok and hi is not None:
+        ok = x < hi if hi_open else x <= hi
+    if not ok:
+        raise ValueError(f"{name} must be a finite number {rng}; got {x:g}")
+    return x
+
+
+def point(value, name: str, size: int = 2, unit: str = "m") -> tuple[float, ...]:
+    """Return ``value`` as a tuple of ``size`` finite floats, else a ``ValueError`` naming it."""
+    try:
+        vals = tuple(value)
+    except TypeError:
+        vals = None
+    if vals is None or isinstance(value, str) or len(vals) != size:
+        raise ValueError(
+            f"{name} must be {size} finite numbers ({unit}); got {value!r}"
+            + (f" of length {len(vals)}" if vals is not None and not isinstance(value, str) else "")
+        )
+    return tuple(in_range(v, f"{name}[{i}]", unit=unit) for i, v in enumerate(vals))
+
+
+def whole_number(value, name: str, allowed=None, lo: int | None = None) -> int:
+    """Return ``value`` as an int (not a bool or float), in ``allowed`` or ``>= lo``."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
+        raise ValueError(f"{name} must be a whole number (int); got {value!r}")
+    n = int(value)
+    if allowed is not None and n not in allowed:
+        raise ValueError(f"{name} must be one of {tuple(allowed)}; got {n}")
+    if lo is not None and n < lo:
+        raise ValueError(f"{name} must be >= {lo}; got {n}")
+    return n

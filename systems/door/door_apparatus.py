@@ -21,14 +21,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from powerassist.core.validation import as_array, positive
+from powerassist.core.validation import in_range, point
 from powerassist.systems.door.door_linkage import LinkageGeometry
 from powerassist.systems.fspac.velocity_dependent_triangular_gain import VdtgParameters
 
 
-def _positive_fields(obj, names, owner):
-    for n in names:
-        positive([getattr(obj, n)], f"{owner}.{n}", 1)
+def _positive_fields(obj, units: dict[str, str], owner: str) -> None:
+    """Each field must be a finite number > 0; the error names field, range (unit) and value."""
+    for n, unit in units.items():
+        in_range(getattr(obj, n), f"{owner}.{n}", 0.0, lo_open=True, unit=unit)
 
 
 @dataclass(frozen=True)
@@ -48,7 +49,13 @@ class FrictionParameters:
     def __post_init__(self):
         _positive_fields(
             self,
-            ("viscous", "coulomb", "static", "stribeck_velocity", "smoothing_velocity"),
+            {
+                "viscous": "N s/m",
+                "coulomb": "N",
+                "static": "N",
+                "stribeck_velocity": "m/s",
+                "smoothing_velocity": "m/s",
+            },
             "FrictionParameters",
         )
         if self.static < self.coulomb:
@@ -75,22 +82,36 @@ class DoorPlantParameters:
     def __post_init__(self):
         _positive_fields(
             self,
-            (
-                "door_inertia",
-                "hinge_damping",
-                "moving_mass",
-                "force_limit",
-                "continuous_force",
-                "encoder_resolution",
-                "door_length",
-            ),
+            {
+                "door_inertia": "kg m^2",
+                "hinge_damping": "N m s/rad",
+                "moving_mass": "kg",
+                "force_limit": "N",
+                "continuous_force": "N",
+                "encoder_resolution": "m",
+                "door_length": "m",
+            },
             "DoorPlantParameters",
         )
-        lo, hi = self.angle_range_deg
-        if not lo < hi:
+        if self.continuous_force > self.force_limit:
             raise ValueError(
-                f"DoorPlantParameters.angle_range_deg must be increasing; got {self.angle_range_deg}"
+                f"DoorPlantParameters.continuous_force must be <= force_limit "
+                f"({self.force_limit:g} N); got {self.continuous_force:g} N"
             )
+        if not isinstance(self.friction, FrictionParameters):
+            raise ValueError(
+                f"DoorPlantParameters.friction must be FrictionParameters; got {self.friction!r}"
+            )
+        if not isinstance(self.linkage, LinkageGeometry):
+            raise ValueError(
+                f"DoorPlantParameters.linkage must be LinkageGeometry; got {self.linkage!r}"
+            )
+        name = "DoorPlantParameters.angle_range_deg"
+        lo, hi = point(self.angle_range_deg, name, 2, "deg")
+        for i, v in enumerate((lo, hi)):
+            in_range(v, f"{name}[{i}]", 0.0, 180.0, unit="deg")
+        if not lo < hi:
+            raise ValueError(f"{name} must be increasing (lo < hi) deg; got {self.angle_range_deg}")
         th = np.radians(np.linspace(lo, hi, 50))
         self.linkage.check_reachable(th, "DoorPlantParameters.angle_range_deg")
 
@@ -120,22 +141,24 @@ class FspacControllerParameters:
     def __post_init__(self):
         _positive_fields(
             self,
-            (
-                "nominal_inertia",
-                "nominal_damping",
-                "model_inertia",
-                "model_damping",
-                "observer_time_constant",
-                "sample_period",
-                "velocity_filter_time_constant",
-            ),
+            {
+                "nominal_inertia": "kg m^2",
+                "nominal_damping": "N m s/rad",
+                "model_inertia": "kg m^2",
+                "model_damping": "N m s/rad",
+                "observer_time_constant": "s",
+                "sample_period": "s",
+                "velocity_filter_time_constant": "s",
+            },
             "FspacControllerParameters",
         )
-        as_array([self.disturbance_gain, self.constant_gain], "FspacControllerParameters gains")
-        if self.disturbance_gain < 0 or self.constant_gain < 0:
+        in_range(self.disturbance_gain, "FspacControllerParameters.disturbance_gain", 0.0)
+        in_range(
+            self.constant_gain, "FspacControllerParameters.constant_gain", 0.0, unit="N m s/rad"
+        )
+        if not isinstance(self.vdtg, VdtgParameters):
             raise ValueError(
-                f"FspacControllerParameters: disturbance_gain ({self.disturbance_gain}) and "
-                f"constant_gain ({self.constant_gain}) must be >= 0"
+                f"FspacControllerParameters.vdtg must be VdtgParameters; got {self.vdtg!r}"
             )
         if self.observer_time_constant <= 2 * self.sample_period:
             raise ValueError(
@@ -164,6 +187,37 @@ class DoorApparatus:
     release_angle_deg: float = 67.0  # thesis Sec. 4.1.3
     home_angle_deg: float = 52.0  # thesis Sec. 4.1.3: the weight reaches its home limit
     notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"DoorApparatus.name must be a non-empty string; got {self.name!r}")
+        for attr, cls in (
+            ("plant", DoorPlantParameters),
+            ("controller", FspacControllerParameters),
+        ):
+            if not isinstance(getattr(self, attr), cls):
+                raise ValueError(
+                    f"DoorApparatus.{attr} must be {cls.__name__}; got {getattr(self, attr)!r}"
+                )
+        in_range(self.weight_mass, "DoorApparatus.weight_mass", 0.0, lo_open=True, unit="kg")
+        px, py = point(self.pulley_position, "DoorApparatus.pulley_position", 2, "m")
+        if np.hypot(px, py) <= self.plant.door_length:
+            raise ValueError(
+                f"DoorApparatus.pulley_position must lie farther from the hinge than the door's "
+                f"tip ({self.plant.door_length:g} m); got ({px:g}, {py:g}) m, "
+                f"{np.hypot(px, py):.4g} m away"
+            )
+        lo, hi = self.plant.angle_range_deg
+        for attr in ("release_angle_deg", "home_angle_deg"):
+            in_range(getattr(self, attr), f"DoorApparatus.{attr}", lo, hi, unit="deg")
+        if not self.home_angle_deg < self.release_angle_deg:
+            raise ValueError(
+                f"DoorApparatus.home_angle_deg must be < release_angle_deg "
+                f"({self.release_angle_deg:g} deg: the weight pulls the door towards home); "
+                f"got {self.home_angle_deg:g} deg"
+            )
+        if not isinstance(self.notes, tuple):
+            raise ValueError(f"DoorApparatus.notes must be a tuple of str; got {self.notes!r}")
 
 
 # Linear motor (low friction), thesis Tabs. 4.1, 4.3, 4.4.

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from powerassist.core.validation import positive, values_of
+from powerassist.core.validation import in_range, values_of, whole_number
 
 
 @dataclass(frozen=True)
@@ -57,13 +57,14 @@ class LinkageGeometry:
     branch: int = 1
 
     def __post_init__(self):
-        positive([self.l1, self.l2], "LinkageGeometry (l1, l2) [m]", 2)
+        for name in ("l1", "l2"):
+            in_range(getattr(self, name), f"LinkageGeometry.{name}", 0.0, lo_open=True, unit="m")
+        in_range(self.rail_offset, "LinkageGeometry.rail_offset", unit="m")
         if self.rail_axis not in ("x", "y"):
             raise ValueError(
                 f"LinkageGeometry.rail_axis must be 'x' or 'y'; got {self.rail_axis!r}"
             )
-        if self.branch not in (1, -1):
-            raise ValueError(f"LinkageGeometry.branch must be +1 or -1; got {self.branch!r}")
+        whole_number(self.branch, "LinkageGeometry.branch", allowed=(1, -1))
 
     # ---- helpers ---------------------------------------------------------------------------
     def _rail(self):

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
-from powerassist.core.validation import positive
+from powerassist.core.validation import in_range, positive
 from powerassist.systems.ports import eval_input
 
 
@@ -25,15 +25,17 @@ class HandStroke:
     stroke_deg: float  # deg of door angle the hand travels
 
     def __post_init__(self):
+        in_range(self.start, "HandStroke.start", 0.0, unit="s")
+        in_range(self.end, "HandStroke.end", 0.0, unit="s")
         if not self.end > self.start >= 0:
             raise ValueError(
                 f"HandStroke: need 0 <= start < end; got start={self.start}, end={self.end}"
             )
-        if self.direction not in (1, -1):
+        if isinstance(self.direction, bool) or self.direction not in (1, -1):
             raise ValueError(
-                f"HandStroke.direction must be +1 (push) or -1 (pull); got {self.direction}"
+                f"HandStroke.direction must be +1 (push) or -1 (pull); got {self.direction!r}"
             )
-        positive([self.stroke_deg], "HandStroke.stroke_deg", 1)
+        in_range(self.stroke_deg, "HandStroke.stroke_deg", 0.0, 180.0, lo_open=True, unit="deg")
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from powerassist.core.validation import positive, values_of
+from powerassist.core.validation import in_range, point, values_of
 from powerassist.systems.ports import eval_input
 
 GRAVITY = 9.80665  # m/s^2
@@ -47,12 +47,11 @@ class HangingWeightInput(LeafSystem):
 
     def __init__(self, mass: float, door_length: float, pulley_position, home_angle: float):
         super().__init__()
-        positive([mass, door_length], "HangingWeightInput (mass [kg], door_length [m])", 2)
         self._args = (
-            float(mass),
-            float(door_length),
-            tuple(float(v) for v in pulley_position),
-            float(home_angle),
+            in_range(mass, "HangingWeightInput.mass", 0.0, lo_open=True, unit="kg"),
+            in_range(door_length, "HangingWeightInput.door_length", 0.0, lo_open=True, unit="m"),
+            point(pulley_position, "HangingWeightInput.pulley_position", 2, "m"),
+            in_range(home_angle, "HangingWeightInput.home_angle", -np.pi, np.pi, unit="rad"),
         )
         self._angle = self.DeclareVectorInputPort("door_angle", 1)
         self.DeclareVectorOutputPort("external_torque", 1, self._calc)

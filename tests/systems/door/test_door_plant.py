@@ -47,9 +47,9 @@ def test_unreachable_angle_raises():
 @pytest.mark.parametrize(
     ("field", "value", "match"),
     [
-        ("door_inertia", -5.0, "door_inertia must be > 0; got -5"),
-        ("moving_mass", np.nan, "moving_mass must be finite"),
-        ("force_limit", 0.0, "force_limit must be > 0"),
+        ("door_inertia", -5.0, r"door_inertia must be a finite number > 0 kg m\^2; got -5"),
+        ("moving_mass", np.nan, "moving_mass must be a finite number > 0 kg; got nan"),
+        ("force_limit", 0.0, "force_limit must be a finite number > 0 N; got 0"),
     ],
 )
 def test_bad_plant_parameters_raise(field, value, match):
