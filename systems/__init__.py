@@ -24,7 +24,7 @@ sub-package               systems
 
 from __future__ import annotations
 
-import importlib
+from powerassist.core.lazy_exports import lazy_exports
 
 #: Public name -> the module (under ``powerassist.systems``) that defines it.
 _EXPORTS = {
@@ -95,20 +95,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    module = _EXPORTS.get(name)
-    if module is None:
-        # sub-packages (``powerassist.systems.arm``) and modules load as usual
-        try:
-            return importlib.import_module(f"{__name__}.{name}")
-        except ModuleNotFoundError as err:
-            if err.name != f"{__name__}.{name}":
-                raise
-            raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value  # later look-ups skip __getattr__
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_EXPORTS))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

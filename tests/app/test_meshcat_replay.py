@@ -1,25 +1,11 @@
 """Meshcat replays of logged arm runs: standalone HTML that draws the arm in headless Chromium."""
 
-import os
-import shutil
-import subprocess
-
 import numpy as np
 import pytest
 
 from powerassist.app.cli import main
 from powerassist.app.meshcat_replay import arm_runs, replay_html, write_replays
 from powerassist.core.logs import McapLog
-
-CHROMIUM_FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--no-first-run",
-    "--hide-scrollbars",
-]
 
 
 @pytest.fixture(scope="module")
@@ -83,34 +69,8 @@ def test_cli_replays_and_says_when_there_is_no_arm(arm_log, tmp_path, capsys):
     assert "no arm joint channels" in capsys.readouterr().err
 
 
-def _chromium():
-    exe = shutil.which("chromium") or shutil.which("chromium-browser")
-    if exe is None:
-        if os.environ.get("CI"):
-            pytest.fail("chromium is missing in CI: the Makefile's setup installs it")
-        pytest.skip("chromium is not installed (apt-get install chromium)")
-    return exe
-
-
-def test_the_arm_draws_in_headless_chromium(page, tmp_path):
-    exe = _chromium()
-    shot = tmp_path / "replay.png"
-    subprocess.run(
-        [
-            exe,
-            *CHROMIUM_FLAGS,
-            "--virtual-time-budget=5000",
-            "--window-size=800,600",
-            f"--screenshot={shot}",
-            page.as_uri(),
-        ],
-        capture_output=True,
-        timeout=120,
-        check=True,
-    )
-    from PIL import Image
-
-    rgb = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
+def test_the_arm_draws_in_headless_chromium(page, tmp_path, screenshot):
+    rgb = screenshot(page, tmp_path / "replay.png", 800, 600, "--virtual-time-budget=5000")
 
     def pixels_near(color, tol=40):
         return int(np.sum(np.all(np.abs(rgb - color) < tol, axis=-1)))

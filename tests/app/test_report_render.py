@@ -2,9 +2,6 @@
 
 import csv
 import json
-import os
-import shutil
-import subprocess
 
 import numpy as np
 import pytest
@@ -13,16 +10,6 @@ from powerassist.app.report import document_says, target, write_report
 from powerassist.core.figure_data import caption_of
 from powerassist.core.plotting import pyplot, save
 from powerassist.core.results import Check, Results
-
-CHROMIUM_FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--no-first-run",
-    "--hide-scrollbars",
-]
 
 
 @pytest.fixture(scope="module")
@@ -91,34 +78,9 @@ def test_document_words_and_targets():
     assert target({"comparison": "report", "document": None}) == "—"
 
 
-def _chromium():
-    exe = shutil.which("chromium") or shutil.which("chromium-browser")
-    if exe is None:
-        if os.environ.get("CI"):
-            pytest.fail("chromium is missing in CI: the Makefile's setup installs it")
-        pytest.skip("chromium is not installed (apt-get install chromium)")
-    return exe
-
-
-def test_html_draws_in_headless_chromium(out, tmp_path):
-    exe = _chromium()
+def test_html_draws_in_headless_chromium(out, tmp_path, screenshot):
     html = (out / "report.html").read_text()
     assert "<nav><h2>Contents</h2>" in html and "<figcaption><b>Figure 1.1.</b>" in html
-    shot = tmp_path / "report.png"
-    subprocess.run(
-        [
-            exe,
-            *CHROMIUM_FLAGS,
-            "--window-size=1200,1400",
-            f"--screenshot={shot}",
-            (out / "report.html").as_uri(),
-        ],
-        capture_output=True,
-        timeout=120,
-        check=True,
-    )
-    from PIL import Image
-
-    pixels = np.asarray(Image.open(shot).convert("L"), dtype=float)
+    pixels = screenshot(out / "report.html", tmp_path / "report.png", 1200, 1400).mean(axis=-1)
     assert pixels.shape == (1400, 1200)
     assert (pixels < 128).mean() > 0.005  # text and the figure drew, not a blank page

@@ -1,0 +1,52 @@
+"""Headless Chromium for the tests that look at HTML pages (the report, Meshcat replays)."""
+
+import os
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--no-first-run",
+    "--hide-scrollbars",
+]
+
+
+@pytest.fixture(scope="session")
+def screenshot():
+    """``screenshot(page, png, width, height, *flags) -> RGB array`` of a page in Chromium.
+
+    Skips where Chromium is not installed, and fails in CI, whose set-up (the Makefile)
+    installs it.
+    """
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        if os.environ.get("CI"):
+            pytest.fail("chromium is missing in CI: the Makefile's setup installs it")
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+
+    def take(page, png, width: int, height: int, *flags) -> np.ndarray:
+        from PIL import Image
+
+        subprocess.run(
+            [
+                exe,
+                *CHROMIUM_FLAGS,
+                *flags,
+                f"--window-size={width},{height}",
+                f"--screenshot={png}",
+                page.as_uri(),
+            ],
+            capture_output=True,
+            timeout=120,
+            check=True,
+        )
+        return np.asarray(Image.open(png).convert("RGB"), dtype=float)
+
+    return take
