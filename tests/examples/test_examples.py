@@ -1,7 +1,8 @@
 """Every script in examples/ runs as a user would run it and checks its own result.
 
 Each example asserts what it shows and exits with status 0; status 77 means it cannot run on
-this machine (e.g. the Reference FMUs are absent) and skips with the example's message. New
+this machine (e.g. the Reference FMUs are absent) and skips with the example's message, unless
+``POWERASSIST_REQUIRE_REFERENCE_FMUS=1`` (as for the FMU tests), which makes it a failure. New
 examples are picked up without changes here.
 """
 
@@ -29,7 +30,10 @@ def test_example_runs_and_checks_itself(script, tmp_path):
         timeout=TIMEOUT,
     )
     if proc.returncode == SKIP:
-        pytest.skip(f"{script.name}: {proc.stdout.strip() or proc.stderr.strip()}")
+        why = f"{script.name}: {proc.stdout.strip() or proc.stderr.strip()}"
+        if os.environ.get("POWERASSIST_REQUIRE_REFERENCE_FMUS") == "1":  # CI: must run
+            pytest.fail(why)
+        pytest.skip(why)
     assert proc.returncode == 0, (
         f"{script.name} exited with {proc.returncode}\n--- stdout\n{proc.stdout}\n"
         f"--- stderr\n{proc.stderr}"

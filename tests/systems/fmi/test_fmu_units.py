@@ -1,6 +1,7 @@
 """Units an FMU declares, by port name, and the MCAP channels of `fmu simulate` that carry them."""
 
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -46,7 +47,10 @@ def test_fmu_simulate_mcap_channels_carry_units(tmp_path):
     assert props["drive_torque"]["description"] == "N.m"
 
 
-REFERENCE = Path(__file__).resolve().parents[3].parent / "shared" / "reference-fmus"
+REFERENCE = Path(
+    os.environ.get("POWERASSIST_REFERENCE_FMUS")
+    or Path(__file__).resolve().parents[3].parent / "shared" / "reference-fmus"
+)
 
 
 @pytest.mark.skipif(not REFERENCE.is_dir(), reason=f"no Reference FMUs at {REFERENCE}")
