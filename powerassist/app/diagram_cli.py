@@ -41,6 +41,10 @@ DIAGRAMS: dict[str, tuple[str, str]] = {
         "FSPAC door loop, high-friction apparatus, constant gain, hand input (Figs. 3.1, 4.11)",
         "powerassist.app.diagram_cli:_fspac_door_high",
     ),
+    "fspac_door_none": (
+        "FSPAC door loop as fspac_stability simulates it: low friction, VD-TG, external torque in",
+        "powerassist.app.diagram_cli:_fspac_door_none",
+    ),
     "fspac_controller": (
         "the digital FSPAC controller alone (thesis Fig. 3.2)",
         "powerassist.app.diagram_cli:_fspac_controller",
@@ -63,7 +67,7 @@ DIAGRAMS: dict[str, tuple[str, str]] = {
 STUDY_DIAGRAMS = {
     "biwi_max_force": "static_max_force",
     "fspac_door": "fspac_door",
-    "fspac_stability": "fspac_door",
+    "fspac_stability": "fspac_door_none",
     "infnorm_dynamic": "arm_infinity_norm",
     "nlpdc_dynamic": "arm_nlpdc",
 }
@@ -81,6 +85,13 @@ def _fspac_door_high():
     from powerassist.systems.door.door_apparatus import HIGH_FRICTION
 
     return make_fspac_door_diagram(HIGH_FRICTION, "constant", "hand")
+
+
+def _fspac_door_none():
+    from powerassist.diagrams.fspac_door import make_fspac_door_diagram
+    from powerassist.systems.door.door_apparatus import LOW_FRICTION
+
+    return make_fspac_door_diagram(LOW_FRICTION, "vdtg", "none")
 
 
 def _fspac_controller():
