@@ -51,8 +51,8 @@ from powerassist.systems.arm.arm_jit import (
     STEP_TOO_SMALL,
     THETA1,
     THETA2,
-    closed_loop_rhs,
     closed_loop_rhs_batch,
+    closed_loop_rhs_into,
 )
 from powerassist.systems.arm.arm_kinematics import check_in_workspace, position_entries
 from powerassist.systems.redundancy.resolution import MuscleLimits
@@ -122,8 +122,10 @@ def _one_arm(y0, xd0, xd1, par, Tv, V, method, t_final, dt, rtol, atol, max_step
     yt = np.empty(4)
     y5 = np.empty(4)
     yg = np.empty(4)
+    work = np.empty((3, 6))  # the kernels' scratch space, allocated once per arm
+    act = np.empty(6)
     t = 0.0
-    status = closed_loop_rhs(y, xd0, xd1, par, Tv, V, method, k1)
+    status = closed_loop_rhs_into(y, xd0, xd1, par, Tv, V, method, k1, work, act)
     evals = 1
     steps = 0
     h = 1e-3
@@ -143,36 +145,36 @@ def _one_arm(y0, xd0, xd1, par, Tv, V, method, t_final, dt, rtol, atol, max_step
             h = t_final - t
         for i in range(4):
             yt[i] = y[i] + h * _A21 * k1[i]
-        status = closed_loop_rhs(yt, xd0, xd1, par, Tv, V, method, k2)
+        status = closed_loop_rhs_into(yt, xd0, xd1, par, Tv, V, method, k2, work, act)
         if status != OK:
             break
         for i in range(4):
             yt[i] = y[i] + h * (_A31 * k1[i] + _A32 * k2[i])
-        status = closed_loop_rhs(yt, xd0, xd1, par, Tv, V, method, k3)
+        status = closed_loop_rhs_into(yt, xd0, xd1, par, Tv, V, method, k3, work, act)
         if status != OK:
             break
         for i in range(4):
             yt[i] = y[i] + h * (_A41 * k1[i] + _A42 * k2[i] + _A43 * k3[i])
-        status = closed_loop_rhs(yt, xd0, xd1, par, Tv, V, method, k4)
+        status = closed_loop_rhs_into(yt, xd0, xd1, par, Tv, V, method, k4, work, act)
         if status != OK:
             break
         for i in range(4):
             yt[i] = y[i] + h * (_A51 * k1[i] + _A52 * k2[i] + _A53 * k3[i] + _A54 * k4[i])
-        status = closed_loop_rhs(yt, xd0, xd1, par, Tv, V, method, k5)
+        status = closed_loop_rhs_into(yt, xd0, xd1, par, Tv, V, method, k5, work, act)
         if status != OK:
             break
         for i in range(4):
             yt[i] = y[i] + h * (
                 _A61 * k1[i] + _A62 * k2[i] + _A63 * k3[i] + _A64 * k4[i] + _A65 * k5[i]
             )
-        status = closed_loop_rhs(yt, xd0, xd1, par, Tv, V, method, k6)
+        status = closed_loop_rhs_into(yt, xd0, xd1, par, Tv, V, method, k6, work, act)
         if status != OK:
             break
         for i in range(4):
             y5[i] = y[i] + h * (
                 _A71 * k1[i] + _A73 * k3[i] + _A74 * k4[i] + _A75 * k5[i] + _A76 * k6[i]
             )
-        status = closed_loop_rhs(y5, xd0, xd1, par, Tv, V, method, k7)
+        status = closed_loop_rhs_into(y5, xd0, xd1, par, Tv, V, method, k7, work, act)
         evals += 6
         if status != OK:
             break

@@ -188,10 +188,14 @@ def closed_loop_rhs(y, xd0, xd1, par, Tv, V, method, out):
     Controller (eqs. (19)-(20)), muscles clipped at their maxima, ``tau_i = (f_i - e_i) r``,
     ``T = A tau`` and the arm's ``M qdd + C qd + b qd = T``: the chain of the Drake diagram.
     """
+    return closed_loop_rhs_into(y, xd0, xd1, par, Tv, V, method, out, np.empty((3, 6)), np.empty(6))
+
+
+@njit(cache=True)
+def closed_loop_rhs_into(y, xd0, xd1, par, Tv, V, method, out, work, act):
+    """:func:`closed_loop_rhs` with its scratch space given: ``work`` (3, 6), ``act`` (6,)."""
     if abs(np.sin(y[THETA2])) < par[PAR_MARGIN]:
         return SINGULAR
-    work = np.empty((3, 6))  # the kernels' scratch space
-    act = np.empty(6)
     _controller(y, xd0, xd1, par, Tv, V, method, act, work)
     for i in range(6):
         act[i] = rr.saturate_activation(act[i], par[PAR_LIMITS + i])
