@@ -226,6 +226,11 @@ def make_fspac_door_diagram(
     controller works with torques only. The weight pulls the door towards
     ``apparatus.home_angle_deg`` (a negative torque from the release angle).
     """
+    if not isinstance(apparatus, DoorApparatus):
+        raise TypeError(
+            "make_fspac_door_diagram: apparatus must be a DoorApparatus (LOW_FRICTION, "
+            f"HIGH_FRICTION or door_apparatus('low'|'high')); got {apparatus!r}"
+        )
     gain = _gain_label("make_fspac_door_diagram", gain, feedback_gain)
     if user not in INPUTS:
         raise ValueError(f"make_fspac_door_diagram: user must be one of {INPUTS}; got {user!r}")

@@ -314,3 +314,21 @@ def test_pool_workers_die_with_their_parent(tmp_path):
     while any(alive(p) for p in pids) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not any(alive(p) for p in pids)
+
+
+def _pid(_):
+    import os
+
+    return os.getpid()
+
+
+def test_local_pool_is_recycled_after_max_tasks_per_child():
+    from powerassist.core.sweep import RecyclingProcessPool
+
+    pool = RecyclingProcessPool(max_workers=2, max_tasks_per_child=2)
+    try:
+        pids = run_sweep(_pid, {f"c{i}": i for i in range(12)}, executor=pool)
+    finally:
+        pool.shutdown()
+    # 12 cases, at most 2 x 2 per pool: at least 3 pools, so more than 2 distinct workers
+    assert len(set(pids.values())) > 2

@@ -213,3 +213,10 @@ def test_the_thesis_apparatus_are_valid():
     for app in (LOW_FRICTION, HIGH_FRICTION):
         assert dataclasses.replace(app) == app
     assert np.isfinite(L.plant.inertia(np.radians(60.0)))
+
+
+def test_the_diagram_factory_names_a_wrong_apparatus():
+    from powerassist.diagrams.fspac_door import make_fspac_door_diagram
+
+    with pytest.raises(TypeError, match="apparatus must be a DoorApparatus .*got 'low'"):
+        make_fspac_door_diagram("low")
