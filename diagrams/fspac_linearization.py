@@ -43,6 +43,13 @@ from powerassist.systems.fspac.velocity_dependent_triangular_gain import (
     vdtg_gain,
 )
 
+#: Where fspac_loop cuts the closed loop: the feedback gain's input (the velocity error).
+CUT = "controller/feedback_gain.velocity_error"
+#: Held at the operating point: the drive's transmission angle (frozen-parameter analysis).
+HOLD = (("controller/drive", "measured_door_angle"),)
+#: Frozen in the plant's own dynamics: the door angle (state 0).
+FREEZE = (("plant", 0),)
+
 
 @dataclass(frozen=True)
 class OperatingPoint:
@@ -88,12 +95,14 @@ def operating_point(
 def linearize_plant(
     apparatus: DoorApparatus, op: OperatingPoint, plant=None, freeze_angle: bool = True
 ) -> control.StateSpace:
-    """Continuous linear model ``actuator_force (N) -> measured_door_angle (rad)`` at ``op``.
+    """Linear model ``actuator_force (N) -> measured_door_angle (rad)`` at ``op``.
 
-    ``freeze_angle`` drops the dependence of the dynamics on the door angle (the transmission
-    ``h(theta)`` varies slowly as the door moves): a frozen-parameter analysis of the velocity
-    loop. The angle itself is then a pure integrator that the velocity loop cannot see, which
-    :func:`powerassist.analysis.stability.fixed_modes` recognises.
+    Continuous for a native or Model Exchange plant; discrete at its communication step for a
+    Co-Simulation FMU plant (its outputs read as Drake's discrete updates read them, after its
+    ``doStep``). ``freeze_angle`` drops the dependence of the dynamics on the door angle (the
+    transmission ``h(theta)`` varies slowly as the door moves): a frozen-parameter analysis of
+    the velocity loop. The angle itself is then a pure integrator that the velocity loop cannot
+    see, which :func:`powerassist.analysis.stability.fixed_modes` recognises.
     """
     b = DiagramBuilder()
     pl = b.AddNamedSystem("plant", plant if plant is not None else DoorPlant(apparatus.plant))
@@ -110,12 +119,13 @@ def linearize_plant(
     # Drake's Taylor approximation when everything converts to AutoDiffXd; through an FMU
     # plant, its directional derivatives composed with the encoder's (powerassist.linearize)
     lin = linearize(
-        d, ctx, d.GetInputPort("actuator_force"), d.GetOutputPort("measured_door_angle")
+        d,
+        ctx,
+        d.GetInputPort("actuator_force"),
+        d.GetOutputPort("measured_door_angle"),
+        freeze_states=FREEZE if freeze_angle else (),  # the slow drift of h(theta), frozen
     )
-    A = np.array(lin.A, dtype=float)
-    if freeze_angle:
-        A[1, 0] = 0.0  # d(acceleration)/d(angle): the slow drift of h(theta), frozen
-    return control.ss(A, lin.B, lin.C, lin.D, inputs=["F"], outputs=["theta"])
+    return control.ss(lin.A, lin.B, lin.C, lin.D, lin.dt, inputs=["F"], outputs=["theta"])
 
 
 def set_controller_state(
@@ -141,7 +151,11 @@ def set_controller_state(
 
 
 def linearize_controller(
-    apparatus: DoorApparatus, op: OperatingPoint, gain: str = "constant", break_loop: bool = True
+    apparatus: DoorApparatus,
+    op: OperatingPoint,
+    gain: str = "constant",
+    break_loop: bool = True,
+    force_after_update: bool = True,
 ) -> control.StateSpace:
     """Discrete linear model of the controller at ``op``.
 
@@ -183,8 +197,11 @@ def linearize_controller(
     # The force is the output of the one-sample delay, held by Drake over [t_n, t_n+1) from the
     # state *after* the update at t_n. In the usual discrete-time reading (y[n] from x[n]) that
     # is C x[n+1] = C A x[n] + C B u[n]; taking C x[n] would add a second sample of delay.
-    D[0, :] = Cm[0, :] @ B + D[0, :]
-    Cm[0, :] = Cm[0, :] @ A
+    # (force_after_update=False: the force as a Co-Simulation plant's doStep reads it, before
+    # the controller's update at t_n.)
+    if force_after_update:
+        D[0, :] = Cm[0, :] @ B + D[0, :]
+        Cm[0, :] = Cm[0, :] @ A
     if break_loop:
         return control.ss(A, B, Cm, D, Ts, inputs=["theta", "u"], outputs=["F", "e"])
     return control.ss(A, B, Cm, D, Ts, inputs=["theta"], outputs=["F"])
@@ -201,13 +218,6 @@ class FspacLoop:
     closed_loop_vdtg: control.StateSpace | None  # the loop with the VD-TG inside, closed
     L_full: control.StateSpace | None = None  # L with every state of the diagram, named
 
-
-#: Where fspac_loop cuts the closed loop: the feedback gain's input (the velocity error).
-CUT = "controller/feedback_gain.velocity_error"
-#: Held at the operating point: the drive's transmission angle (frozen-parameter analysis).
-HOLD = (("controller/drive", "measured_door_angle"),)
-#: Frozen in the plant's own dynamics: the door angle (state 0).
-FREEZE = (("plant", 0),)
 
 _DIAGRAMS: dict = {}  # (id(apparatus), gain, plant key) -> (apparatus, plant source, diagram)
 

@@ -32,7 +32,10 @@ before the update at ``t_n``, i.e. the Context at a sample time. Per period:
    hold): ``x_c(t_{n+1}) = Phi x_c + Gamma_d x_d^+ + Gamma_u u`` from the matrix exponential of
    the continuous Jacobians;
 
-so ``z[n+1] = A z[n] + B u[n]``. Inputs are sampled by the discrete updates at ``t_n`` and held
+so ``z[n+1] = A z[n] + B u[n]``. A Co-Simulation FMU's ``doStep`` is an unrestricted update,
+which Drake applies first: the discrete updates of the same instant (and outputs read "before
+the update") see its result (:mod:`powerassist.analysis.fmu_cosimulation`). Inputs are sampled
+by the discrete updates at ``t_n`` and held
 over ``[t_n, t_n + T)`` by the continuous part. Outputs are read at ``t_n`` before the update
 (``output_timing="before_update"``, Drake's convention for discrete systems, and the sample
 ``y(t_n)`` of a continuous output), or after it (``"after_update"``: the value an output holds
@@ -158,6 +161,8 @@ class Jacobians:
     period: tuple | None = None  # (period, offset) of the periodic discrete update
     method: str = "autodiff"
     state_names: list = field(default_factory=list)
+    dynamic_rows: np.ndarray | None = None  # rows that are dynamics (default all; see freeze)
+    unrestricted: bool = False  # its update is an unrestricted one (Drake runs those first)
 
 
 def _check_ports(system, where: str) -> None:
@@ -358,13 +363,9 @@ def _leaf_jacobians(leaf, sub, method: str, step: float, who: str) -> Jacobians:
     _check_ports(leaf, who)
     fmu = _is_fmu_me(leaf)
     if isinstance(leaf, FmuCoSimulationSystem):
-        # its state is inside the FMU (serialised in the Context), and its doStep is an
-        # unrestricted update that Drake runs before the discrete updates of the same instant
-        raise ValueError(
-            f"linearize: {who} is a Co-Simulation FMU: its state is inside the FMU, so its step "
-            "cannot be linearised here; use the FMU's Model Exchange interface "
-            "(FmuModelExchangeSystem) for analysis"
-        )
+        from powerassist.analysis.fmu_cosimulation import cosimulation_jacobians
+
+        return cosimulation_jacobians(leaf, sub, step, who)
     if sub.num_abstract_states() and not fmu:
         raise ValueError(f"linearize: {who} has abstract state; it cannot be linearised")
     period = _period_of(leaf, sub, who)
@@ -495,6 +496,8 @@ class Composed:
     state_names: list
     methods: dict
     after_update_rows: np.ndarray | None = None  # outputs read after the update (sampled data)
+    C_raw: np.ndarray | None = None  # C, D before reading through unrestricted updates
+    D_raw: np.ndarray | None = None
 
 
 def compose(
@@ -552,7 +555,8 @@ def compose(
             raise ValueError(
                 f"linearize: {path} has {j.nc + j.nd} states; freeze index {idx} is out of range"
             )
-        j.A[:, idx] = 0.0
+        rows = np.arange(j.A.shape[0]) if j.dynamic_rows is None else np.asarray(j.dynamic_rows)
+        j.A[rows, idx] = 0.0
         # it stays a pure integrator of the others: x' = ... (continuous), x+ = x + ... (discrete)
         j.A[idx, idx] = 0.0 if idx < j.nc else 1.0
     periods = {j.period for j in jacs if j.period is not None}
@@ -665,16 +669,37 @@ def compose(
         nm for j in jacs for nm in j.state_names[j.nc :]
     ]
     Af, Bf = A + Bl @ Ux, Bl @ Uu
+    Cf, Df = S @ (Cl + Dl @ Ux), S @ Dl @ Uu
+    C_raw, D_raw = Cf.copy(), Df.copy()
+    # Drake applies unrestricted updates (a Co-Simulation FMU's doStep) before the discrete
+    # updates of the same instant, which then see the updated state:
+    # x_D+ = A_D (z with z_U -> x_U+) + B_D u, x_U+ = A_U z + B_U u
+    U = np.concatenate(
+        [x_idx[k] for k, j in enumerate(jacs) if j.unrestricted] + [np.zeros(0, dtype=int)]
+    ).astype(int)
+    if U.size:
+        others = np.setdiff1d(np.arange(nc, n), U)
+        AU, BU = Af[U].copy(), Bf[U].copy()
+        AU[:, U] -= np.eye(len(U))
+        coupling = Af[np.ix_(others, U)].copy()
+        Af[others] += coupling @ AU
+        Bf[others] += coupling @ BU
+        # outputs "before the update" are read as the discrete updates read them: after it
+        seen = Cf[:, U].copy()
+        Cf += seen @ AU
+        Df += seen @ BU
     return Composed(
         nc,
         nd,
         Af,
         Bf,
-        S @ (Cl + Dl @ Ux),
-        S @ Dl @ Uu,
+        Cf,
+        Df,
         next(iter(periods)) if periods else None,
         names,
         {p: j.method for (p, _), j in zip(flat.leaves, jacs, strict=True)},
+        C_raw=C_raw,
+        D_raw=D_raw,
     )
 
 
@@ -760,10 +785,12 @@ def sampled_data(comp: Composed, period: float | None, output_timing: str = "bef
     Bs = np.vstack([Gd @ Bd + Gu, Bd])
     Cs, Ds = C.copy(), D.copy()
     if after.any() and nd:
-        # y after the update: x_d replaced by x_d^+ = Adc x_c + Add x_d + Bd u
-        Cc, Cd = C[after, :nc], C[after, nc:]
+        # y after the update: x_d replaced by x_d^+ = Adc x_c + Add x_d + Bd u (every update)
+        Cr = C if comp.C_raw is None else comp.C_raw
+        Dr = D if comp.D_raw is None else comp.D_raw
+        Cc, Cd = Cr[after, :nc], Cr[after, nc:]
         Cs[after] = np.column_stack([Cc + Cd @ Adc, Cd @ Add])
-        Ds[after] = D[after] + Cd @ Bd
+        Ds[after] = Dr[after] + Cd @ Bd
     return Ad, Bs, Cs, Ds, T
 
 

@@ -214,9 +214,14 @@ def fspac_loop_by_parts(app, velocity, plant=None):
     c = app.controller
     Ts = c.sample_period
     op = operating_point(app, velocity, float(vdtg_gain(velocity, c.vdtg)))
-    P = control.c2d(linearize_plant(app, op, plant), Ts, "zoh")
+    P = linearize_plant(app, op, plant)
+    continuous = P.dt == 0  # else a Co-Simulation plant, discrete at its step
+    if continuous:
+        P = control.c2d(P, Ts, "zoh")
     P = control.ss(P.A, P.B, P.C, P.D, Ts, inputs=["F"], outputs=["theta"])
-    C = linearize_controller(app, op, "constant", break_loop=True)
+    # a continuous plant sees the force after the controller's update; a Co-Simulation
+    # plant's doStep (run first by Drake) the force before it
+    C = linearize_controller(app, op, "constant", break_loop=True, force_after_update=continuous)
     G = control.interconnect(
         [P, C], inplist=["u"], outlist=["e"], inputs=["u"], outputs=["e"], dt=Ts
     )
@@ -238,15 +243,24 @@ def door_fmu(tmp_path_factory):
     return ensure_fmu("door")
 
 
+def _door_plant(kind, app, fmu):
+    from powerassist.systems.door.fmu_door_plant import FmuDoorPlant, FmuDoorPlantCoSimulation
+
+    if kind == "native":
+        return None
+    if kind == "fmu_me":
+        return FmuDoorPlant(app.plant, fmu)
+    return FmuDoorPlantCoSimulation(app.plant, fmu, app.controller.sample_period)
+
+
 @pytest.mark.parametrize("app", [LOW_FRICTION, HIGH_FRICTION], ids=["low", "high"])
-@pytest.mark.parametrize("plant", ["native", "fmu_me"])
+@pytest.mark.parametrize("plant", ["native", "fmu_me", "fmu_cs"])
 def test_fspac_generic_path_equals_the_piecewise_loop(app, plant, door_fmu):
     # issue #10 Tests: the FSPAC loop through the generic path equals fspac_loop's (piecewise)
-    # matrices to 1e-9 (relative to the largest entry), native and FMU Model Exchange plants
-    from powerassist.systems.door.fmu_door_plant import FmuDoorPlant
+    # matrices to 1e-9 (relative to the largest entry), native, FMU ME and FMU CS plants
 
     def make():
-        return None if plant == "native" else FmuDoorPlant(app.plant, door_fmu)
+        return _door_plant(plant, app, door_fmu)
 
     v = app.controller.vdtg.v2
     generic = fspac_loop(app, v, with_vdtg=False, plant=make())
@@ -364,11 +378,19 @@ def test_analyze_your_own_factory_cli(tmp_path, monkeypatch, capsys):
     assert "cannot import module 'no_such_module'" in capsys.readouterr().err
 
 
-def test_a_cosimulation_plant_is_refused_clearly(door_fmu):
-    # not supported (the FMU's state is inside the FMU): a clear error, not a wrong model
-    from powerassist.systems.door.fmu_door_plant import FmuDoorPlantCoSimulation
+def test_cosimulation_loop_k_max_is_confirmed_by_simulation(door_fmu):
+    # the FSPAC loop with the door FMU as Co-Simulation (1 ms steps): its doStep runs before the
+    # controller's update, so the loop's K_max is close to the native plant's (3383 vs 3379 N m
+    # s/rad at v2, high friction, measured), and simulating the non-linear loop at 0.9 and 1.1
+    # times it settles and oscillates
+    from powerassist.analysis.fspac_analysis import validate_by_simulation
 
-    plant = FmuDoorPlantCoSimulation(HIGH_FRICTION.plant, door_fmu, 1e-3)
-    with pytest.raises(ValueError, match="plant is a Co-Simulation FMU"):
-        fspac_loop(HIGH_FRICTION, 0.08, with_vdtg=False, plant=plant)
-    plant.free()
+    app, v = HIGH_FRICTION, HIGH_FRICTION.controller.vdtg.v2
+    K, ok = st.stable_gain_limit(
+        fspac_loop(app, v, with_vdtg=False, plant=_door_plant("fmu_cs", app, door_fmu)).L
+    )
+    K_native, _ = st.stable_gain_limit(fspac_loop(app, v, with_vdtg=False).L)
+    assert ok and K == pytest.approx(K_native, rel=5e-3)
+    for factor, verdict in ((0.9, "settled"), (1.1, "oscillating")):
+        res = validate_by_simulation(app, factor * K, v, plant=_door_plant("fmu_cs", app, door_fmu))
+        assert res["verdict"] == verdict, res
