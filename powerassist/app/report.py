@@ -50,8 +50,16 @@ def load_all(out_dir: Path) -> list[dict]:
     for path in sorted(Path(out_dir).glob("*/results.json")):
         data = json.loads(path.read_text())
         data["_dir"] = path.parent.name
+        data["_files"] = _data_files(path.parent, data)
         found.append(data)
     return found
+
+
+def _data_files(study_dir: Path, data: dict) -> list[str]:
+    """What a reader can open besides the figures: results, series, the log, Meshcat replays."""
+    logs = [p.name for p in (study_dir / "runs.mcap",) if p.exists()]
+    replays = sorted(p.name for p in study_dir.glob("replay_*.html"))
+    return ["results.json", *data.get("series", []), *logs, *replays]
 
 
 #: A phrase the documents say, quoted in a check's source or note: 'about 0.35'.
@@ -225,7 +233,7 @@ def _markdown(per_study, summary: str, problems: list[str]) -> str:
     md.append("")
     for i, data, rs, _counts, figs in per_study:
         d = data["_dir"]
-        files = ["results.json", *data.get("series", [])]
+        files = data["_files"]
         md.append(f'\n<a id="{_anchor(data["study"])}"></a>\n')
         md.append(f"## {i}. {data['study']}: {data.get('title', '')}\n")
         md.append(
@@ -293,7 +301,7 @@ def _html(per_study, summary: str, problems: list[str]) -> str:
     h.append("</ol></nav>")
     for i, data, rs, _counts, figs in per_study:
         d = esc(data["_dir"])
-        files = ["results.json", *data.get("series", [])]
+        files = data["_files"]
         h.append(
             f"<h2 id='{_anchor(data['study'])}'>{i}. {esc(data['study'])}: "
             f"{esc(data.get('title', ''))}</h2>"
