@@ -394,3 +394,30 @@ def test_cosimulation_loop_k_max_is_confirmed_by_simulation(door_fmu):
     for factor, verdict in ((0.9, "settled"), (1.1, "oscillating")):
         res = validate_by_simulation(app, factor * K, v, plant=_door_plant("fmu_cs", app, door_fmu))
         assert res["verdict"] == verdict, res
+
+
+def test_two_cuts_give_a_mimo_loop_with_disk_margins():
+    # cutting the same loop in two places: a 2 x 2 L; python-control's MIMO disk margins (the
+    # simultaneous margin is at most the SISO one), and K_max asks for SISO
+    lp2 = powerassist.open_loop(_continuous_loop(0.5), ["gain.u0", "plant.u0"])
+    assert (lp2.L.noutputs, lp2.L.ninputs) == (2, 2)
+    dm2 = lp2.disk_margins()
+    dm1 = powerassist.open_loop(_continuous_loop(0.5), "gain.u0").disk_margins()
+    assert 1 < dm2.gain_margin <= dm1.gain_margin * (1 + 1e-9)
+    with pytest.raises(ValueError, match="must be SISO"):
+        lp2.gain_limit()
+
+
+def test_a_cut_read_by_both_continuous_and_discrete_parts_is_refused():
+    # the hold's output feeds the plant (continuous) and a discrete copy: no exact discrete L
+    b = DiagramBuilder()
+    plant = b.AddNamedSystem("plant", LinearSystem([[-A_P]], [[B_P]], [[1.0]], [[0.0]]))
+    hold = b.AddNamedSystem("hold", ZeroOrderHold(T, 1))
+    copy = b.AddNamedSystem("copy", LinearSystem([[0.0]], [[1.0]], [[1.0]], [[0.0]], time_period=T))
+    neg = b.AddNamedSystem("negate", Gain(-1.0, 1))
+    b.Connect(plant.get_output_port(), neg.get_input_port())
+    b.Connect(neg.get_output_port(), hold.get_input_port())
+    b.Connect(hold.get_output_port(), plant.get_input_port())
+    b.Connect(hold.get_output_port(), copy.get_input_port())
+    with pytest.raises(ValueError, match="feeds both continuous dynamics and discrete updates"):
+        powerassist.open_loop(b.Build(), "hold.y")
