@@ -206,17 +206,31 @@ def _ports(system, kind: str):
     return [get(i) for i in range(n)]
 
 
+#: A box lists its unconnected ports (in grey) only up to this many ports on a side; beyond,
+#: they are one grey "+N unconnected" cell (a MultibodyPlant has dozens).
+MAX_PORTS_SHOWN = 6
+
+
 def _port_row(ports, prefix: str, connected: set[int]) -> str:
-    """A row of port cells; unconnected ports in grey."""
+    """A row of port cells; unconnected ports in grey, or counted when there are many."""
     if not ports:
         return ""
+    many = len(ports) > MAX_PORTS_SHOWN
     cells = []
+    hidden = 0
     for p in ports:
         i = int(p.get_index())
         grey = i not in connected
+        if grey and many:
+            hidden += 1
+            continue
         font = '<FONT POINT-SIZE="10" COLOR="grey45">' if grey else '<FONT POINT-SIZE="10">'
         border = ' COLOR="grey60"' if grey else ""
         cells.append(f'<TD PORT="{prefix}{i}"{border}>{font}{_esc(p.get_name())}</FONT></TD>')
+    if hidden:
+        cells.append(
+            f'<TD COLOR="grey60"><FONT POINT-SIZE="9" COLOR="grey45">+{hidden} unconnected</FONT></TD>'
+        )
     return (
         '<TR><TD BORDER="0" CELLPADDING="0"><TABLE BORDER="0" CELLBORDER="1" '
         f'CELLSPACING="0" CELLPADDING="2"><TR>{"".join(cells)}</TR></TABLE></TD></TR>'

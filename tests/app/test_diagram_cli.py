@@ -126,3 +126,14 @@ def test_cli_takes_your_own_factory(tmp_path):
     assert main(["diagram", spec, "--dot", "--out", str(out)]) == 0
     assert "EndEffectorStatics" in out.read_text()
     assert main(["diagram", "powerassist.app.diagram_cli:nothing", "--dot"]) == 2
+
+
+def test_many_unconnected_ports_are_counted_not_listed():
+    from powerassist.diagrams import make_arm_diagram
+    from powerassist.systems import MultibodyArmPlant
+
+    dot = diagram_dot(make_arm_diagram("nlpdc", plant=MultibodyArmPlant()))
+    assert "<B>MultibodyPlant</B>" in dot
+    assert re.search(r"\+\d+ unconnected", dot)
+    assert "geometry_query" not in dot  # an unconnected MultibodyPlant port, not listed
+    assert ">actuation<" in dot and ">state<" in dot  # the connected ones are
