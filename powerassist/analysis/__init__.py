@@ -1,1 +1,12 @@
-"""Linearization of Drake diagrams (native or FMU) and the stability tools that use it."""
+"""Linearization of Drake diagrams (native or FMU) and the stability tools that use it.
+
+- :mod:`~powerassist.analysis.linearization`: ``linearize`` (continuous, discrete or
+  sampled-data diagrams as python-control ``StateSpace`` with named signals and states);
+- :mod:`~powerassist.analysis.loops`: ``open_loop`` (the loop transfer where a connection is cut)
+  and ``gain_limits`` over operating points;
+- :mod:`~powerassist.analysis.stability`: ``K_max``, gain/phase and disk margins, the circle
+  criterion and describing functions on any ``L``;
+- :mod:`~powerassist.analysis.fmu_cosimulation`: a Co-Simulation FMU's step, linearised;
+- :mod:`~powerassist.analysis.fspac_analysis`: the FSPAC stability analysis and its figures
+  (``powerassist analyze fspac``, the ``fspac_stability`` study).
+"""
