@@ -204,17 +204,30 @@ def validate_by_simulation(
     }
 
 
+PLANTS = ("native", "fmu", "fmu3", "fmu_cs")
+
+
 def _plant_factory(app, plant: str):
-    """``None`` (the native DoorPlant) or a maker of door FMU plants (Model Exchange)."""
+    """``None`` (the native DoorPlant) or a maker of door FMU plants.
+
+    ``fmu``/``fmu3``: Model Exchange (FMI 2.0 / 3.0); ``fmu_cs``: Co-Simulation (FMI 2.0) at
+    the controller's sample period.
+    """
     if plant == "native":
         return None
-    if plant in ("fmu", "fmu3"):
+    if plant in PLANTS:
         from powerassist.fmus.build import ensure_fmu
-        from powerassist.systems.door.fmu_door_plant import FmuDoorPlant
+        from powerassist.systems.door.fmu_door_plant import (
+            FmuDoorPlant,
+            FmuDoorPlantCoSimulation,
+        )
 
         path = ensure_fmu("door", fmi_version="3.0" if plant == "fmu3" else "2.0")
+        if plant == "fmu_cs":
+            Ts = app.controller.sample_period
+            return lambda: FmuDoorPlantCoSimulation(app.plant, path, Ts)
         return lambda: FmuDoorPlant(app.plant, path)
-    raise ValueError(f"plant must be 'native', 'fmu' or 'fmu3'; got {plant!r}")
+    raise ValueError(f"plant must be one of {PLANTS}; got {plant!r}")
 
 
 def analyze(
@@ -234,9 +247,9 @@ def analyze(
         Operating velocities, log-spaced over ``[v1/20, v3]`` plus 0, v1 and v3.
     validate : bool
         Also run the three non-linear simulations (a few seconds).
-    plant : {"native", "fmu", "fmu3"}
+    plant : {"native", "fmu", "fmu3", "fmu_cs"}
         The door plant of the linearised and simulated loops: ``DoorPlant`` or the door FMU
-        (FMI 2.0, or its FMI 3.0 build)
+        (FMI 2.0, or its FMI 3.0 build; ``fmu_cs``: its Co-Simulation interface)
         (linearised through its FMI directional derivatives by :func:`powerassist.linearize`).
     gain, vdtg
         Another constant gain (N m s/rad) or VD-TG ``(v1, v2, v3, VGmax)``

@@ -3,7 +3,7 @@
 ::
 
     powerassist analyze fspac --apparatus low|high [--gain K] [--vdtg v1,v2,v3,VGmax]
-                              [--velocities N] [--no-validate] [--plant native|fmu|fmu3] [--out DIR]
+                              [--velocities N] [--no-validate] [--plant native|fmu|fmu3|fmu_cs] [--out DIR]
     powerassist analyze MODULE:FACTORY --break-at SYSTEM.PORT [--break-at ...]
                               [--operating-point MODULE:FUNC] [--gain K] [--hold SYSTEM.PORT ...]
                               [--out DIR]
@@ -87,9 +87,10 @@ def add_parser(sub) -> None:
     )
     f.add_argument(
         "--plant",
-        choices=["native", "fmu", "fmu3"],
+        choices=["native", "fmu", "fmu3", "fmu_cs"],
         default="native",
-        help="door plant: native DoorPlant or the door FMU, FMI 2.0 (fmu) or 3.0 (fmu3), "
+        help="door plant: native DoorPlant or the door FMU, Model Exchange FMI 2.0 (fmu) or 3.0 "
+        "(fmu3), or Co-Simulation at the sample period (fmu_cs); "
         "linearised through its FMI directional derivatives",
     )
     g = an.add_argument_group("your diagram (MODULE:FACTORY)")
