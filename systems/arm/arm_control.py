@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from powerassist.core.validation import as_array
+from powerassist.core.validation import as_array, values_of
 from powerassist.systems.arm.arm_dynamics import (
     TwoLinkArmParameters,
     forward_kinematics,
@@ -131,12 +131,17 @@ def resolve_with_limit(T, method: str, tau_max: float, mode: str) -> np.ndarray:
     tau = resolver(T, w)
     if mode == "none":
         return tau
-    peak = np.max(np.abs(tau), axis=-1)
     tau_max = np.asarray(tau_max, dtype=float)
     if mode == "exact":
-        s = np.minimum(1.0, tau_max / np.maximum(peak, 1e-300))
+        # float or AutoDiffXd: the largest |tau_i| (by value) carries the derivative
+        k = np.argmax(np.abs(values_of(tau)), axis=-1)
+        peak = np.abs(np.take_along_axis(tau, k[..., None], axis=-1)[..., 0])
+        peak_v = values_of(peak)
+        s = np.where(tau_max < peak_v, tau_max / np.where(peak_v > 0, peak, 1.0), 1.0)
     elif mode == "loop":
-        # smallest j with peak (1 - 0.001 j) <= tau_max (the loop tests the resolved torques)
+        # smallest j with peak (1 - 0.001 j) <= tau_max (the loop tests the resolved torques);
+        # j is a step count, piecewise constant in T
+        peak = np.max(np.abs(values_of(tau)), axis=-1)
         j = np.where(
             peak > tau_max,
             np.ceil((1.0 - tau_max / np.maximum(peak, 1e-300)) / SCALING_STEP - 1e-9),

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.systems.framework import LeafSystem, LeafSystem_
 
 from powerassist.core.validation import as_array, positive
 from powerassist.systems.arm.arm_control import (
@@ -13,7 +14,7 @@ from powerassist.systems.arm.arm_control import (
 )
 from powerassist.systems.arm.arm_dynamics import TwoLinkArmParameters
 from powerassist.systems.arm.arm_kinematics import check_num_arms
-from powerassist.systems.ports import errors_named, eval_input
+from powerassist.systems.ports import SystemTemplate, errors_named, eval_input
 from powerassist.systems.redundancy.resolution import MuscleLimits, resolver_method
 
 #: P and D gains of both papers (Tab. I/II; zeta = D / (2 sqrt(P)) = 0.708, ERRATA 1).
@@ -37,7 +38,8 @@ def check_params(params, where: str) -> TwoLinkArmParameters:
     return params
 
 
-class OperationalSpacePdController(LeafSystem):
+@SystemTemplate.define("OperationalSpacePdController_", T_list=[float, AutoDiffXd])
+def OperationalSpacePdController_(T):
     """Infinity-norm paper eq. (17) with a redundancy resolver and the actuator limit.
 
     ``T = I(q) J^-1 (P (X_des - X) - D Xdot - Jdot qdot)``, resolved into three actuator
@@ -52,53 +54,79 @@ class OperationalSpacePdController(LeafSystem):
     Input ``desired_position``: ``X_des`` per arm, m.
     Output ``actuator_torque``: per arm, Nm.
     Output ``desired_joint_torque``: ``T`` of eq. (17) before the limit, per arm, Nm.
+
+    Instantiated for float and AutoDiffXd, so a loop of this controller, the transmission and
+    :class:`~powerassist.systems.arm.two_link_arm_plant.TwoLinkArmPlant` linearises by AutoDiff.
     """
 
-    def __init__(
-        self,
-        method: str,
-        params: TwoLinkArmParameters | None = None,
-        gains=PAPER_GAINS,
-        tau_max: float = 0.5760,
-        limit_mode: str = "none",
-        num_arms: int = 1,
-    ):
-        super().__init__()
-        resolver_method(method, "OperationalSpacePdController", arm_controller="operational_space")
-        if limit_mode not in ("none", "loop", "exact"):
-            raise ValueError(
-                f"OperationalSpacePdController: limit_mode must be 'none', 'loop' or 'exact'; got {limit_mode!r}"
+    class Impl(LeafSystem_[T]):
+        def _construct(
+            self,
+            method: str,
+            params: TwoLinkArmParameters | None = None,
+            gains=PAPER_GAINS,
+            tau_max: float = 0.5760,
+            limit_mode: str = "none",
+            num_arms: int = 1,
+            converter=None,
+        ):
+            LeafSystem_[T].__init__(self, converter)
+            resolver_method(
+                method, "OperationalSpacePdController", arm_controller="operational_space"
             )
-        self._method, self._mode = method, limit_mode
-        self._n = check_num_arms(num_arms, "OperationalSpacePdController")
-        tau = positive(
-            np.ravel(tau_max), "OperationalSpacePdController: tau_max [Nm] (actuator limit)"
-        )
-        if tau.size not in (1, self._n):
-            raise ValueError(
-                "OperationalSpacePdController: tau_max [Nm] must be one number or one per arm "
-                f"({self._n}); got {tau.size}"
+            if limit_mode not in ("none", "loop", "exact"):
+                raise ValueError(
+                    "OperationalSpacePdController: limit_mode must be 'none', 'loop' or 'exact'; "
+                    f"got {limit_mode!r}"
+                )
+            self._method, self._mode = method, limit_mode
+            self._n = check_num_arms(num_arms, "OperationalSpacePdController")
+            tau = positive(
+                np.ravel(tau_max), "OperationalSpacePdController: tau_max [Nm] (actuator limit)"
             )
-        self._tau_max = np.broadcast_to(tau, (self._n,)).copy()
-        self._p = check_params(params, "OperationalSpacePdController")
-        self._P, self._D = check_gains(gains, "OperationalSpacePdController")
-        self._x = self.DeclareVectorInputPort("state", 4 * self._n)
-        self._xd = self.DeclareVectorInputPort("desired_position", 2 * self._n)
-        self.DeclareVectorOutputPort("actuator_torque", 3 * self._n, self._calc_tau)
-        self.DeclareVectorOutputPort("desired_joint_torque", 2 * self._n, self._calc_T)
+            if tau.size not in (1, self._n):
+                raise ValueError(
+                    "OperationalSpacePdController: tau_max [Nm] must be one number or one per arm "
+                    f"({self._n}); got {tau.size}"
+                )
+            self._tau_max = np.broadcast_to(tau, (self._n,)).copy()
+            self._p = check_params(params, "OperationalSpacePdController")
+            self._P, self._D = check_gains(gains, "OperationalSpacePdController")
+            self._x = self.DeclareVectorInputPort("state", 4 * self._n)
+            self._xd = self.DeclareVectorInputPort("desired_position", 2 * self._n)
+            self.DeclareVectorOutputPort("actuator_torque", 3 * self._n, self._calc_tau)
+            self.DeclareVectorOutputPort("desired_joint_torque", 2 * self._n, self._calc_T)
 
-    def _T(self, context):
-        x = eval_input(self, self._x, context).reshape(self._n, 4)
-        Xd = eval_input(self, self._xd, context).reshape(self._n, 2)
-        with errors_named(self, context, "computing eq. (17)"):
-            return operational_space_pd(x, Xd, self._p, self._P, self._D)
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(
+                self,
+                other._method,
+                other._p,
+                (other._P, other._D),
+                other._tau_max,
+                other._mode,
+                other._n,
+                converter=converter,
+            )
 
-    def _calc_T(self, context, output):
-        output.SetFromVector(self._T(context).ravel())
+        def _T(self, context):
+            x = eval_input(self, self._x, context).reshape(self._n, 4)
+            Xd = eval_input(self, self._xd, context).reshape(self._n, 2)
+            with errors_named(self, context, "computing eq. (17)"):
+                return operational_space_pd(x, Xd, self._p, self._P, self._D)
 
-    def _calc_tau(self, context, output):
-        tau = resolve_with_limit(self._T(context), self._method, self._tau_max, self._mode)
-        output.SetFromVector(tau.ravel())
+        def _calc_T(self, context, output):
+            output.SetFromVector(self._T(context).ravel())
+
+        def _calc_tau(self, context, output):
+            tau = resolve_with_limit(self._T(context), self._method, self._tau_max, self._mode)
+            output.SetFromVector(tau.ravel())
+
+    return Impl
+
+
+#: The float instantiation.
+OperationalSpacePdController = OperationalSpacePdController_[None]
 
 
 class MaxForceArmController(LeafSystem):

@@ -2,27 +2,46 @@
 
 from __future__ import annotations
 
-from pydrake.systems.framework import LeafSystem
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.systems.framework import LeafSystem_
 
-from powerassist.systems.arm.arm_kinematics import TRANSMISSION, check_num_arms
-from powerassist.systems.ports import eval_input
+from powerassist.systems.arm.arm_kinematics import (
+    actuator_to_joint_torque_entries,
+    check_num_arms,
+)
+from powerassist.systems.ports import SystemTemplate, eval_input
 
 
-class BiarticularTransmission(LeafSystem):
+@SystemTemplate.define("BiarticularTransmission_", T_list=[float, AutoDiffXd])
+def BiarticularTransmission_(T):
     """Joint torques from two mono- and one bi-articular actuator torques, per arm.
 
     Ports
     -----
     Input ``actuator_torque``: ``(tau1, tau2, tau3)`` per arm, Nm.
     Output ``joint_torque``: ``(T1, T2) = (tau1 + tau3, tau2 + tau3)`` per arm, Nm.
+
+    Instantiated for float and AutoDiffXd.
     """
 
-    def __init__(self, num_arms: int = 1):
-        super().__init__()
-        self._n = check_num_arms(num_arms, "BiarticularTransmission")
-        self._tau = self.DeclareVectorInputPort("actuator_torque", 3 * self._n)
-        self.DeclareVectorOutputPort("joint_torque", 2 * self._n, self._calc)
+    class Impl(LeafSystem_[T]):
+        def _construct(self, num_arms: int = 1, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._n = check_num_arms(num_arms, "BiarticularTransmission")
+            self._tau = self.DeclareVectorInputPort("actuator_torque", 3 * self._n)
+            self.DeclareVectorOutputPort("joint_torque", 2 * self._n, self._calc)
 
-    def _calc(self, context, output):
-        tau = eval_input(self, self._tau, context).reshape(self._n, 3)
-        output.SetFromVector((tau @ TRANSMISSION.T).ravel())
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._n, converter=converter)
+
+        def _calc(self, context, output):
+            tau = eval_input(self, self._tau, context).reshape(self._n, 3)
+            T1, T2 = actuator_to_joint_torque_entries(tau[:, 0], tau[:, 1], tau[:, 2])
+            output.SetFromVector(np.column_stack([T1, T2]).ravel())
+
+    return Impl
+
+
+#: The float instantiation.
+BiarticularTransmission = BiarticularTransmission_[None]

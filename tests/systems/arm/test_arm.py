@@ -262,3 +262,32 @@ def test_plant_converts_to_autodiff_and_linearises():
     np.testing.assert_allclose(lin.A(), A, atol=1e-7)
     np.testing.assert_allclose(lin.B(), B, atol=1e-7)
     np.testing.assert_allclose(lin.A()[:2], np.c_[np.zeros((2, 2)), np.eye(2)])
+
+
+@pytest.mark.parametrize("mode", ["none", "exact"])
+@pytest.mark.parametrize("method", ["two_norm", "infinity_norm"])
+def test_infinity_norm_paper_loop_linearises_by_autodiff(method, mode):
+    # plant, eq. (17) controller and transmission are templates: the closed loop converts to
+    # AutoDiffXd and its Taylor approximation equals central differences of the float loop
+    from pydrake.systems.primitives import FirstOrderTaylorApproximation
+
+    d = make_arm_diagram(method, limit_mode=mode, tau_max=0.2)
+    assert d.ToAutoDiffXd().num_continuous_states() == 4
+    x0 = np.array([0.1, 1.2, 0.3, -0.2])
+    Xd = desired_positions(x0[:2], np.radians(30.0), 0.05)[0]
+
+    def context(x):
+        c = d.CreateDefaultContext()
+        plant = d.GetSubsystemByName("plant")
+        plant.set_arm_states(plant.GetMyMutableContextFromRoot(c), x)
+        d.GetInputPort("desired_position").FixValue(c, Xd)
+        return c
+
+    lin = FirstOrderTaylorApproximation(d, context(x0))
+
+    def f(x):
+        return d.EvalTimeDerivatives(context(x)).CopyToVector()
+
+    h = 1e-6
+    A = np.column_stack([(f(x0 + h * e) - f(x0 - h * e)) / (2 * h) for e in np.eye(4)])
+    np.testing.assert_allclose(lin.A(), A, rtol=1e-6, atol=1e-6)
