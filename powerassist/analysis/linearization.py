@@ -898,7 +898,8 @@ def linearize(
             freeze_states,
         )
     except SystemExit as err:  # pydrake exits on some bad arguments; make it an error
-        raise ValueError(f"linearize: Drake refused {system.get_name()}: {err}") from err
+        who = system.get_name() or type(system).__name__
+        raise ValueError(f"linearize: Drake refused {who}: {err}") from err
 
 
 def prepare_context(system, context):

@@ -421,3 +421,20 @@ def test_a_cut_read_by_both_continuous_and_discrete_parts_is_refused():
     b.Connect(hold.get_output_port(), copy.get_input_port())
     with pytest.raises(ValueError, match="feeds both continuous dynamics and discrete updates"):
         powerassist.open_loop(b.Build(), "hold.y")
+
+
+def test_system_exit_becomes_a_value_error():
+    # pydrake raises SystemExit on some bad arguments, which `except Exception` misses
+    from pydrake.systems.framework import LeafSystem
+
+    class Exits(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareVectorInputPort("u", 1)
+            self.DeclareVectorOutputPort("y", 1, self._calc)
+
+        def _calc(self, context, out):
+            raise SystemExit("a bad argument")
+
+    with pytest.raises(ValueError, match="Drake refused Exits: a bad argument"):
+        powerassist.linearize(Exits())
