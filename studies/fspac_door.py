@@ -100,6 +100,21 @@ def _diagram(app_name, gain, user, plant="native"):
     return make_fspac_door_diagram(app, gain, user, plant=make_plant("door", plant, app.plant))
 
 
+def _write_logs(log, logs, plant):
+    """Each case's signals as a run of ``log`` (units: an FMU plant's as it declares them)."""
+    from powerassist.diagrams.fspac_door import write_fspac_log
+    from powerassist.systems.fmi.fmu_units import port_units
+
+    for (a, g, u), signals in logs.items():
+        units = (
+            {}
+            if plant == "native"
+            else port_units(_diagram(a, g, u, plant).GetSubsystemByName("plant"))
+        )
+        log.begin_run(f"{a}_{g}_{u}")
+        write_fspac_log(log, signals, units)
+
+
 def _sign_changes(x, deadband):
     """Sign changes of ``x`` ignoring excursions within ``+-deadband``."""
     s = np.sign(np.where(np.abs(x) > deadband, x, 0.0))
@@ -115,8 +130,12 @@ def run(
     resume: bool = False,
     work_dir=None,
     plant: str = "native",
+    log=None,
 ) -> Results:
     """Simulate the 8 cases (2 apparatus x 2 gains x 2 inputs) and compute the metrics.
+
+    With ``log`` (an open McapLog, ``--log``) each case's signals are logged as run
+    ``APPARATUS_GAIN_USER`` (``/low_vdtg_weight/door/plant`` ...), with units.
 
     The cases run through :func:`powerassist.core.sweep.run_sweep` (``executor``, ``resume``,
     ``work_dir/sweep.jsonl``). ``plant="fmu"`` (``"fmu3"``: its FMI 3.0 build) swaps the native door for the door FMU (Model
@@ -147,6 +166,8 @@ def run(
     logs = {
         args[:3]: {k: np.asarray(v) for k, v in res[key].items()} for key, args in cases.items()
     }
+    if log is not None:
+        _write_logs(log, logs, plant)
 
     metrics: dict = {}
     checks: dict = {}

@@ -99,3 +99,22 @@ def test_an_fmu_plant_logs_the_units_the_fmu_declares(tmp_path):
     assert props["drive_torque"]["description"] == "N.m"  # the FMU's spelling (fmus/door)
     assert props["door_angle"]["description"] == "rad"
     assert props["actuator_force"]["description"] == "N"
+
+
+def test_the_door_study_logs_each_case_as_a_run(tmp_path):
+    # `powerassist run fspac_door --log`: one run per case, /CASE/door/..., with units
+    from powerassist.core.logs import read_mcap_runs
+    from powerassist.studies.fspac_door import _write_logs
+
+    signals = simulate_fspac(make_fspac_door_diagram(LOW_FRICTION, "vdtg", "weight"), 0.02)
+    path = tmp_path / "runs.mcap"
+    with McapLog(path) as log:
+        _write_logs(log, {("low", "vdtg", "weight"): signals}, "native")
+    runs = read_mcap_runs(path)
+    assert set(runs) == {"low_vdtg_weight"}
+    plant = runs["low_vdtg_weight"]["/door/plant"]
+    np.testing.assert_array_equal(plant["door_angle"], signals["door_angle"])
+    assert _schemas(path)["/low_vdtg_weight/door/plant"]["properties"]["drive_torque"] == {
+        "type": "number",
+        "description": "N m",
+    }
