@@ -29,8 +29,8 @@ _NEEDED = ("_md", "_h", "_t0", "_params", "_restore", "_update", "_fmu_state", "
 
 
 def cosimulation_jacobians(leaf, sub, step: float, who: str):
-    """``Jacobians`` (see :mod:`powerassist.analysis.linearization`) of a Co-Simulation FMU leaf."""
-    from powerassist.analysis.linearization import Jacobians
+    """``Jacobians`` (see :mod:`powerassist.analysis.jacobians`) of a Co-Simulation FMU leaf."""
+    from powerassist.analysis.jacobians import Jacobians
 
     missing = [a for a in _NEEDED if not hasattr(leaf, a)]
     if missing:
