@@ -15,6 +15,7 @@ The shared helpers (model description, typed variables, start values, loading) a
 from __future__ import annotations
 
 import ctypes
+import functools
 import math
 from pathlib import Path
 
@@ -25,6 +26,7 @@ from pydrake.systems.framework import (
     EventStatus,
     LeafSystem,
     UnrestrictedUpdateEvent,
+    ValueProducer,
     WitnessFunctionDirection,
 )
 
@@ -66,9 +68,11 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         ``{name: value}`` start values (parameters, inputs' and states' start values), set in
         the phase the standard allows (fmpy's rule); a variable that may not be set is refused.
     fast : bool
-        Call the FMU's C functions of the derivative evaluation directly through fmpy's private
-        ``_functions`` table (tested fmpy range pinned in pyproject.toml); ``False`` uses
-        fmpy's public, checked calls only. Both give identical results (tested).
+        Call the FMU's C functions of the hot path (time, states, inputs, derivatives, event
+        indicators, Float64 outputs) directly through fmpy's private ``_functions`` table
+        (tested fmpy range pinned in pyproject.toml), skipping calls whose values the FMU
+        holds already, and give scalar outputs that are continuous states from the Context;
+        ``False`` uses fmpy's public, checked calls only. Both give identical results (tested).
 
     Notes
     -----
@@ -80,8 +84,10 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
 
     State events: each event indicator is a witness function (crossing zero either way); time
     events: a witness on the next event time the FMU announced (an FMU announcing none at
-    initialisation is treated as having none). Witness functions need the context's accuracy:
-    ``context.SetAccuracy(...)``. Both run the FMU's event iteration and write the new states
+    initialisation is treated as having none). With an error-controlled integrator, witness
+    functions need the context's accuracy (``context.SetAccuracy(...)``), which sets how
+    closely an event is located; fixed-step integration with no accuracy set handles an event
+    at the end of the step where it occurred, as fmpy's Euler loop does. Both run the FMU's event iteration and write the new states
     into the Context. A discrete-time input takes effect through an event at the start of the
     first step that sees its new value. ``completedIntegratorStep`` runs after every step
     unless the FMU says it is not needed (read from the XML).
@@ -125,6 +131,7 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         except Exception as err:
             raise self._error("instantiate", err) from err
         self._mode = "instantiated"
+        self._invalidate()
         self.event_times = []  # times of the event iterations since the last initialisation
         self._nx = md.numberOfContinuousStates
         self._nz = md.numberOfEventIndicators
@@ -149,6 +156,40 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         self._deps = {
             n: [i for i in deps.get(n, self._inputs) if i in self._in_ports] for n in self._outputs
         }
+        # Float64 outputs that depend on no input: read together, once per time and state,
+        # into a cache entry each of their ports slices (Drake invalidates it when the time or
+        # the state changes, and every event rewrites the state)
+        # A scalar Float64 output that is a continuous state is the state (the FMU's states
+        # are the Context's in Continuous-Time Mode, and every event writes them back): with
+        # fast=True its port reads the Context, no FMI call (fast=False reads the FMU; a test
+        # checks both agree)
+        state_of = {}
+        for k, d in enumerate(md.derivatives or []):
+            if getattr(d.variable, "derivative", None) is not None:
+                state_of[int(d.variable.derivative.valueReference)] = k
+        self._state_out = {
+            n: state_of[self._pout[n].value_reference]
+            for n in self._outputs
+            if fast
+            and self._pout[n].size == 1
+            and self._pout[n].type in ("Real", "Float64")
+            and self._pout[n].value_reference in state_of
+        }
+        self._yspan, k = {}, 0
+        for n in self._outputs:
+            if n in self._state_out:
+                continue
+            if not self._deps[n] and self._pout[n].type in ("Real", "Float64"):
+                self._yspan[n] = (k, k + self._pout[n].size)
+                k += self._pout[n].size
+        if self._yspan:
+            self._y_entry = self.DeclareCacheEntry(
+                f"{self._path.stem} outputs",
+                ValueProducer(
+                    allocate=AbstractValue.Make(np.zeros(k)).Clone, calc=self._calc_outputs
+                ),
+                {self.time_ticket(), self.all_state_ticket()},
+            )
         for n in self._outputs:
             tickets = {self.time_ticket(), self.all_state_ticket()}
             for i in self._deps[n]:  # no dependency list: every input (conservative)
@@ -156,14 +197,14 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
             self.DeclareVectorOutputPort(
                 port_name(n),
                 self._pout[n].size,
-                lambda c, o, n=n: o.SetFromVector(self._get(c, n)),
+                self._output_calc(n),
                 prerequisites_of_calc=tickets,
             )
         self._witnesses = [
             self.MakeWitnessFunction(
                 f"{self._path.stem} event indicator {i}",
                 WitnessFunctionDirection.kCrossesZero,
-                lambda c, i=i: float(self._indicators(c)[i]),
+                lambda c, i=i: self._indicators(c)[i],
                 UnrestrictedUpdateEvent(self._on_event),
             )
             for i in range(self._nz)
@@ -193,8 +234,18 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         if needed or self._disc_in:
             self.DeclarePerStepUnrestrictedUpdateEvent(self._on_step)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._on_initialize)
-        self._fast_out = {}
+        self._get_outputs = None
         self._fast = self._fast_calls() if fast else None
+
+    def _output_calc(self, n):
+        """The output port's calc: from the Context (a state), the shared entry, or the FMU."""
+        if n in self._state_out:
+            k = self._state_out[n]
+            return lambda c, o: o.SetAtIndex(0, c.get_continuous_state_vector().GetAtIndex(k))
+        if n in self._yspan:
+            a, b = self._yspan[n]
+            return lambda c, o: o.SetFromVector(self._y_entry.Eval(c)[a:b])
+        return lambda c, o: o.SetFromVector(self._get(c, n))
 
     # ---- the FMI life cycle ------------------------------------------------------------------
     def _initialize(self, t0: float, context):
@@ -202,6 +253,7 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
 
         Returns the last event info of the initial event iteration; leaves Continuous-Time Mode.
         """
+        self._invalidate()
         if self._mode != "instantiated":
             self._call("reset")
             self._mode = "instantiated"
@@ -391,6 +443,7 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         Only in Continuous-Time Mode (what the standard allows there); in Event Mode only the
         time; after termination nothing (the FMU keeps its final values).
         """
+        self._invalidate()  # the fast path's record of what the FMU holds is stale now
         if self._mode != "continuous":
             if self._mode == "event":
                 self._call("setTime", float(context.get_time()))
@@ -405,16 +458,6 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
 
     def _get(self, context, name):
         p = self._pout[name]
-        # the fast read only for outputs that depend on no input: evaluating inputs from an
-        # output would close algebraic loops through the diagram
-        raw = self._fast_out.get(name) if self._fast is not None and not self._deps[name] else None
-        if raw is not None and self._push_fast(context, inputs=False):
-            fn, vr, buf, n = raw
-            args = (self._fmu.component, vr, 1, buf) + ((n,) if self._fmi3 else ())
-            if fn(*args) <= 1:
-                v = np.array(buf[:n], dtype=float)
-                if np.all(np.isfinite(v)):
-                    return v
         self._sync(context, self._deps[name])  # only the inputs this output depends on
         try:
             v = p.get(self._fmu)
@@ -427,19 +470,43 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         return v
 
     def _indicators(self, context):
-        if self._fast is None or not self._push_fast(context):
-            self._sync(context)
-            self._call("getEventIndicators", self._zbuf, self._nz)
-        elif self._fast[5](self._fmu.component, self._zbuf, self._nz) > 1:
-            self._call("getEventIndicators", self._zbuf, self._nz)  # names the error
-        return np.array(self._zbuf[: self._nz], dtype=float)
+        """The event indicators at ``context`` (a ctypes array, shared by every witness function).
+
+        Read once per (time, states, inputs): the witness functions of one evaluation and the
+        start of the next step share it.
+        """
+        if self._fast is not None and self._push_fast(context):
+            if self._z_ok:
+                return self._zbuf
+            if self._raw_get_z() <= 1:
+                self._z_ok = True
+                return self._zbuf
+        self._sync(context)
+        self._call("getEventIndicators", self._zbuf, self._nz)  # names the error
+        return self._zbuf
+
+    def _calc_outputs(self, context, value) -> None:
+        """The Float64 outputs without input dependencies, in one ``getFloat64`` call if fast.
+
+        Only they: evaluating inputs from an output would close algebraic loops through the
+        diagram. A status above warning or a non-finite value takes the slow path, which
+        names the call or the output.
+        """
+        if self._fast is not None and self._get_outputs and self._push_fast(context, False):
+            fn, vr, nvr, n = self._get_outputs
+            status = fn(self._fmu.component, vr, nvr, self._ybuf, *((n,) if self._fmi3 else ()))
+            if status <= 1 and math.isfinite(sum(self._ybuf)):
+                value.set_value(np.array(self._ybuf))
+                return
+        value.set_value(np.concatenate([self._get(context, n) for n in self._yspan]))
 
     def _fast_calls(self):
-        """The raw FMI functions of the derivative evaluation (fmpy's ctypes pointers), or None.
+        """The raw FMI functions of the hot path (fmpy's ctypes pointers), or None.
 
-        The hot path of a simulation calls them directly, without fmpy's Python wrappers; any
-        status above warning falls back to the wrapped calls, which raise the named error.
-        Used only where every continuous input is Float64.
+        A simulation's derivative, event-indicator and Float64-output evaluations call them
+        directly, without fmpy's Python wrappers; any status above warning falls back to the
+        wrapped calls, which raise the named error. Used only where every continuous input is
+        Float64.
         """
         names = (
             (
@@ -469,60 +536,91 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         )
         self._n_in_values = sum(sizes)
         self._in_buf = (ctypes.c_double * max(self._n_in_values, 1))()
-        self._xview = np.ctypeslib.as_array(self._xbuf)
+        self._xview = np.ctypeslib.as_array(self._xbuf)[: self._nx]
+        self._dxview = np.ctypeslib.as_array(self._dxbuf)[: self._nx]
+        # the raw calls with their fixed arguments bound (the component, the buffers)
+        fn = [funcs[n] for n in names]
+        c = self._fmu.component
+        self._raw_set_time = functools.partial(fn[0], c)
+        self._raw_set_x = functools.partial(fn[1], c, self._xbuf, self._nx)
+        self._raw_set_inputs = functools.partial(
+            fn[2], c, self._in_vr_buf, len(self._cont_in), self._in_buf
+        )
+        self._raw_get_dx = functools.partial(fn[3], c, self._dxbuf, self._nx)
+        self._raw_get_z = functools.partial(fn[4], c, self._zbuf, self._nz)
         get_real = funcs.get("fmi3GetFloat64" if self._fmi3 else "fmi2GetReal")
-        self._fast_out = {
-            n: (
-                get_real,
-                (ctypes.c_uint * 1)(p.value_reference),
-                (ctypes.c_double * p.size)(),
-                p.size,
-            )
-            for n, p in self._pout.items()
-            if p.type in ("Real", "Float64") and get_real is not None
-        }
+        if get_real is not None and self._yspan:
+            # the shared outputs in one call (each port slices the cache entry)
+            vrs = [self._pout[n].value_reference for n in self._yspan]
+            k = max(b for _, b in self._yspan.values())
+            self._ybuf = (ctypes.c_double * k)()
+            self._get_outputs = (get_real, (ctypes.c_uint * len(vrs))(*vrs), len(vrs), k)
         return (self._fmi3, *(funcs[n] for n in names))
 
     def _push_fast(self, context, inputs=True) -> bool:
+        """Make the FMU hold ``context``'s time, states (and continuous inputs) by the raw calls.
+
+        Skips the calls when the FMU holds these values already; a change clears the cached
+        event indicators and outputs. ``False``: the slow path must run (it names the error).
+        """
         if self._mode != "continuous":
             return False
-        fmi3, set_time, set_x, set_real, _, _ = self._fast
-        c = self._fmu.component
-        if set_time(c, float(context.get_time())) > 1:
-            return False
+        t = context.get_time()
         if self._nx:
-            self._xview[: self._nx] = context.get_continuous_state_vector().CopyToVector()
-            if set_x(c, self._xbuf, self._nx) > 1:
+            x = context.get_continuous_state_vector().CopyToVector()
+            key = (t, x.tobytes())
+        else:
+            key = (t, b"")
+        if key != self._key:
+            self._key = None
+            self._z_ok = False
+            if self._raw_set_time(t) > 1:
                 return False
+            if self._nx:
+                self._xview[:] = x
+                if self._raw_set_x() > 1:
+                    return False
+            self._key = key
         if self._cont_in and inputs:
-            k = 0
+            values = []
             for n in self._cont_in:
                 try:
                     v = self._in_ports[n].Eval(context)
                 except RuntimeError:  # unconnected: the slow path says so clearly
                     return False
-                for x in v:
-                    if not math.isfinite(x):
-                        return False  # the slow path names the input
-                    self._in_buf[k] = x
-                    k += 1
-            nvr = len(self._cont_in)
-            args = (c, self._in_vr_buf, nvr, self._in_buf) + ((k,) if fmi3 else ())
-            if set_real(*args) > 1:
+                values.extend(v.tolist())
+            u = tuple(values)
+            if u == self._u_key:
+                return True
+            self._u_key = None
+            self._z_ok = False
+            if not all(map(math.isfinite, u)):
+                return False  # the slow path names the input
+            self._in_buf[: len(u)] = u
+            if self._raw_set_inputs(*((len(u),) if self._fmi3 else ())) > 1:
                 return False
+            self._u_key = u
         return True
 
+    def _invalidate(self) -> None:
+        """Forget what the fast path knows the FMU holds (after any slow call or event)."""
+        self._key = self._u_key = None
+        self._z_ok = False
+
     def DoCalcTimeDerivatives(self, context, derivatives):
-        if self._mode == "terminated":
-            derivatives.get_mutable_vector().SetZero()  # the FMU has stopped
+        if self._mode == "terminated" or not self._nx:
+            derivatives.get_mutable_vector().SetZero()  # the FMU has stopped (or has no states)
             return
         if (
-            self._fast is None
-            or not self._push_fast(context)
-            or self._fast[4](self._fmu.component, self._dxbuf, self._nx) > 1
+            self._fast is not None
+            and self._push_fast(context)
+            and self._raw_get_dx() <= 1
+            and math.isfinite(sum(self._dxbuf))
         ):
-            self._sync(context)  # the wrapped calls: they raise errors naming the call
-            self._call("getDerivatives", self._dxbuf, self._nx)
+            derivatives.SetFromVector(self._dxview)
+            return
+        self._sync(context)  # the wrapped calls: they raise errors naming the call
+        self._call("getDerivatives", self._dxbuf, self._nx)
         dx = np.array(self._dxbuf[: self._nx], dtype=float)
         if not np.all(np.isfinite(dx)):
             raise FmuError(

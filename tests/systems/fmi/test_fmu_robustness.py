@@ -26,13 +26,13 @@ def ball(tmp_path_factory):
 def _run(system):
     b = DiagramBuilder()
     s = b.AddSystem(system)
-    lg = LogVectorOutput(s.GetOutputPort("h"), b, 1e-2)
+    logs = [LogVectorOutput(s.get_output_port(i), b, 1e-2) for i in range(s.num_output_ports())]
     sim = Simulator(b.Build())
     sim.get_mutable_integrator().set_target_accuracy(1e-8)
     sim.get_mutable_context().SetAccuracy(1e-8)
     sim.Initialize()
     sim.AdvanceTo(1.5)
-    out = lg.FindLog(sim.get_context()).data()[0].copy()
+    out = np.vstack([lg.FindLog(sim.get_context()).data() for lg in logs])
     s.free()
     return out
 
@@ -40,9 +40,45 @@ def _run(system):
 def test_public_api_fallback_gives_identical_results(ball):
     fast = FmuModelExchangeSystem(ball)
     assert fast._fast is not None  # the private fmpy table is there (pinned range)
+    # the outputs h and v are continuous states: read from the Context, not the FMU
+    assert fast._state_out == {"h": 0, "v": 1}
     slow = FmuModelExchangeSystem(ball, fast=False)
-    assert slow._fast is None
-    np.testing.assert_array_equal(_run(fast), _run(slow))
+    assert slow._fast is None and not slow._state_out
+    fast_out, slow_out = _run(fast), _run(slow)
+    assert fast_out.shape[0] == 4  # h, v and the fmu_state port (2)
+    np.testing.assert_array_equal(fast_out, slow_out)
+
+
+def test_cached_fast_path_matches_public_api_with_inputs():
+    """The door FMU (inputs, outputs depending on them): the cached raw calls equal fmpy's."""
+    from pydrake.systems.primitives import ConstantVectorSource, Sine
+
+    from powerassist.fmus.build import ensure_fmu
+    from powerassist.systems.door.door_apparatus import HIGH_FRICTION
+    from powerassist.systems.door.fmu_door_plant import door_fmu_parameters
+
+    path = ensure_fmu("door")
+    runs = []
+    for fast in (True, False):
+        b = DiagramBuilder()
+        s = b.AddSystem(
+            FmuModelExchangeSystem(
+                path, parameters=door_fmu_parameters(HIGH_FRICTION.plant), fast=fast
+            )
+        )
+        force = b.AddSystem(Sine(20.0, 3.0, 0.0, 1))  # a changing input between evaluations
+        torque = b.AddSystem(ConstantVectorSource([2.0]))
+        b.Connect(force.get_output_port(0), s.GetInputPort("actuator_force"))
+        b.Connect(torque.get_output_port(0), s.GetInputPort("external_torque"))
+        logs = [LogVectorOutput(s.get_output_port(i), b, 1e-2) for i in range(s.num_output_ports())]
+        sim = Simulator(b.Build())
+        sim.get_mutable_integrator().set_target_accuracy(1e-8)
+        sim.Initialize()
+        sim.AdvanceTo(1.0)
+        runs.append(np.vstack([lg.FindLog(sim.get_context()).data() for lg in logs]))
+        s.free()
+    assert runs[0].shape[1] == 101
+    np.testing.assert_array_equal(runs[0], runs[1])
 
 
 def test_unzip_folders_are_removed_when_freed(ball):
