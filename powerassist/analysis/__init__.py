@@ -2,6 +2,8 @@
 
 - :mod:`~powerassist.analysis.linearization`: ``linearize`` (continuous, discrete or
   sampled-data diagrams as python-control ``StateSpace`` with named signals and states);
+- :mod:`~powerassist.analysis.jacobians`: one system's Jacobians (AutoDiffXd, an FMU's checked
+  directional derivatives, or central differences);
 - :mod:`~powerassist.analysis.loops`: ``open_loop`` (the loop transfer where a connection is cut)
   and ``gain_limits`` over operating points;
 - :mod:`~powerassist.analysis.stability`: ``K_max``, gain/phase and disk margins, the circle
