@@ -109,9 +109,17 @@ def special_directions(q0, p: TwoLinkArmParameters, dist: float) -> tuple[np.nda
 
 
 def run(
-    config: InfnormConfig | None = None, quick: bool = False, *, plant: str | None = None
+    config: InfnormConfig | None = None,
+    quick: bool = False,
+    *,
+    plant: str | None = None,
+    log=None,
 ) -> Results:
-    """Time responses (single runs, on ``plant``) and the Fig. 7 sweeps (native ensembles)."""
+    """Time responses (single runs, on ``plant``) and the Fig. 7 sweeps (native ensembles).
+
+    With ``log`` (an open McapLog, ``--log``) each time response is logged as run
+    ``response_MODE_METHOD`` (``/response_exact_infinity_norm/arm0/joint`` ...).
+    """
     from powerassist.diagrams.plants import make_plant
 
     cfg = config or (InfnormConfig.quick() if quick else InfnormConfig())
@@ -126,6 +134,8 @@ def run(
     peak = {}
     for mode, lim in (("none", 1), ("loop", 2), ("exact", 2)):
         for m in ("two_norm", "infinity_norm"):
+            if log is not None:
+                log.begin_run(f"response_{mode}_{m}")
             r = simulate_arms(
                 make_arm_diagram(
                     m, 1, limit_mode=mode, tau_max=cfg.tau_limit, plant=make_plant("arm", cfg.plant)
@@ -133,6 +143,7 @@ def run(
                 q0,
                 Xd,
                 cfg.response_time,
+                log=log,
             )
             ts, tau, acc, X = _signals(r, m, cfg.tau_limit, mode, p, cfg.dt)
             peak[(m, mode)] = (float(np.max(np.abs(tau))), float(np.max(acc)))
