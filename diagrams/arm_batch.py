@@ -39,7 +39,7 @@ from numba.extending import register_jitable
 from powerassist.core.validation import positive
 from powerassist.diagrams import arm_closed_loop
 from powerassist.systems.arm import arm_jit
-from powerassist.systems.arm.arm_dynamics import TwoLinkArmParameters
+from powerassist.systems.arm.arm_dynamics import Q, TwoLinkArmParameters
 from powerassist.systems.arm.arm_jit import (
     MAX_STEPS,
     NONFINITE,
@@ -307,7 +307,7 @@ def warm_up() -> None:
     x = np.array([[0.0, 0.5, 0.0, 0.0]])
     for m in METHODS:
         closed_loop_derivatives(m, x, [[1.5, 0.5]])
-        simulate_settling(m, x[:, :2], [[1.5, 0.5]], 0.002, 0.01)
+        simulate_settling(m, x[:, Q], [[1.5, 0.5]], 0.002, 0.01)
 
 
 def simulate_settling(

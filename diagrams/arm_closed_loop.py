@@ -20,7 +20,7 @@ from powerassist.systems.arm.arm_controllers import (
     MaxForceArmController,
     OperationalSpacePdController,
 )
-from powerassist.systems.arm.arm_dynamics import TwoLinkArmParameters, forward_kinematics
+from powerassist.systems.arm.arm_dynamics import Q, TwoLinkArmParameters, forward_kinematics
 from powerassist.systems.arm.arm_kinematics import check_in_workspace, check_num_arms
 from powerassist.systems.arm.biarticular_transmission import BiarticularTransmission
 from powerassist.systems.arm.muscle_model import MuscleModel
@@ -181,7 +181,7 @@ def _arm_logger(diagram: Diagram, log, params: TwoLinkArmParameters, X_des: np.n
         ):
             if not np.all(np.isfinite(v)):
                 return EventStatus.Failed(None, f"signal {name} is not finite at t = {t:.6g} s")
-        F = end_effector_force(T, x[:, :2], params.lengths)
+        F = end_effector_force(T, x[:, Q], params.lengths)
         for k in range(n):
             log.write(f"/arm{k}/joint", t, x[k])
             err = float(np.hypot(*(X_des[k] - X[k])))
@@ -320,7 +320,7 @@ def settling(run: ArmRun, dist: float, band: float = 0.02, dt: float = 1e-3):
     n_t = int(np.floor((run.t_final + 0.5 * dt) / dt)) + 1
     err = np.empty((run.desired_position.shape[0], n_t))
     for j in range(n_t):
-        X = forward_kinematics(run.states(j * dt)[:, :2], run.params.lengths)
+        X = forward_kinematics(run.states(j * dt)[:, Q], run.params.lengths)
         err[:, j] = np.hypot(*(run.desired_position - X).T)
     from powerassist.diagrams.arm_batch import settling_rows  # compiled settling_of_samples
 

@@ -29,6 +29,8 @@ from powerassist.diagrams.arm_closed_loop import make_arm_diagram, simulate_arms
 from powerassist.systems.arm.arm_control import operational_space_pd, resolve_with_limit
 from powerassist.systems.arm.arm_controllers import PAPER_GAINS, desired_positions
 from powerassist.systems.arm.arm_dynamics import (
+    QD,
+    Q,
     TwoLinkArmParameters,
     forward_dynamics,
     forward_kinematics,
@@ -73,13 +75,14 @@ def _signals(run, method, tau_max, mode, p, dt):
         tau = resolve_with_limit(
             operational_space_pd(x, run.desired_position, p, *PAPER_GAINS), method, tau_max, mode
         )
-        qdd = forward_dynamics(x[:, :2], x[:, 2:], tau @ TRANSMISSION.T, p)
-        acc = np.einsum("nij,nj->ni", jacobian(x[:, :2], p.lengths), qdd) + jacobian_dot_qdot(
-            x[:, :2], x[:, 2:], p.lengths
+        q, qd = x[:, Q], x[:, QD]
+        qdd = forward_dynamics(q, qd, tau @ TRANSMISSION.T, p)
+        acc = np.einsum("nij,nj->ni", jacobian(q, p.lengths), qdd) + jacobian_dot_qdot(
+            q, qd, p.lengths
         )
         taus.append(tau)
         accs.append(np.hypot(acc[:, 0], acc[:, 1]))
-        Xs.append(forward_kinematics(x[:, :2], p.lengths))
+        Xs.append(forward_kinematics(q, p.lengths))
     return ts, np.stack(taus, 1), np.stack(accs, 1), np.stack(Xs, 1)
 
 

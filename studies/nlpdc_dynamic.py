@@ -80,7 +80,7 @@ def _single(method, dist, duration, log=None, plant="native"):
     from powerassist.diagrams.arm_closed_loop import make_arm_diagram, simulate_arms
     from powerassist.diagrams.plants import make_plant
     from powerassist.systems.arm.arm_controllers import desired_positions
-    from powerassist.systems.arm.arm_dynamics import forward_kinematics
+    from powerassist.systems.arm.arm_dynamics import Q, forward_kinematics
 
     q0 = np.radians([0.0, 15.0])
     Xd = desired_positions(q0, np.radians(90.0), dist)
@@ -90,7 +90,7 @@ def _single(method, dist, duration, log=None, plant="native"):
         make_arm_diagram(method, 1, plant=make_plant("arm", plant)), q0, Xd, duration, 1e-8, log=log
     )
     ts = np.arange(0.0, duration + 5e-4, 1e-3)
-    X = np.array([forward_kinematics(run.states(t)[:, :2], run.params.lengths)[0] for t in ts])
+    X = np.array([forward_kinematics(run.states(t)[:, Q], run.params.lengths)[0] for t in ts])
     return run, ts, X, Xd[0]
 
 

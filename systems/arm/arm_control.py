@@ -13,6 +13,8 @@ import numpy as np
 
 from powerassist.core.validation import as_array, values_of
 from powerassist.systems.arm.arm_dynamics import (
+    QD,
+    Q,
     TwoLinkArmParameters,
     forward_kinematics,
     mass_matrix_entries,
@@ -80,7 +82,7 @@ def max_force_controller(
 
 def end_effector_state(x, p: TwoLinkArmParameters):
     """``(q, qd, X, Xdot, J)`` from plant states ``x`` of shape ``(..., 4)``."""
-    q, qd = x[..., :2], x[..., 2:]
+    q, qd = x[..., Q], x[..., QD]
     J = jacobian(q, p.lengths)
     return q, qd, forward_kinematics(q, p.lengths), np.einsum("...ij,...j->...i", J, qd), J
 
@@ -99,7 +101,7 @@ def operational_space_pd(x, X_des, p: TwoLinkArmParameters, P: float, D: float) 
     x = as_array(x, "state (theta1, theta2, theta1_dot, theta2_dot) [rad, rad/s]", last_dim=4)
     X_des = as_array(X_des, "desired_position (x, y) [m]", last_dim=2)
     check_nonsingular(
-        x[..., :2], p.lengths, where="operational-space controller", tol=SINGULAR_MARGIN
+        x[..., Q], p.lengths, where="operational-space controller", tol=SINGULAR_MARGIN
     )
     T = operational_space_torque(
         x[..., 0], x[..., 1], x[..., 2], x[..., 3], X_des[..., 0], X_des[..., 1],
@@ -179,6 +181,6 @@ def max_force_activations(
     from powerassist.systems.arm import arm_jit
 
     x = np.atleast_2d(as_array(x, "state [rad, rad/s]", last_dim=4)).astype(float)
-    check_nonsingular(x[:, :2], p.lengths, where=f"{method} arm controller", tol=SINGULAR_MARGIN)
+    check_nonsingular(x[:, Q], p.lengths, where=f"{method} arm controller", tol=SINGULAR_MARGIN)
     X_des = np.broadcast_to(as_array(X_des, "desired_position [m]", last_dim=2), (len(x), 2))
     return arm_jit.max_force_activations(method, x, X_des, p, (P, D), limits)

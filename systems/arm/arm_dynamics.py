@@ -28,6 +28,9 @@ from powerassist.systems.arm.arm_kinematics import (
 #: The plant state of one arm, in this order (rad, rad, rad/s, rad/s).
 STATE_NAMES = ("theta1", "theta2", "theta1_dot", "theta2_dot")
 
+#: The joint angles ``q`` and the joint velocities ``qd`` in a state ``x``: ``x[..., Q]``.
+Q, QD = slice(0, 2), slice(2, 4)
+
 
 @dataclass(frozen=True)
 class TwoLinkArmParameters:
