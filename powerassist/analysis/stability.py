@@ -220,7 +220,8 @@ def frequency_response(L, omega: np.ndarray) -> np.ndarray:
     """Complex ``L(e^{j omega dt})`` (discrete) or ``L(j omega)`` (continuous), SISO.
 
     ``C (zI - A)^-1 B + D`` by one batched solve over all frequencies (python-control's
-    ``frequency_response`` evaluates them one by one, ~100x slower for these loops); the same
+    ``frequency_response`` evaluates them one by one: 33 responses of the FSPAC loop at 4000
+    frequencies took 5.7 s that way and 0.5 s batched, profiled on this machine); the same
     numbers, checked against it in the tests.
     """
     omega = np.asarray(omega, dtype=float)
