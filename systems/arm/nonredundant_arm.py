@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from powerassist.core.validation import as_array, positive
 from powerassist.systems.arm.arm_kinematics import (
     inverse_kinematics,
     jacobian,
@@ -33,8 +34,8 @@ def saturate(T_des, configuration: str, tau_max=(1.0, 1.0)):
     ``tau3 = sat(T2)``, ``tau1 = sat(T1 - tau3)``, ``T = (tau1 + tau3, tau3)`` (E.3)-(E.4).
     ``tau_max`` is the pair of limits of the two actuators (Nm).
     """
-    T_des = np.asarray(T_des, dtype=float)
-    m_a, m_b = tau_max
+    T_des = as_array(T_des, "saturate: T_des (T1*, T2*) [Nm]", last_dim=2)
+    m_a, m_b = positive(tau_max, "saturate: tau_max (two actuator limits) [Nm]", 2)
     if configuration == "mono-mono":
         tau = np.stack([np.clip(T_des[..., 0], -m_a, m_a), np.clip(T_des[..., 1], -m_b, m_b)], -1)
         return tau, tau
@@ -87,6 +88,7 @@ class NonRedundantSaturation(LeafSystem):
 
 def cubic_path(t, x0, xf, tf):
     """Thesis eq. (E.13): position, velocity and acceleration along x (m, m/s, m/s^2)."""
+    tf = positive([tf], "cubic_path: tf [s]", 1)[0]
     t = np.clip(t, 0.0, tf)
     d = xf - x0
     return (
@@ -140,8 +142,11 @@ class TipForceDisturbance(LeafSystem):
 
     def __init__(self, force, t_on: float, t_off: float, lengths):
         super().__init__()
-        self._F = np.asarray(force, dtype=float)
-        self._t = (t_on, t_off)
+        self._F = as_array(force, "TipForceDisturbance: force (Fx, Fy) [N]", last_dim=2)
+        t_on, t_off = as_array([t_on, t_off], "TipForceDisturbance: (t_on, t_off) [s]")
+        if not t_on <= t_off:
+            raise ValueError(f"TipForceDisturbance: t_on {t_on} s must be <= t_off {t_off} s")
+        self._t = (float(t_on), float(t_off))
         self._lengths = tuple(lengths)
         self._x = self.DeclareVectorInputPort("state", 4)
         self.DeclareVectorOutputPort("joint_torque", 2, self._calc)

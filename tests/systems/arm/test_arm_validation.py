@@ -117,3 +117,20 @@ def test_pdc_refuses_near_singular_configurations():
         / rr.max_force("nlpdc", 0.3, q_ok, UNIT).magnitude
     )
     assert np.isfinite(ratio)
+
+
+def test_nonredundant_parts_check_their_parameters():
+    from powerassist.systems.arm.nonredundant_arm import (
+        TipForceDisturbance,
+        cubic_path,
+        saturate,
+    )
+
+    with pytest.raises(
+        ValueError, match=r"saturate: tau_max \(two actuator limits\) \[Nm\] must be > 0"
+    ):
+        saturate([1.0, 1.0], "mono-bi", (1.0, -1.0))
+    with pytest.raises(ValueError, match=r"cubic_path: tf \[s\] must be > 0"):
+        cubic_path(1.0, 1.0, 1.8, 0.0)
+    with pytest.raises(ValueError, match=r"t_on 3.5 s must be <= t_off 3.0 s"):
+        TipForceDisturbance([0.0, 3.5], 3.5, 3.0, (1.0, 1.0))
