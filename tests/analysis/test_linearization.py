@@ -438,3 +438,35 @@ def test_system_exit_becomes_a_value_error():
 
     with pytest.raises(ValueError, match="Drake refused Exits: a bad argument"):
         powerassist.linearize(Exits())
+
+
+def test_describing_function_and_gain_limits_through_open_loop():
+    # L = 4 / (s (s + 1)^2) with a unit saturation at the cut: the describing function predicts
+    # the limit cycle at w = 1 rad/s where N(a) = 1/2, i.e. a = 2.475 (Khalil Sec. 7.2)
+    from scipy.optimize import brentq
+
+    lp = powerassist.open_loop(_continuous_loop(4.0), "gain.u0")
+    inter, _ = lp.describing_function(
+        control.saturation_nonlinearity(1.0), np.linspace(1.01, 10, 200)
+    )
+
+    def n_sat(a):
+        return 2 / np.pi * (np.arcsin(1 / a) + np.sqrt(1 - 1 / a**2) / a)
+
+    a_expected = brentq(lambda a: n_sat(a) - 0.5, 1.01, 10)
+    assert len(inter) == 1
+    assert inter[0][0] == pytest.approx(a_expected, rel=1e-2)
+    assert inter[0][1] == pytest.approx(1.0, rel=1e-2)
+    # K_max over operating points (a linear loop: the same at every point)
+    d = _continuous_loop(1.0)
+
+    def at(x):
+        return lambda diagram, ctx: ctx.get_mutable_continuous_state_vector().SetFromVector(
+            [x, 0, 0]
+        )
+
+    from powerassist.analysis.loops import gain_limits
+
+    rows = gain_limits(d, "gain.u0", {"rest": at(0.0), "moved": at(1.0)})
+    assert [r["label"] for r in rows] == ["rest", "moved"]
+    assert all(r["k_max"] == pytest.approx(2.0, rel=1e-5) for r in rows)
