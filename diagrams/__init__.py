@@ -12,7 +12,8 @@ function                              job
 ``settling``                          settling time and total error of an arm run
 ``simulate_settling``                 the compiled per-arm batch of the arm sweeps (numba)
 ``make_plant``                        a plant by model and kind (native, multibody, FMU ME/CS)
-``simulate_tracking``                 appendix E's non-redundant arm tracking a path
+``make_tracking_diagram``             appendix E's non-redundant arm tracking a path
+``simulate_tracking``                 ... simulated, signals as arrays
 ``make_fspac_door_diagram``           the FSPAC door loop: plant, encoder, controller, user input
 ``make_fspac_controller``             the digital FSPAC controller alone
 ``simulate_fspac``                    run a door diagram, signals as arrays (and an MCAP log)
@@ -34,6 +35,7 @@ _EXPORTS = {
     "simulate_settling": "arm_batch",
     "make_plant": "plants",
     "simulate_tracking": "nonredundant_tracking",
+    "make_tracking_diagram": "nonredundant_tracking",
     "make_fspac_door_diagram": "fspac_door",
     "make_fspac_controller": "fspac_door",
     "simulate_fspac": "fspac_door",

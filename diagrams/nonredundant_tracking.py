@@ -12,6 +12,67 @@ import numpy as np
 from powerassist.core.validation import as_array, positive
 
 
+def make_tracking_diagram(
+    configuration: str,
+    *,
+    inertia: float = 2.25,
+    damping: float = 0.01,
+    pid=(30.0, 3.0, 30.0),
+    limit: float = 1.0,
+    disturbance_N: float = 3.5,
+    disturbance_window=(3.0, 3.5),
+    path=(1.0, 1.8, 5.0),
+):
+    """The Fig. E.6 closed loop: path, PID, saturation (E.11)/(E.12), disturbance, arm.
+
+    Parameters as :func:`simulate_tracking`. Outputs ``state`` (rad, rad/s), ``desired_state``,
+    ``desired_joint_torque`` (the PID's, Nm) and ``joint_torque`` (saturated, Nm); subsystems
+    ``plant``, ``path``, ``pid``, ``saturation``, ``disturbance``.
+    """
+    from pydrake.systems.controllers import PidController
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import Adder
+
+    from powerassist.systems.arm.arm_dynamics import TwoLinkArmParameters
+    from powerassist.systems.arm.nonredundant_arm import (
+        CartesianCubicPathSource,
+        NonRedundantSaturation,
+        TipForceDisturbance,
+    )
+    from powerassist.systems.arm.two_link_arm_plant import TwoLinkArmPlant
+
+    kp, ki, kd = as_array(pid, "simulate_tracking: pid (kp, ki, kd)")
+    if min(kp, ki, kd) < 0:
+        raise ValueError(f"simulate_tracking: pid gains must be >= 0; got {tuple(pid)}")
+    (limit,) = positive([limit], "simulate_tracking: limit [Nm]", 1)
+    t_on, t_off = as_array(disturbance_window, "simulate_tracking: disturbance_window [s]", 2)
+    x0, xf, tf = as_array(path, "simulate_tracking: path (x0 [m], xf [m], tf [s])", 3)
+    p = TwoLinkArmParameters(inertias=(inertia,) * 2, joint_damping=(damping,) * 2)
+    b = DiagramBuilder()
+    pl = b.AddNamedSystem("plant", TwoLinkArmPlant(p))
+    src = b.AddNamedSystem("path", CartesianCubicPathSource(x0, xf, tf, p.lengths))
+    pidc = b.AddNamedSystem("pid", PidController(np.full(2, kp), np.full(2, ki), np.full(2, kd)))
+    sat = b.AddNamedSystem("saturation", NonRedundantSaturation(configuration, (limit,) * 2))
+    dist = b.AddNamedSystem(
+        "disturbance", TipForceDisturbance([0.0, disturbance_N], t_on, t_off, p.lengths)
+    )
+    add = b.AddSystem(Adder(2, 2))
+    b.Connect(pl.GetOutputPort("state"), pidc.get_input_port_estimated_state())
+    b.Connect(src.GetOutputPort("desired_state"), pidc.get_input_port_desired_state())
+    b.Connect(pidc.get_output_port_control(), sat.GetInputPort("desired_joint_torque"))
+    b.Connect(sat.GetOutputPort("joint_torque"), add.get_input_port(0))
+    b.Connect(pl.GetOutputPort("state"), dist.GetInputPort("state"))
+    b.Connect(dist.GetOutputPort("joint_torque"), add.get_input_port(1))
+    b.Connect(add.get_output_port(0), pl.GetInputPort("joint_torque"))
+    b.ExportOutput(pl.GetOutputPort("state"), "state")
+    b.ExportOutput(src.GetOutputPort("desired_state"), "desired_state")
+    b.ExportOutput(pidc.get_output_port_control(), "desired_joint_torque")
+    b.ExportOutput(sat.GetOutputPort("joint_torque"), "joint_torque")
+    d = b.Build()
+    d.set_name(f"nonredundant_tracking_{configuration}")
+    return d
+
+
 def simulate_tracking(
     configuration: str,
     *,
@@ -51,57 +112,42 @@ def simulate_tracking(
         ``Td`` (PID joint torques, Nm) and ``T`` (saturated joint torques, Nm).
     """
     from pydrake.systems.analysis import Simulator
-    from pydrake.systems.controllers import PidController
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import Adder, LogVectorOutput
+    from pydrake.systems.primitives import LogVectorOutput
 
-    from powerassist.systems.arm.arm_dynamics import TwoLinkArmParameters
     from powerassist.systems.arm.arm_kinematics import inverse_kinematics
-    from powerassist.systems.arm.nonredundant_arm import (
-        CartesianCubicPathSource,
-        NonRedundantSaturation,
-        TipForceDisturbance,
-    )
-    from powerassist.systems.arm.two_link_arm_plant import TwoLinkArmPlant
 
-    kp, ki, kd = as_array(pid, "simulate_tracking: pid (kp, ki, kd)")
-    if min(kp, ki, kd) < 0:
-        raise ValueError(f"simulate_tracking: pid gains must be >= 0; got {tuple(pid)}")
     limit, duration, log_period = positive(
         [limit, duration, log_period],
         "simulate_tracking: (limit [Nm], duration [s], log_period [s])",
         3,
     )
-    t_on, t_off = as_array(disturbance_window, "simulate_tracking: disturbance_window [s]", 2)
-    x0, xf, tf = as_array(path, "simulate_tracking: path (x0 [m], xf [m], tf [s])", 3)
-    p = TwoLinkArmParameters(inertias=(inertia,) * 2, joint_damping=(damping,) * 2)
-    b = DiagramBuilder()
-    pl = b.AddNamedSystem("plant", TwoLinkArmPlant(p))
-    src = b.AddNamedSystem("path", CartesianCubicPathSource(x0, xf, tf, p.lengths))
-    pidc = b.AddNamedSystem("pid", PidController(np.full(2, kp), np.full(2, ki), np.full(2, kd)))
-    sat = b.AddNamedSystem("saturation", NonRedundantSaturation(configuration, (limit,) * 2))
-    dist = b.AddNamedSystem(
-        "disturbance", TipForceDisturbance([0.0, disturbance_N], t_on, t_off, p.lengths)
+    loop = make_tracking_diagram(
+        configuration,
+        inertia=inertia,
+        damping=damping,
+        pid=pid,
+        limit=limit,
+        disturbance_N=disturbance_N,
+        disturbance_window=disturbance_window,
+        path=path,
     )
-    add = b.AddSystem(Adder(2, 2))
-    b.Connect(pl.GetOutputPort("state"), pidc.get_input_port_estimated_state())
-    b.Connect(src.GetOutputPort("desired_state"), pidc.get_input_port_desired_state())
-    b.Connect(pidc.get_output_port_control(), sat.GetInputPort("desired_joint_torque"))
-    b.Connect(sat.GetOutputPort("joint_torque"), add.get_input_port(0))
-    b.Connect(pl.GetOutputPort("state"), dist.GetInputPort("state"))
-    b.Connect(dist.GetOutputPort("joint_torque"), add.get_input_port(1))
-    b.Connect(add.get_output_port(0), pl.GetInputPort("joint_torque"))
+    b = DiagramBuilder()
+    d = b.AddNamedSystem("tracking", loop)
     logs = {
-        "x": LogVectorOutput(pl.GetOutputPort("state"), b, log_period),
-        "xd": LogVectorOutput(src.GetOutputPort("desired_state"), b, log_period),
-        "Td": LogVectorOutput(pidc.get_output_port_control(), b, log_period),
-        "T": LogVectorOutput(sat.GetOutputPort("joint_torque"), b, log_period),
+        key: LogVectorOutput(d.GetOutputPort(port), b, log_period)
+        for key, port in (
+            ("x", "state"),
+            ("xd", "desired_state"),
+            ("Td", "desired_joint_torque"),
+            ("T", "joint_torque"),
+        )
     }
-    d = b.Build()
-    d.set_name(f"nonredundant_tracking_{configuration}")
-    sim = Simulator(d)
+    root = b.Build()
+    sim = Simulator(root)
     ctx = sim.get_mutable_context()
-    q0 = inverse_kinematics(np.array([x0, 0.0]), p.lengths)
+    pl = loop.GetSubsystemByName("plant")
+    q0 = inverse_kinematics(np.array([float(path[0]), 0.0]), pl.params.lengths)
     pl.set_arm_states(pl.GetMyMutableContextFromRoot(ctx), np.r_[q0, 0.0, 0.0])
     sim.AdvanceTo(duration)
     out = {k: lg.FindLog(ctx).data() for k, lg in logs.items()}

@@ -22,11 +22,14 @@ from __future__ import annotations
 
 import html
 import importlib
+import re
 import shutil
 import subprocess
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 #: Drake primitives that only route elements: folded into the edges.
 ROUTING = ("Multiplexer", "Demultiplexer", "PassThrough")
@@ -57,6 +60,10 @@ DIAGRAMS: dict[str, tuple[str, str]] = {
         "closed-loop arm, eq. (17) with the infinity-norm resolver (infinity-norm paper)",
         "powerassist.app.diagram_cli:_arm_infinity_norm",
     ),
+    "nonredundant_tracking": (
+        "appendix E's non-redundant arm: cubic path, PID, mono-bi saturation (E.12), disturbance",
+        "powerassist.app.diagram_cli:_nonredundant_tracking",
+    ),
     "static_max_force": (
         "maximum-force resolver and end-effector statics, NLPDC (thesis Fig. 6.14)",
         "powerassist.app.diagram_cli:_static_max_force",
@@ -70,6 +77,7 @@ STUDY_DIAGRAMS = {
     "fspac_stability": "fspac_door_none",
     "infnorm_dynamic": "arm_infinity_norm",
     "nlpdc_dynamic": "arm_nlpdc",
+    "nonredundant": "nonredundant_tracking",
 }
 
 
@@ -111,6 +119,12 @@ def _arm_infinity_norm():
     from powerassist.diagrams.arm_closed_loop import make_arm_diagram
 
     return make_arm_diagram("infinity_norm", limit_mode="exact")
+
+
+def _nonredundant_tracking():
+    from powerassist.diagrams.nonredundant_tracking import make_tracking_diagram
+
+    return make_tracking_diagram("mono-bi")
 
 
 def _static_max_force():
@@ -164,7 +178,22 @@ def _kind(system) -> str:
         return "route"
     if name == "MatrixGain" and system.D().shape[0] == 1:
         return "sum"
+    if name == "Adder":
+        return "sum"
     return "block"
+
+
+def _sum_weights(system, input_index: int) -> np.ndarray:
+    """The coefficients of a summing junction's input elements (a MatrixGain row; Adder: 1)."""
+    if short_type_name(system) == "MatrixGain":
+        return system.D()[0]
+    return np.ones(system.get_input_port(input_index).size())
+
+
+def _shown_name(system) -> str:
+    """The system's name, or "" for Drake's generated ones (``drake/systems/Adder@0000...``)."""
+    name = system.get_name()
+    return "" if re.search(r"@[0-9a-f]{8,}$", name) else name
 
 
 def _esc(text: str) -> str:
@@ -241,7 +270,7 @@ def _box(g: _Graph, system, used_in: set[int], used_out: set[int], title: str | 
     """A system as a box: inputs on top, the type and name, outputs at the bottom."""
     label = title or short_type_name(system)
     color = "#dbe9f6" if _kind(system) != "diagram" else "#eeeeee"
-    name = system.get_name()
+    name = _shown_name(system)
     rows = [
         _port_row(_ports(system, "u"), "u", used_in),
         f'<TR><TD BORDER="1" BGCOLOR="{color}" CELLPADDING="4"><B>{_esc(label)}</B>'
@@ -357,7 +386,8 @@ class _Level:
             dst_sel = _selection([b for _, b, _ in items], size) if weights is None else ""
             label = src_sel + (f"→{dst_sel}" if dst_sel else "")
             if weights is not None:
-                label = " ".join(_coefficient(w) for _, _, w in items) + label
+                coefficients = list(dict.fromkeys(_coefficient(w) for _, _, w in items))
+                label = " ".join(coefficients) + label
             out.append((endpoint, sink, label))
         return out
 
@@ -365,7 +395,7 @@ class _Level:
         if endpoint[0] == "in":
             return self.diagram.get_input_port(endpoint[1]).size()
         if endpoint[0] == "sum":
-            return 1
+            return endpoint[1].get_output_port(0).size()
         return endpoint[1].get_output_port(endpoint[2]).size()
 
     def edges_into(self, system, input_index: int, weights=None) -> list[tuple]:
@@ -396,9 +426,8 @@ def _draw(g: _Graph, diagram, depth: int, outputs: set[int]) -> None:
     # the edges first: they tell which exported ports of the sub-diagrams to draw
     edges = []
     for s in systems:
-        weights = s.D()[0] if _kind(s) == "sum" else None
         for i in range(s.num_input_ports()):
-            edges += level.edges_into(s, i, weights)
+            edges += level.edges_into(s, i, _sum_weights(s, i) if _kind(s) == "sum" else None)
     for k, s, o in exported:
         if k in outputs:
             size = diagram.get_output_port(k).size()
@@ -410,9 +439,10 @@ def _draw(g: _Graph, diagram, depth: int, outputs: set[int]) -> None:
             wanted.setdefault(id(endpoint[1]), set()).add(endpoint[2])
     for s in systems:
         if _kind(s) == "sum":
+            name = _shown_name(s)
+            xlabel = f', xlabel=<<FONT POINT-SIZE="9">{_esc(name)}</FONT>>' if name else ""
             g.lines.append(
-                f'{g.id(s)} [shape=circle, label="Σ", width=0.3, fixedsize=true, '
-                f'xlabel=<<FONT POINT-SIZE="9">{_esc(s.get_name())}</FONT>>];'
+                f'{g.id(s)} [shape=circle, label="Σ", width=0.3, fixedsize=true{xlabel}];'
             )
         elif level.expanded(s):
             _cluster(g, s, depth + 1, wanted.get(id(s), set()))
