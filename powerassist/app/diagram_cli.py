@@ -135,7 +135,9 @@ def _static_max_force():
 
 
 def load_diagram(name: str):
-    """A registered diagram (:data:`DIAGRAMS`) or ``MODULE:FACTORY`` (called without arguments)."""
+    """A registered diagram (:data:`DIAGRAMS`), a study's (:data:`STUDY_DIAGRAMS`) or
+    ``MODULE:FACTORY`` (called without arguments)."""
+    name = STUDY_DIAGRAMS.get(name, name)
     spec = DIAGRAMS[name][1] if name in DIAGRAMS else name
     if ":" not in spec:
         raise ValueError(

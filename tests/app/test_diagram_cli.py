@@ -137,3 +137,9 @@ def test_many_unconnected_ports_are_counted_not_listed():
     assert re.search(r"\+\d+ unconnected", dot)
     assert "geometry_query" not in dot  # an unconnected MultibodyPlant port, not listed
     assert ">actuation<" in dot and ">state<" in dot  # the connected ones are
+
+
+def test_an_adder_is_a_summing_junction_without_drakes_generated_name():
+    dot = diagram_dot(load_diagram("nonredundant"))
+    assert dot.count('label="Σ"') == 1 and "<B>Adder</B>" not in dot and "@0000" not in dot
+    assert dot.count('[xlabel="+"]') == 2  # saturated torque + disturbance torque
