@@ -85,6 +85,7 @@ def simulate_tracking(
     disturbance_window=(3.0, 3.5),
     path=(1.0, 1.8, 5.0),
     log_period: float = 0.01,
+    log=None,
 ) -> dict:
     """Simulate the Fig. E.6 run; returns sampled signals (every ``log_period`` s).
 
@@ -104,6 +105,11 @@ def simulate_tracking(
         The vertical tip force (N) and when it acts (s, ``[t_on, t_off)``).
     path : (x0, xf, tf)
         The cubic path along x (m, m, s), eq. (E.13).
+    log : McapLog, optional
+        An open :class:`~powerassist.core.logs.McapLog`: the sampled signals go to
+        ``/arm0/joint`` (q1, q2 rad; qd1, qd2 rad/s), ``/arm0/end_effector`` (x, y, x_des,
+        y_des, err, m) and ``/arm0/torque`` (T1_pid, T2_pid, T1, T2, N m), so a Meshcat replay
+        can be made of it (``powerassist replay``).
 
     Returns
     -------
@@ -152,4 +158,27 @@ def simulate_tracking(
     sim.AdvanceTo(duration)
     out = {k: lg.FindLog(ctx).data() for k, lg in logs.items()}
     out["t"] = logs["x"].FindLog(ctx).sample_times()
+    if log is not None:
+        _write_log(log, out, pl.params.lengths)
     return out
+
+
+def _write_log(log, out: dict, lengths) -> None:
+    """The sampled signals of :func:`simulate_tracking` as the arm channels of an McapLog."""
+    from powerassist.systems.arm.arm_dynamics import forward_kinematics
+
+    X = forward_kinematics(out["x"][:2].T, lengths)  # (n, 2), m
+    X_des = forward_kinematics(out["xd"][:2].T, lengths)
+    err = np.hypot(*(X_des - X).T)
+    joint = ("q1", "q2", "qd1", "qd2")
+    log.channel(
+        "/arm0/joint", joint, dict(zip(joint, ("rad", "rad", "rad/s", "rad/s"), strict=True))
+    )
+    ee = ("x", "y", "x_des", "y_des", "err")
+    log.channel("/arm0/end_effector", ee, dict.fromkeys(ee, "m"))
+    torque = ("T1_pid", "T2_pid", "T1", "T2")
+    log.channel("/arm0/torque", torque, dict.fromkeys(torque, "N m"))
+    for k, t in enumerate(out["t"]):
+        log.write("/arm0/joint", float(t), out["x"][:, k])
+        log.write("/arm0/end_effector", float(t), [*X[k], *X_des[k], err[k]])
+        log.write("/arm0/torque", float(t), [*out["Td"][:, k], *out["T"][:, k]])

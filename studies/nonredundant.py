@@ -61,9 +61,9 @@ def static_max_force(theta_f, q, lengths, limit: float, configuration: str):
     return max_force_two_actuators(theta_f, q, lengths, limit, configuration)
 
 
-def simulate_tracking(configuration: str, cfg: NonredundantConfig):
+def simulate_tracking(configuration: str, cfg: NonredundantConfig, log=None):
     """The Fig. E.6 run with the study's parameters
-    (:func:`powerassist.diagrams.nonredundant_tracking.simulate_tracking`)."""
+    (:func:`powerassist.diagrams.nonredundant_tracking.simulate_tracking`; ``log``: an McapLog)."""
     from powerassist.diagrams.nonredundant_tracking import simulate_tracking as simulate
 
     return simulate(
@@ -75,10 +75,16 @@ def simulate_tracking(configuration: str, cfg: NonredundantConfig):
         duration=cfg.duration,
         disturbance_N=cfg.disturbance_N,
         disturbance_window=cfg.disturbance_window,
+        log=log,
     )
 
 
-def run(config: NonredundantConfig | None = None, quick: bool = False) -> Results:
+def run(config: NonredundantConfig | None = None, quick: bool = False, *, log=None) -> Results:
+    """Statics (Fig. E.3) and the two tracking runs (Figs. E.4-E.6).
+
+    With ``log`` (an open McapLog, ``--log``) the tracking runs are logged as runs
+    ``figE6_mono_mono`` and ``figE6_mono_bi`` (arm channels; Meshcat replays follow).
+    """
     cfg = config or (NonredundantConfig.quick() if quick else NonredundantConfig())
     metrics, checks, series = {}, {}, {}
     th = np.radians(np.arange(0.0, 360.0, cfg.static_step_deg))
@@ -110,7 +116,9 @@ def run(config: NonredundantConfig | None = None, quick: bool = False) -> Result
         )
     final = {}
     for c in ("mono-mono", "mono-bi"):
-        r = simulate_tracking(c, cfg)
+        if log is not None:
+            log.begin_run(f"figE6_{c.replace('-', '_')}")
+        r = simulate_tracking(c, cfg, log)
         err = r["xd"][:2] - r["x"][:2]
         key = c.replace("-", "_")
         final[c] = np.abs(err[:, -1])

@@ -78,3 +78,16 @@ def test_the_arm_draws_in_headless_chromium(page, tmp_path, screenshot):
     # the URDF's link colours, lit: link1 blue (0.16, 0.42, 0.78), link2 orange (0.93, 0.52, 0.16)
     assert pixels_near((41, 107, 199)) > 200
     assert pixels_near((237, 133, 41)) > 100
+
+
+def test_the_nonredundant_tracking_run_logs_and_replays(tmp_path):
+    from powerassist.core.logs import read_mcap
+    from powerassist.diagrams import simulate_tracking
+
+    path = tmp_path / "runs.mcap"
+    with McapLog(path) as log:
+        out = simulate_tracking("mono-bi", duration=1.0, log=log)
+    logged = read_mcap(path)
+    np.testing.assert_array_equal(logged["/arm0/joint"]["q1"], out["x"][0])
+    assert logged["/arm0/end_effector"]["x_des"][-1] > 1.0  # on the path from x = 1 to 1.8 m
+    assert [p.name for p in write_replays(path, tmp_path)] == ["replay_arm0.html"]
