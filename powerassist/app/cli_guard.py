@@ -124,8 +124,11 @@ def read_results_json(path) -> dict:
     """One study's ``results.json``, checked: ``ValueError`` naming the file if it is not one."""
     from powerassist.core.results import Check
 
+    def no_constant(name):
+        raise ValueError(f"{path} holds {name}, which results.json never does; rerun that study")
+
     try:
-        data = json.loads(Path(path).read_bytes().decode("utf-8"))
+        data = json.loads(Path(path).read_bytes().decode("utf-8"), parse_constant=no_constant)
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise ValueError(f"{path} is not valid JSON ({err}); rerun that study") from None
     shape = {"study": str, "metrics": dict, "checks": dict}

@@ -51,10 +51,10 @@ def check_executor_spec(spec: str | None, probe: bool = False) -> str:
     With ``probe``, a ``dask://`` scheduler must also accept a TCP connection within 3 s
     (``RuntimeError`` otherwise), so an unreachable one is refused before any work.
     """
-    spec = spec or "local"
+    spec = "local" if spec is None else spec
     if spec in ("local", "dask-local"):
         return spec
-    if spec.startswith("dask://"):
+    if isinstance(spec, str) and spec.startswith("dask://"):
         host, _, port = spec.removeprefix("dask://").rpartition(":")
         if not host or not port.isdigit() or not 0 < int(port) < 65536:
             raise ValueError(f"executor {spec!r}: expected dask://HOST:PORT with a port 1-65535")

@@ -60,6 +60,9 @@ def _setup(tmp: Path) -> dict[str, str]:
             {**GOOD_RESULTS, "checks": {"x": {"document": 1, "comparison": "abs"}}}
         ).encode(),
         "checklist": json.dumps({**GOOD_RESULTS, "checks": [1]}).encode(),
+        "nan": b'{"study": "tiny", "metrics": {"x": NaN}, "checks": {}}',
+        "infinity": b'{"study": "tiny", "metrics": {"x": -Infinity}, "checks": {}}',
+        "bom": b"\xef\xbb\xbf" + json.dumps(GOOD_RESULTS).encode(),
     }
     places = {"tmp": str(tmp)}
     for name, content in bad.items():
@@ -68,6 +71,9 @@ def _setup(tmp: Path) -> dict[str, str]:
     (full / "REPORT.md").symlink_to("/dev/full")  # a disk-full write
     places["full"] = str(full)
     (tmp / "locked").mkdir()
+    folder = tmp / "res_folder" / "tiny" / "results.json"
+    folder.mkdir(parents=True)  # results.json is a folder
+    places["folder"] = str(tmp / "res_folder")
     return places
 
 
@@ -128,6 +134,42 @@ CASES = [
     ("run-out-sys", ["run", "biwi_max_force", "--out", "/sys/powerassist_out"], False),
     ("run-out-locked", ["run", "biwi_max_force", "--out", "{tmp}/locked"], False),
     ("run-all-out-locked", ["run", "all", "--out", "{tmp}/locked"], False),
+    ("run-executor-empty", ["run", "biwi_max_force", "--executor", "", "--out", "{tmp}/o2"], False),
+    (
+        "run-executor-case",
+        ["run", "biwi_max_force", "--executor", "LOCAL", "--out", "{tmp}/o2"],
+        False,
+    ),
+    (
+        "run-executor-space",
+        ["run", "biwi_max_force", "--executor", "local ", "--out", "{tmp}/o2"],
+        False,
+    ),
+    (
+        "run-executor-port-big",
+        ["run", "fspac_door", "--executor", "dask://h:70000", "--out", "{tmp}/o2"],
+        False,
+    ),
+    (
+        "run-executor-tcp",
+        ["run", "fspac_door", "--executor", "tcp://h:8786", "--out", "{tmp}/o2"],
+        False,
+    ),
+    (
+        "run-resume-executor-bogus",
+        ["run", "all", "--resume", "--executor", "bogus", "--out", "{tmp}/o2"],
+        False,
+    ),
+    ("run-unicode-study", ["run", "étude", "--out", "{tmp}/o1"], False),
+    ("run-study-path", ["run", "../biwi_max_force", "--out", "{tmp}/o1"], False),
+    ("run-out-dev-null", ["run", "biwi_max_force", "--out", "/dev/null"], False),
+    ("run-log-out-is-file", ["run", "nlpdc_dynamic", "--log", "--out", "{tmp}/afile"], False),
+    ("run-resume-out-is-file", ["run", "fspac_door", "--resume", "--out", "{tmp}/afile"], False),
+    (
+        "run-plant-multibody-door",
+        ["run", "fspac_door", "--plant", "multibody", "--out", "{tmp}/o9"],
+        False,
+    ),
     # report: missing, corrupt and non-object results, disk full
     ("report-nothing", ["report", "--out", "{tmp}/empty_dir"], False),
     ("report-out-is-file", ["report", "--out", "{tmp}/afile"], False),
@@ -146,6 +188,12 @@ CASES = [
     ("report-checks-list", ["report", "--out", "{checklist}"], False),
     ("report-disk-full", ["report", "--out", "{full}"], False),
     ("report-unknown-flag", ["report", "--bogus"], False),
+    ("report-nan-metric", ["report", "--out", "{nan}"], False),
+    ("report-infinity-metric", ["report", "--out", "{infinity}"], False),
+    ("report-byte-order-mark", ["report", "--out", "{bom}"], False),
+    ("report-results-is-folder", ["report", "--out", "{folder}"], False),
+    ("report-out-dev-null", ["report", "--out", "/dev/null"], False),
+    ("report-out-missing", ["report", "--out", "{tmp}/no_such_folder"], False),
     # analyze: option validation
     ("analyze-nothing", ["analyze"], False),
     ("analyze-no-apparatus", ["analyze", "fspac"], False),
@@ -171,12 +219,54 @@ CASES = [
         False,
     ),
     ("analyze-bad-plant", ["analyze", "fspac", "--apparatus", "low", "--plant", "bogus"], False),
+    (
+        "analyze-gain-negative",
+        ["analyze", "fspac", "--apparatus", "low", "--gain", "-1", "--out", "{tmp}/a1"],
+        False,
+    ),
+    (
+        "analyze-gain-nan",
+        ["analyze", "fspac", "--apparatus", "low", "--gain", "nan", "--out", "{tmp}/a1"],
+        False,
+    ),
+    (
+        "analyze-vdtg-two",
+        ["analyze", "fspac", "--apparatus", "low", "--vdtg", "1,2", "--out", "{tmp}/a1"],
+        False,
+    ),
+    (
+        "analyze-vdtg-words",
+        ["analyze", "fspac", "--apparatus", "low", "--vdtg", "a,b,c,d", "--out", "{tmp}/a1"],
+        False,
+    ),
+    (
+        "analyze-vdtg-v1-above-v2",
+        [
+            "analyze",
+            "fspac",
+            "--apparatus",
+            "low",
+            "--vdtg",
+            "0.05,0.01,0.7,4.1",
+            "--out",
+            "{tmp}/a1",
+        ],
+        False,
+    ),
+    ("analyze-bad-module", ["analyze", "nosuch:factory", "--break-at", "a.b"], False),
+    (
+        "analyze-break-at-for-fspac",
+        ["analyze", "fspac", "--apparatus", "low", "--break-at", "x.y"],
+        False,
+    ),
     # fmu: missing and damaged files, bad options
     ("fmu-nothing", ["fmu"], False),
     ("fmu-info-missing", ["fmu", "info", "{tmp}/missing.fmu"], False),
     ("fmu-info-not-a-zip", ["fmu", "info", "{tmp}/afile"], False),
     ("fmu-info-dev-null", ["fmu", "info", "/dev/null"], False),
     ("fmu-info-a-folder", ["fmu", "info", "{tmp}"], False),
+    ("fmu-info-empty-path", ["fmu", "info", ""], False),
+    ("fmu-info-results-json", ["fmu", "info", "{list}/tiny/results.json"], False),
     ("fmu-simulate-missing", ["fmu", "simulate", "{tmp}/missing.fmu"], False),
     ("fmu-simulate-not-a-zip", ["fmu", "simulate", "{tmp}/afile", "--stop-time", "1"], False),
     ("fmu-simulate-bad-interface", ["fmu", "simulate", "{tmp}/afile", "--interface", "xx"], False),
@@ -201,6 +291,9 @@ FMU_CASES = [
     ("fmu-start-nan", ["--start", "door_inertia=nan"]),
     ("fmu-start-inf-inertia", ["--start", "door_inertia=inf"]),
     ("fmu-start-negative-inertia", ["--start", "door_inertia=-5"]),
+    ("fmu-start-huge-force", ["--start", "actuator_force=1e12"]),  # the ME run that never ended
+    ("fmu-stop-time-huge", ["--stop-time", "1e300"]),
+    ("fmu-start-empty-value", ["--start", "door_inertia="]),
     ("fmu-out-dev-full", ["--stop-time", "0.01", "--out", "/dev/full"]),
     ("fmu-out-under-file", ["--stop-time", "0.01", "--out", "{tmp}/afile/x.csv"]),
 ]
