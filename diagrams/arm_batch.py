@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit
 from numba.extending import register_jitable
 
-from powerassist.core.validation import positive
+from powerassist.core.validation import as_array, positive
 from powerassist.diagrams import arm_closed_loop
 from powerassist.systems.arm import arm_jit
 from powerassist.systems.arm.arm_dynamics import Q, TwoLinkArmParameters
@@ -290,8 +290,9 @@ def closed_loop_derivatives(
     """
     m = arm_jit.method_code(method, "closed_loop_derivatives")
     par, Tv, V = pack_constants(params, gains, limits)
-    x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=float)))
-    X_des = np.ascontiguousarray(np.broadcast_to(np.asarray(X_des, dtype=float), (x.shape[0], 2)))
+    x = np.ascontiguousarray(np.atleast_2d(as_array(x, "closed_loop_derivatives: x", last_dim=4)))
+    X_des = as_array(X_des, "closed_loop_derivatives: X_des [m]", last_dim=2)
+    X_des = np.ascontiguousarray(np.broadcast_to(X_des, (x.shape[0], 2)))
     out = np.empty_like(x)
     k, code = closed_loop_rhs_batch(x, X_des, par, Tv, V, m, out)
     if code != OK:

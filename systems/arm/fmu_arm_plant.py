@@ -16,6 +16,16 @@ from powerassist.systems.fmi.fmu_model_exchange_system import FmuModelExchangeSy
 FMU_STATES = ("q1", "q2", "qd1", "qd2")
 
 
+def _params(params, where: str) -> TwoLinkArmParameters:
+    if params is None:
+        return TwoLinkArmParameters()
+    if not isinstance(params, TwoLinkArmParameters):
+        raise TypeError(
+            f"{where}: params must be a TwoLinkArmParameters; got {type(params).__name__}"
+        )
+    return params
+
+
 def arm_fmu_parameters(p: TwoLinkArmParameters) -> dict[str, float]:
     """The arm FMU's parameters (fmus/two_link_arm/readme.md)."""
     (l1, l2), (m1, m2), (c1, c2), (i1, i2), (b1, b2) = (
@@ -48,7 +58,7 @@ class FmuArmPlant(Diagram):
 
     def __init__(self, params: TwoLinkArmParameters | None, fmu_path: Path):
         super().__init__()
-        self._p = params or TwoLinkArmParameters()
+        self._p = _params(params, "FmuArmPlant")
         self.num_arms = 1
         b = DiagramBuilder()
         fmu = b.AddNamedSystem(
@@ -97,7 +107,7 @@ class FmuArmPlantCoSimulation(Diagram):
 
     def __init__(self, params: TwoLinkArmParameters | None, fmu_path: Path, step: float):
         super().__init__()
-        self._p = params or TwoLinkArmParameters()
+        self._p = _params(params, "FmuArmPlantCoSimulation")
         self.num_arms = 1
         b = DiagramBuilder()
         fmu = b.AddNamedSystem(

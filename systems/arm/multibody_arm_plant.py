@@ -145,6 +145,10 @@ class MultibodyArmPlant(Diagram):
 
     def __init__(self, params: TwoLinkArmParameters | None = None, model_file: Path | None = None):
         super().__init__()
+        if params is not None and not isinstance(params, TwoLinkArmParameters):
+            raise TypeError(
+                f"MultibodyArmPlant: params must be a TwoLinkArmParameters; got {type(params).__name__}"
+            )
         self._p = params or TwoLinkArmParameters()
         self.num_arms = 1
         b = DiagramBuilder()

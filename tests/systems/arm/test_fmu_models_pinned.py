@@ -156,7 +156,7 @@ def _xml_starts(path):
 
 
 def _c_defaults(path, names):
-    """The values the C model_defaults gives (an FMU instantiated without start values)."""
+    """The values the C model_defaults gives (an FMU instantiated with no value set)."""
     from fmpy import extract
     from fmpy.fmi2 import FMU2Model
 
@@ -170,6 +170,8 @@ def _c_defaults(path, names):
             instanceName="defaults",
         )
         fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()  # values may be read from Initialization Mode on
         vr = {v.name: v.valueReference for v in md.modelVariables}
         values = dict(zip(names, fmu.getReal([vr[n] for n in names]), strict=True))
         fmu.freeInstance()
