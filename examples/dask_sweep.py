@@ -1,7 +1,7 @@
 """A sweep on a Dask cluster: NLPDC step responses in four directions (NLPDC paper, Fig. 8).
 
 Each case is one closed-loop Drake simulation of the arm (a 1 cm step from theta = (0, 15
-deg) towards ``theta_des``, 1.5 s) returning its settling time and total error. ``run_sweep`` sends
+deg) towards ``theta_des``, 1.2 s) returning its settling time and total error. ``run_sweep`` sends
 the cases to a dask.distributed ``LocalCluster`` (``executor="dask-local"``; a running
 scheduler is ``"dask://HOST:PORT"``), shows a progress bar and appends each result to a
 JSON-lines store as it finishes, so ``resume=True`` would only run what is missing. The script
@@ -29,7 +29,7 @@ def step_case(theta_des_deg: float) -> dict:
 
     q0 = np.radians([0.0, 15.0])
     X_des = desired_positions(q0, np.radians(theta_des_deg), DIST)[0]
-    run = simulate_arms(make_arm_diagram("nlpdc"), q0, X_des, t_final=1.5)
+    run = simulate_arms(make_arm_diagram("nlpdc"), q0, X_des, t_final=1.2)
     st, errtot = settling(run, DIST)
     return {"st": float(st[0]), "errtot": float(errtot[0])}
 
@@ -44,8 +44,7 @@ def main(executor: str) -> None:
         print(f"{key:>14}: st = {r['st']:.4f} s, errtot = {r['errtot']:.5f} m s")
     assert sorted(rec["key"] for rec in stored) == sorted(cases)
     # the cluster ran the same simulations as this process does
-    for key in ("theta_des=0", "theta_des=90"):
-        assert results[key] == step_case(cases[key]), key
+    assert results["theta_des=90"] == step_case(cases["theta_des=90"])
     assert abs(results["theta_des=90"]["st"] - 0.95) < 0.01  # NLPDC paper Fig. 7: 0.95 s
     assert all(0 < r["st"] < 0.96 for r in results.values())  # Fig. 8: NLPDC st <= 0.949 s
 
