@@ -174,6 +174,10 @@ def test_open_loop_sign_convention_and_margins():
         assert m["phase_crossover_rad_s"] == pytest.approx(1.0, rel=1e-4)
     K, _ = powerassist.open_loop(_continuous_loop(k), "gain.y0").gain_limit()
     assert K == pytest.approx(2 / k, rel=1e-5)
+    d = _continuous_loop(k)  # the cut as (system, port) and the diagram from a factory
+    K2, _ = powerassist.open_loop(d, (d.GetSubsystemByName("gain"), "y0")).gain_limit()
+    K3, _ = powerassist.open_loop(lambda: _continuous_loop(k), ("gain", "u0")).gain_limit()
+    assert K2 == pytest.approx(K, rel=1e-9) and K3 == pytest.approx(K, rel=1e-9)
     dm = lp.disk_margins()
     # disk margins are more conservative than the gain margin; balanced disk of radius alpha:
     # gain factor (1 + alpha/2) / (1 - alpha/2) (Seiler, Packard, Gahinet 2020)
