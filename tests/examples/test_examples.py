@@ -4,31 +4,61 @@ Each example asserts what it shows and exits with status 0; status 77 means it c
 this machine (e.g. the Reference FMUs are absent) and skips with the example's message, unless
 ``POWERASSIST_REQUIRE_REFERENCE_FMUS=1`` (as for the FMU tests), which makes it a failure. New
 examples are picked up without changes here.
+
+The examples start together (two at a time: the machine's cores) when the first test needs
+them, so the module takes about half the sum of their run times.
 """
 
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+SCRIPTS = sorted(EXAMPLES.glob("*.py"))
 SKIP = 77
-TIMEOUT = 120  # s; each example is meant to take < 15 s
+TIMEOUT = 180  # s, for all of them; each example is meant to take < 15 s
+AT_ONCE = max(1, min(2, os.cpu_count() or 1))
 
 
-@pytest.mark.parametrize("script", sorted(EXAMPLES.glob("*.py")), ids=lambda p: p.stem)
-def test_example_runs_and_checks_itself(script, tmp_path):
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    """``{script: CompletedProcess}``: every example run, at most AT_ONCE at a time."""
     env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONWARNINGS": "error::DeprecationWarning"}
-    proc = subprocess.run(
-        [sys.executable, str(script)],
-        cwd=tmp_path,  # whatever an example writes next to it lands here
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=TIMEOUT,
-    )
+    waiting, running, done, files = list(SCRIPTS), {}, {}, {}
+    deadline = time.monotonic() + TIMEOUT
+    try:
+        while waiting or running:
+            while waiting and len(running) < AT_ONCE:
+                script = waiting.pop(0)
+                cwd = tmp_path_factory.mktemp(script.stem)  # what an example writes lands here
+                # output to files, not pipes: a chatty example cannot block on a full pipe
+                files[script] = (cwd / "stdout.txt", cwd / "stderr.txt")
+                with open(files[script][0], "w") as out, open(files[script][1], "w") as err:
+                    running[script] = subprocess.Popen(
+                        [sys.executable, str(script)], cwd=cwd, env=env, stdout=out, stderr=err
+                    )
+            for script, proc in list(running.items()):
+                if proc.poll() is not None:
+                    out, err = (f.read_text() for f in files[script])
+                    done[script] = subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+                    del running[script]
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"examples still running after {TIMEOUT} s: {list(running)}")
+            time.sleep(0.05)
+    finally:
+        for proc in running.values():
+            proc.kill()
+            proc.wait()
+    return done
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.stem)
+def test_example_runs_and_checks_itself(script, finished):
+    proc = finished[script]
     if proc.returncode == SKIP:
         why = f"{script.name}: {proc.stdout.strip() or proc.stderr.strip()}"
         if os.environ.get("POWERASSIST_REQUIRE_REFERENCE_FMUS") == "1":  # CI: must run
@@ -41,5 +71,5 @@ def test_example_runs_and_checks_itself(script, tmp_path):
 
 
 def test_there_are_examples():
-    names = {p.stem for p in EXAMPLES.glob("*.py")}
+    names = {p.stem for p in SCRIPTS}
     assert {"arm_step_mcap", "reference_fmu_plant", "dask_sweep", "diagram_by_hand"} <= names
