@@ -83,15 +83,25 @@ def _simulate(app_name, gain, user, duration, start_deg, plant="native"):
 
     app = door_apparatus(app_name)
     th0 = np.radians(app.release_angle_deg if user == "weight" else start_deg)
-    return simulate_fspac(_diagram(app_name, gain, user, plant), duration, th0)
+    if plant == "native":
+        return simulate_fspac(_diagram(app_name, gain, user), duration, th0)
+    # an FMU plant is freed after its run (instance, library, unzipped folder): a cached one
+    # would keep its folder, since pool workers leave through os._exit
+    d = _diagram.__wrapped__(app_name, gain, user, plant)
+    try:
+        return simulate_fspac(d, duration, th0)
+    finally:
+        fmu_plant = d.GetSubsystemByName("plant")
+        if hasattr(fmu_plant, "free"):
+            fmu_plant.free()
 
 
 @cache
 def _diagram(app_name, gain, user, plant="native"):
     """One closed-loop diagram per case kind and process, reused by every run of that kind.
 
-    pydrake never frees Python systems (drake#22515): building a diagram per case would grow
-    the process by ~2 MB per case; ``simulate_fspac`` resets the reused diagram's Context.
+    pydrake never frees Python systems (drake#22515): building a diagram per case grew the
+    process by ~3.6 MB per case; ``simulate_fspac`` resets the reused diagram's Context.
     """
     from powerassist.diagrams.fspac_door import make_fspac_door_diagram
     from powerassist.diagrams.plants import make_plant

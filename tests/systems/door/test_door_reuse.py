@@ -71,3 +71,15 @@ def test_a_diagram_keeps_its_log_period():
     simulate_fspac(d, 0.01, log_period=1e-3)
     with pytest.raises(ValueError, match="keeps its log period"):
         simulate_fspac(d, 0.01, log_period=2e-3)
+
+
+def test_an_fmu_case_leaves_no_unzipped_folder(tmp_path, monkeypatch):
+    import tempfile
+
+    from powerassist.fmus.build import ensure_fmu
+
+    ensure_fmu("door")
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where the FMU is unzipped
+    log = fspac_door._simulate("low", "vdtg", "weight", 0.01, 50.0, "fmu")
+    assert len(log["time"]) == 11
+    assert list(tmp_path.glob("powerassist_fmu_*")) == []
