@@ -22,6 +22,7 @@ from powerassist.systems.arm.arm_dynamics import (
 from powerassist.systems.arm.arm_kinematics import (
     NEAR_SINGULAR_SIN_TOL,
     check_nonsingular,
+    end_effector_force,
     jacobian,
     kinematics_entries,
     solve_2x2,
@@ -180,7 +181,27 @@ def max_force_activations(
     """
     from powerassist.systems.arm import arm_jit
 
-    x = np.atleast_2d(as_array(x, "state [rad, rad/s]", last_dim=4)).astype(float)
+    x = np.atleast_2d(as_array(x, "state [rad, rad/s]", last_dim=4))
     check_nonsingular(x[:, Q], p.lengths, where=f"{method} arm controller", tol=SINGULAR_MARGIN)
     X_des = np.broadcast_to(as_array(X_des, "desired_position [m]", last_dim=2), (len(x), 2))
+    if x.dtype == object or X_des.dtype == object:  # AutoDiffXd: the vectorised functions
+        return _max_force_activations_vectorised(x, X_des, p, P, D, method, limits)
     return arm_jit.max_force_activations(method, x, X_des, p, (P, D), limits)
+
+
+def _max_force_activations_vectorised(x, X_des, p, P, D, method, limits):
+    """Eqs. (19)-(20) through the general, vectorised resolution functions (float or AutoDiffXd).
+
+    The AutoDiffXd path of :func:`max_force_activations`; the same equations as the compiled
+    kernels (tests/diagrams/test_arm_batch.py compares them to 1e-11).
+    """
+    q = x[:, Q]
+    F_eq = end_effector_force(operational_space_pd(x, X_des, p, P, D), q, p.lengths)
+    theta = np.arctan2(F_eq[:, 1], F_eq[:, 0])
+    entry = rr.resolver_method(method, "max_force_activations", arm_controller="max_force")
+    act = entry.activations(theta, q, limits, p.lengths)
+    F_max = end_effector_force(
+        rr.activations_to_torques(act, limits.moment_arm) @ rr.TRANSMISSION.T, q, p.lengths
+    )
+    scale = np.sqrt(np.sum(F_eq * F_eq, axis=-1) / np.sum(F_max * F_max, axis=-1))
+    return act * scale[:, None], F_eq

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.systems.framework import LeafSystem, LeafSystem_
+from pydrake.systems.framework import LeafSystem_
 
 from powerassist.core.validation import as_array, positive
 from powerassist.systems.arm.arm_control import (
@@ -129,7 +129,8 @@ def OperationalSpacePdController_(T):
 OperationalSpacePdController = OperationalSpacePdController_[None]
 
 
-class MaxForceArmController(LeafSystem):
+@SystemTemplate.define("MaxForceArmController_", T_list=[float, AutoDiffXd])
+def MaxForceArmController_(T):
     """NLPDC paper controller: PD virtual force, equivalent force direction, PDC or NLPDC.
 
     Eq. (19) gives ``F^v``; with the inertia compensation of Fig. 6 the equivalent force is
@@ -141,45 +142,69 @@ class MaxForceArmController(LeafSystem):
     Input ``state``, ``desired_position`` as :class:`OperationalSpacePdController`.
     Output ``muscle_activation``: per arm, N.
     Output ``equivalent_force``: ``F_eq`` per arm, N.
+
+    Instantiated for float (the compiled kernels) and AutoDiffXd (the vectorised resolution
+    functions, the same equations: tested equal to 1e-11).
     """
 
-    def __init__(
-        self,
-        method: str,
-        params: TwoLinkArmParameters | None = None,
-        limits: MuscleLimits | None = None,
-        gains=PAPER_GAINS,
-        num_arms: int = 1,
-    ):
-        super().__init__()
-        resolver_method(method, "MaxForceArmController", arm_controller="max_force")
-        self._method = method
-        self._p = check_params(params, "MaxForceArmController")
-        if limits is not None and not isinstance(limits, MuscleLimits):
-            raise TypeError(
-                f"MaxForceArmController: limits must be a MuscleLimits; got {type(limits).__name__}"
+    class Impl(LeafSystem_[T]):
+        def _construct(
+            self,
+            method: str,
+            params: TwoLinkArmParameters | None = None,
+            limits: MuscleLimits | None = None,
+            gains=PAPER_GAINS,
+            num_arms: int = 1,
+            converter=None,
+        ):
+            LeafSystem_[T].__init__(self, converter)
+            resolver_method(method, "MaxForceArmController", arm_controller="max_force")
+            self._method = method
+            self._p = check_params(params, "MaxForceArmController")
+            if limits is not None and not isinstance(limits, MuscleLimits):
+                raise TypeError(
+                    f"MaxForceArmController: limits must be a MuscleLimits; got {type(limits).__name__}"
+                )
+            self._limits = limits or MuscleLimits.symmetric()
+            self._P, self._D = check_gains(gains, "MaxForceArmController")
+            self._n = check_num_arms(num_arms, "MaxForceArmController")
+            self._x = self.DeclareVectorInputPort("state", 4 * self._n)
+            self._xd = self.DeclareVectorInputPort("desired_position", 2 * self._n)
+            self.DeclareVectorOutputPort(
+                "muscle_activation",
+                6 * self._n,
+                lambda c, o: o.SetFromVector(self._solve(c)[0].ravel()),
             )
-        self._limits = limits or MuscleLimits.symmetric()
-        self._P, self._D = check_gains(gains, "MaxForceArmController")
-        self._n = check_num_arms(num_arms, "MaxForceArmController")
-        self._x = self.DeclareVectorInputPort("state", 4 * self._n)
-        self._xd = self.DeclareVectorInputPort("desired_position", 2 * self._n)
-        self.DeclareVectorOutputPort(
-            "muscle_activation",
-            6 * self._n,
-            lambda c, o: o.SetFromVector(self._solve(c)[0].ravel()),
-        )
-        self.DeclareVectorOutputPort(
-            "equivalent_force", 2 * self._n, lambda c, o: o.SetFromVector(self._solve(c)[1].ravel())
-        )
+            self.DeclareVectorOutputPort(
+                "equivalent_force",
+                2 * self._n,
+                lambda c, o: o.SetFromVector(self._solve(c)[1].ravel()),
+            )
 
-    def _solve(self, context):
-        x = eval_input(self, self._x, context).reshape(self._n, 4)
-        Xd = eval_input(self, self._xd, context).reshape(self._n, 2)
-        with errors_named(self, context, f"computing the {self._method} activations"):
-            return max_force_activations(
-                x, Xd, self._p, self._P, self._D, self._method, self._limits
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(
+                self,
+                other._method,
+                other._p,
+                other._limits,
+                (other._P, other._D),
+                other._n,
+                converter=converter,
             )
+
+        def _solve(self, context):
+            x = eval_input(self, self._x, context).reshape(self._n, 4)
+            Xd = eval_input(self, self._xd, context).reshape(self._n, 2)
+            with errors_named(self, context, f"computing the {self._method} activations"):
+                return max_force_activations(
+                    x, Xd, self._p, self._P, self._D, self._method, self._limits
+                )
+
+    return Impl
+
+
+#: The float instantiation.
+MaxForceArmController = MaxForceArmController_[None]
 
 
 def desired_positions(

@@ -871,6 +871,9 @@ class ResolverMethod:
         eqs. (19)-(20)); ``""``: none.
     kernel : int or None
         Its code in :func:`max_force_direction_activations` (the compiled closed loop).
+    activations : callable or None
+        ``(theta_f, q, limits, lengths) -> activations`` (N) for the ``"max_force"`` kinds with a
+        closed form (PDC, NLPDC; float or AutoDiffXd).
     """
 
     name: str
@@ -881,6 +884,7 @@ class ResolverMethod:
     joint_torques: Callable | None = None
     arm_controller: str = ""
     kernel: int | None = None
+    activations: Callable | None = None
 
     def drake_system(self):
         """The Drake system class (float instantiation) of the method."""
@@ -904,6 +908,7 @@ RESOLVERS: dict[str, ResolverMethod] = {
             _SYSTEMS + "pdc_resolver:PdcResolver",
             arm_controller="max_force",
             kernel=PDC,
+            activations=pdc_activations,
         ),
         ResolverMethod(
             "two_norm",
@@ -938,6 +943,7 @@ RESOLVERS: dict[str, ResolverMethod] = {
             _SYSTEMS + "nlpdc_resolver:NlpdcResolver",
             arm_controller="max_force",
             kernel=NLPDC,
+            activations=nlpdc_activations,
         ),
     )
 }

@@ -291,3 +291,46 @@ def test_infinity_norm_paper_loop_linearises_by_autodiff(method, mode):
     h = 1e-6
     A = np.column_stack([(f(x0 + h * e) - f(x0 - h * e)) / (2 * h) for e in np.eye(4)])
     np.testing.assert_allclose(lin.A(), A, rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("limit", [2.0, 1000.0], ids=["clipped", "free"])
+@pytest.mark.parametrize("method", ["pdc", "nlpdc"])
+def test_nlpdc_paper_loop_linearises_by_autodiff(method, limit):
+    # the controller's AutoDiffXd instantiation runs the vectorised resolution functions; its
+    # values equal the float (compiled kernel) path and the loop's Taylor approximation equals
+    # central differences (inside one PDC sector, where the loop is smooth)
+    from pydrake.autodiffutils import InitializeAutoDiff
+    from pydrake.systems.primitives import FirstOrderTaylorApproximation
+
+    from powerassist.systems.arm.arm_controllers import MaxForceArmController
+
+    lim = MuscleLimits.symmetric((limit,) * 3)  # 2 Nm binds: the muscles clip
+    x0 = np.array([0.1, 1.2, 0.3, -0.2])
+    Xd = desired_positions(x0[:2], np.radians(30.0), 0.05)[0]
+    ctl = MaxForceArmController(method, limits=lim)
+    ad = ctl.ToAutoDiffXd()
+    c, cad = ctl.CreateDefaultContext(), ad.CreateDefaultContext()
+    for sys_, ctx, xv in ((ctl, c, x0), (ad, cad, InitializeAutoDiff(x0).ravel())):
+        sys_.GetInputPort("state").FixValue(ctx, xv)
+        sys_.GetInputPort("desired_position").FixValue(ctx, Xd)
+    got = ad.GetOutputPort("muscle_activation").Eval(cad)
+    want = ctl.GetOutputPort("muscle_activation").Eval(c)
+    np.testing.assert_allclose([v.value() for v in got], want, rtol=1e-11, atol=1e-11)
+
+    d = make_arm_diagram(method, limits=lim)
+
+    def context(x):
+        ctx = d.CreateDefaultContext()
+        plant = d.GetSubsystemByName("plant")
+        plant.set_arm_states(plant.GetMyMutableContextFromRoot(ctx), x)
+        d.GetInputPort("desired_position").FixValue(ctx, Xd)
+        return ctx
+
+    lin = FirstOrderTaylorApproximation(d, context(x0))
+    h = 1e-6
+
+    def f(x):
+        return d.EvalTimeDerivatives(context(x)).CopyToVector()
+
+    A = np.column_stack([(f(x0 + h * e) - f(x0 - h * e)) / (2 * h) for e in np.eye(4)])
+    np.testing.assert_allclose(lin.A(), A, rtol=1e-6, atol=1e-6)
