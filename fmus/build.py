@@ -6,7 +6,9 @@ functions come from ``fmus/framework/fmi2_framework.c`` or ``fmi3_framework.c`` 
 ``sources/buildDescription.xml`` from the FMI 2.0 description (:func:`fmi3_model_description`),
 so one model source gives both versions. :func:`build_fmu` lays out a source FMU, compiles the
 platform binary with ``fmpy.build.build_platform_binary`` (cmake and a C compiler), and zips the
-result. Binaries are built, never committed.
+result, with ``sources/fmu_variables.h`` (:func:`variables_header`: which modes may set each
+variable, for the strict framework) and the digest of its sources (:func:`source_digest`), on
+which :func:`ensure_fmu`'s cache is keyed. Binaries are built, never committed.
 """
 
 from __future__ import annotations
@@ -37,18 +39,58 @@ def model_source(name: str) -> Path:
 
 
 def ensure_fmu(name: str, cache: Path | None = None, fmi_version: str = "2.0") -> Path:
-    """The binary FMU of the project's model ``name``, built on first use (or when sources change).
+    """The binary FMU of the project's model ``name``, built on first use or when its sources change.
 
     ``fmi_version`` ``"2.0"`` gives ``build/fmus/NAME.fmu``, ``"3.0"`` ``build/fmus/NAME_fmi3.fmu``.
+    The cache is keyed on content: each FMU carries the :func:`source_digest` of what it was
+    built from (``sources/powerassist_build.sha256``), and a different digest (a changed model,
+    framework or build script, whatever the files' times) or a missing one rebuilds it.
     """
     src = model_source(name)
     suffix = "" if fmi_version == "2.0" else "_fmi3"
     out = Path(cache or FMU_CACHE) / f"{name}{suffix}.fmu"
-    sources = [*src.iterdir(), *(_framework_source(f) for f in _framework_files(fmi_version))]
-    newest = max(f.stat().st_mtime for f in sources if f.is_file())
-    if not out.exists() or out.stat().st_mtime < newest:
+    if needs_build(out, src, fmi_version):
         build_fmu(src, out, fmi_version)
     return out
+
+
+def needs_build(fmu: Path, model_dir: Path, fmi_version: str = "2.0") -> bool:
+    """True unless ``fmu`` exists and was built from exactly the current sources of ``model_dir``."""
+    return built_digest(fmu) != source_digest(model_dir, fmi_version)
+
+
+#: The member of a built FMU that holds the digest of its sources.
+DIGEST_MEMBER = "sources/powerassist_build.sha256"
+
+
+def source_digest(model_dir: Path, fmi_version: str = "2.0") -> str:
+    """SHA-256 of everything a build of ``model_dir`` depends on.
+
+    The model's ``modelDescription.xml``, ``model.c`` and ``model.h``, the framework files of
+    ``fmi_version`` and this build script (which writes the FMI 3.0 description and
+    ``fmu_variables.h``), by content.
+    """
+    import hashlib
+
+    model_dir = Path(model_dir)
+    h = hashlib.sha256(f"fmi {fmi_version}\n".encode())
+    files = [model_dir / n for n in ("modelDescription.xml", "model.c", "model.h")]
+    files += [_framework_source(f) for f in _framework_files(fmi_version)]
+    files.append(Path(__file__).resolve())
+    for f in files:
+        data = f.read_bytes() if f.is_file() else b"(missing)"
+        h.update(f"{f.name} {len(data)}\n".encode())
+        h.update(data)
+    return h.hexdigest()
+
+
+def built_digest(fmu: Path) -> str | None:
+    """The source digest a built FMU carries, or None (no file, not a zip, built before digests)."""
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            return zf.read(DIGEST_MEMBER).decode().strip()
+    except (OSError, KeyError, zipfile.BadZipFile):
+        return None
 
 
 def _framework_files(fmi_version: str):
@@ -178,6 +220,119 @@ def fmi3_model_description(fmi2_xml: bytes | str) -> tuple[str, str]:
     return head + ET.tostring(md, encoding="unicode"), head + ET.tostring(build, encoding="unicode")
 
 
+# FMI 2.0 defaults of ``initial`` by causality and variability (FMI 2.0 standard, Table 2.4.7)
+def _initial(causality: str, variability: str, given: str | None) -> str | None:
+    if given:
+        return given
+    if causality in ("parameter",):
+        return "exact"
+    if causality == "calculatedParameter":
+        return "calculated"
+    if causality in ("input", "independent"):
+        return None
+    if variability == "constant":
+        return "exact"
+    return "calculated"  # output / local
+
+
+_ME = {
+    "Instantiated": "ST_INSTANTIATED",
+    "Initialization Mode": "ST_INITIALIZATION",
+    "Event Mode": "ST_EVENT",
+    "Continuous-Time Mode": "ST_CONTINUOUS",
+    "Step Mode": "ST_STEP",
+}
+
+
+def settable_states(
+    causality: str, variability: str, initial: str | None, interface: str
+) -> list[str]:
+    """The modes in which a variable may be set, by the FMI 2.0 / 3.0 rules (``interface`` ME or CS).
+
+    As the standards' tables (and fmpy's ``settable_in_instantiated`` /
+    ``settable_in_initialization_mode``, and the Reference FMUs' ``model.c``): a fixed parameter
+    after instantiation and in Initialization Mode; a tunable one also in Event Mode (Model
+    Exchange) or Step Mode (Co-Simulation); a continuous-time input also in Continuous-Time
+    Mode, a discrete-time one only in Event Mode; a local or output variable with ``initial``
+    exact or approx (a state's start value) after instantiation, in Initialization Mode if
+    exact; calculated variables, constants and the independent variable never.
+    """
+    me = interface == "ME"
+    if causality == "independent" or variability == "constant":
+        return []
+    if causality == "input":
+        modes = ["Instantiated", "Initialization Mode"]
+        if me:
+            modes.append("Event Mode")
+            if variability == "continuous":
+                modes.append("Continuous-Time Mode")
+        else:
+            modes.append("Step Mode")
+        return modes
+    if causality == "parameter":
+        modes = ["Instantiated", "Initialization Mode"]
+        if variability == "tunable":
+            modes.append("Event Mode" if me else "Step Mode")
+        return modes
+    if initial == "exact":
+        return ["Instantiated", "Initialization Mode"]
+    if initial == "approx":
+        return ["Instantiated"]
+    return []  # calculated (incl. calculatedParameter)
+
+
+def variables_header(fmi2_xml: bytes | str) -> str:
+    """``fmu_variables.h`` for the framework (``model_core.h``) from a model's FMI 2.0 description.
+
+    Per variable (value reference = index): its name, its kind (causality, variability,
+    initial) and the states of the FMI state machine in which ``fmi2SetReal`` /
+    ``fmi3SetFloat64`` may set it, for Model Exchange and Co-Simulation
+    (:func:`settable_states`). A compile-time check pins the model's ``NR`` to the description.
+    """
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(fmi2_xml)
+    svs = root.findall("ModelVariables/ScalarVariable")
+    rows = {}
+    for sv in svs:
+        vr = int(sv.get("valueReference"))
+        causality = sv.get("causality", "local")
+        variability = sv.get("variability", "continuous")
+        initial = _initial(causality, variability, sv.get("initial"))
+        kind = ", ".join(x for x in (causality, variability, initial) if x)
+        masks = [
+            " | ".join(_ME[m] for m in settable_states(causality, variability, initial, i)) or "0"
+            for i in ("ME", "CS")
+        ]
+        rows[vr] = (sv.get("name"), kind, *masks)
+    if sorted(rows) != list(range(len(svs))):
+        raise ValueError(
+            "variables_header: value references must be 0 .. n-1 (value reference = index)"
+        )
+
+    def c_str(text: str) -> str:
+        return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+    n = len(svs)
+    lines = [
+        "/* Generated by powerassist.fmus.build.variables_header from modelDescription.xml: do not edit. */",
+        "#ifndef POWERASSIST_FMU_VARIABLES_H",
+        "#define POWERASSIST_FMU_VARIABLES_H",
+        f"typedef char powerassist_nr_matches_the_xml[(NR == {n}) ? 1 : -1];",
+        "static const char *const VAR_NAME[NR] = {"
+        + ", ".join(c_str(rows[k][0]) for k in range(n))
+        + "};",
+        "static const char *const VAR_KIND[NR] = {"
+        + ", ".join(c_str(rows[k][1]) for k in range(n))
+        + "};",
+        "static const int VAR_SET_ME[NR] = {" + ", ".join(rows[k][2] for k in range(n)) + "};",
+        "static const int VAR_SET_CS[NR] = {" + ", ".join(rows[k][3] for k in range(n)) + "};",
+        "#endif",
+        "",
+    ]
+    return "\n".join(lines)
+
+
 def build_fmu(model_dir: Path, out_path: Path, fmi_version: str = "2.0") -> Path:
     """Compile ``model_dir`` into the binary FMU ``out_path`` (returned), FMI 2.0 or 3.0.
 
@@ -206,6 +361,9 @@ def build_fmu(model_dir: Path, out_path: Path, fmi_version: str = "2.0") -> Path
             (root / "sources" / "buildDescription.xml").write_text(bd, encoding="utf-8")
         for name in ("model.c", "model.h"):
             shutil.copy(model_dir / name, root / "sources" / name)
+        (root / "sources" / "fmu_variables.h").write_text(
+            variables_header((model_dir / "modelDescription.xml").read_bytes()), encoding="utf-8"
+        )
         for name in framework:
             shutil.copy(_framework_source(name), root / "sources" / name)
         (Path(tmp) / "build").mkdir()
@@ -215,12 +373,28 @@ def build_fmu(model_dir: Path, out_path: Path, fmi_version: str = "2.0") -> Path
             raise RuntimeError(
                 f"build_fmu: compiling {model_dir.name} (FMI {fmi_version}) failed: {err}"
             ) from err
-        out_path.parent.mkdir(parents=True, exist_ok=True)
-        with zipfile.ZipFile(out_path, "w", zipfile.ZIP_DEFLATED) as zf:
+        (root / DIGEST_MEMBER).write_text(source_digest(model_dir, fmi_version) + "\n")
+        _zip_atomically(root, out_path)
+    return out_path
+
+
+def _zip_atomically(root: Path, out_path: Path) -> None:
+    """Zip the folder ``root`` into ``out_path`` through a temporary file renamed at the end, so a
+    reader never sees a half-written FMU (a build interrupted leaves the old one)."""
+    import os
+
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=out_path.name + ".", suffix=".part", dir=out_path.parent)
+    os.close(fd)
+    try:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
             for f in sorted(root.rglob("*")):
                 if f.is_file():
                     zf.write(f, f.relative_to(root).as_posix())
-    return out_path
+        os.replace(tmp, out_path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
 
 
 def build_source_fmu(source_dir: Path, out_path: Path) -> Path:
@@ -245,11 +419,7 @@ def build_source_fmu(source_dir: Path, out_path: Path) -> Path:
             raise RuntimeError(
                 f"build_source_fmu: compiling {source_dir.name} failed: {err}"
             ) from err
-        out_path.parent.mkdir(parents=True, exist_ok=True)
-        with zipfile.ZipFile(out_path, "w", zipfile.ZIP_DEFLATED) as zf:
-            for f in sorted(root.rglob("*")):
-                if f.is_file():
-                    zf.write(f, f.relative_to(root).as_posix())
+        _zip_atomically(root, out_path)
     return out_path
 
 

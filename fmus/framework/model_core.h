@@ -1,16 +1,90 @@
-/* The parts of powerassist's FMI frameworks that do not depend on the FMI version: the
- * Co-Simulation step (RK4 substeps of at most CS_STEP, time and state events at substep ends)
- * and directional derivatives by central differences of model_evaluate. Included by
- * fmi2_framework.c and fmi3_framework.c; a model provides model.h and model.c (see there). */
+/* The parts of powerassist's FMI frameworks that do not depend on the FMI version: the FMI
+ * state machine's states and the per-variable set rules, the Co-Simulation step (RK4 substeps
+ * of at most CS_STEP, time and state events at substep ends) and directional derivatives by
+ * central differences of model_evaluate. Included by fmi2_framework.c and fmi3_framework.c; a
+ * model provides model.h and model.c (see there), the build generates fmu_variables.h. */
 #ifndef POWERASSIST_MODEL_CORE_H
 #define POWERASSIST_MODEL_CORE_H
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "model.h"
 
 static const int STATES[] = STATE_VRS;
 static const int DERS[] = DERIVATIVE_VRS;
+
+/* ---- The FMI state machine, strict as the Reference FMUs' fmi2Functions.c / fmi3Functions.c ----
+ * Each instance holds one of these states; every FMI function names the states it may be called
+ * in (a mask) and refuses any other with fmi2Error / fmi3Error and a logged "Illegal call
+ * sequence" that names the call, the state and the allowed states. */
+enum {
+    ST_INSTANTIATED = 1 << 0,
+    ST_INITIALIZATION = 1 << 1, /* Initialization Mode */
+    ST_EVENT = 1 << 2,          /* Event Mode (Model Exchange) */
+    ST_CONTINUOUS = 1 << 3,     /* Continuous-Time Mode (Model Exchange) */
+    ST_STEP = 1 << 4,           /* Co-Simulation: Step Mode (FMI 3.0), stepComplete (FMI 2.0) */
+    ST_TERMINATED = 1 << 5,
+    ST_ANY = (1 << 6) - 1
+};
+
+static const char *core_state_name(int s) {
+    switch (s) {
+    case ST_INSTANTIATED: return "Instantiated";
+    case ST_INITIALIZATION: return "Initialization Mode";
+    case ST_EVENT: return "Event Mode";
+    case ST_CONTINUOUS: return "Continuous-Time Mode";
+    case ST_STEP: return "Step Mode";
+    case ST_TERMINATED: return "Terminated";
+    default: return "an unknown state";
+    }
+}
+
+/* The states of mask as text ("Instantiated, Initialization Mode"), or "no state". */
+static void core_states_text(int mask, char *buf, size_t n) {
+    int b;
+    buf[0] = 0;
+    for (b = 1; b < ST_ANY; b <<= 1) {
+        if (!(mask & b)) continue;
+        if (buf[0]) strncat(buf, ", ", n - strlen(buf) - 1);
+        strncat(buf, core_state_name(b), n - strlen(buf) - 1);
+    }
+    if (!buf[0]) strncat(buf, "no state", n - 1);
+}
+
+/* The message of a call out of order: "fmi3EnterEventMode: Illegal call sequence (...)". */
+static void core_illegal_text(const char *fn, int state, int mask, char *buf, size_t n) {
+    char allowed[160];
+    core_states_text(mask, allowed, sizeof allowed);
+    snprintf(buf, n, "%s: Illegal call sequence: the instance is in %s; allowed in %s", fn,
+             core_state_name(state), allowed);
+}
+
+/* Per variable (value reference = index): its name, kind and the states in which it may be set,
+ * for Model Exchange and Co-Simulation; generated from modelDescription.xml by the build
+ * (powerassist.fmus.build.variables_header), as the Reference FMUs' model.c refuses setReal on a
+ * variable outside its modes. */
+#include "fmu_variables.h"
+
+/* 0 if variable vr may be set in state; else -1 and the reason in buf. */
+static int core_settable(const char *fn, unsigned int vr, int state, int model_exchange, char *buf, size_t n) {
+    int mask;
+    char allowed[160];
+    if (vr >= NR) {
+        snprintf(buf, n, "%s: unknown or read-only value reference %u", fn, vr);
+        return -1;
+    }
+    mask = model_exchange ? VAR_SET_ME[vr] : VAR_SET_CS[vr];
+    if (mask & state) return 0;
+    if (!mask) {
+        snprintf(buf, n, "%s: variable \"%s\" (%s) cannot be set", fn, VAR_NAME[vr], VAR_KIND[vr]);
+        return -1;
+    }
+    core_states_text(mask, allowed, sizeof allowed);
+    snprintf(buf, n, "%s: variable \"%s\" (%s) cannot be set in %s; only in %s", fn, VAR_NAME[vr],
+             VAR_KIND[vr], core_state_name(state), allowed);
+    return -1;
+}
 
 static void core_derivs(double *r, double t, const double *x, double *dx) {
     int k;
