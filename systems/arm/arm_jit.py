@@ -60,11 +60,12 @@ for _k in KERNELS:
 def drop_stale_cache(modules, extra_sources=()) -> None:
     """Delete numba's cache files of ``modules`` (paths) if a kernel's source has changed.
 
-    The kernels' modules and ``extra_sources`` (paths) are hashed; the hash is kept beside the
-    cache files.
+    The kernels' modules, this module and ``extra_sources`` (paths) are hashed; the hash is kept
+    beside the cache files. Call it before compiling anything that calls these kernels with
+    ``cache=True`` (numba's cache sees only the caller's own file).
     """
     sources = [Path(inspect.getfile(m)) for m in (arm_kinematics, arm_dynamics, arm_control, rr)]
-    sources += [Path(p) for p in extra_sources]
+    sources += [Path(__file__)] + [Path(p) for p in extra_sources]  # this module's compositions
     digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()
     for mod in modules:
         cache = Path(mod).parent / "__pycache__"

@@ -11,6 +11,7 @@ from powerassist.diagrams.arm_batch import (
     simulate_settling,
 )
 from powerassist.diagrams.arm_closed_loop import make_arm_diagram, settling, simulate_arms
+from powerassist.systems.arm import arm_jit
 from powerassist.systems.arm.arm_control import operational_space_pd
 from powerassist.systems.arm.arm_controllers import PAPER_GAINS, desired_positions
 from powerassist.systems.arm.arm_dynamics import (
@@ -27,6 +28,8 @@ from powerassist.systems.redundancy.resolution import (
     nlpdc_activations,
     pdc_activations,
 )
+
+arm_jit.drop_stale_cache([__file__])  # _rk4_samples below is cached and calls the kernels
 
 P = TwoLinkArmParameters()
 LIM = MuscleLimits.symmetric((1000.0, 1000.0, 1000.0))
