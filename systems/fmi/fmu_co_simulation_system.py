@@ -20,7 +20,6 @@ from powerassist.systems.fmi.fmu_common import (
     port_name,
     port_variable,
     select_variables,
-    set_start_value,
     start_value_phases,
 )
 from powerassist.systems.ports import eval_input
@@ -162,15 +161,6 @@ class FmuCoSimulationSystem(FmuInstanceOwner, LeafSystem):
         self._call("exitInitializationMode")
         self._mode = "step"  # FMI 3.0 without event mode: Step Mode; FMI 2.0: slaveInitialized
         self._time = float(t0)
-
-    def _set_start(self, v, value):
-        try:
-            set_start_value(self._fmu, self._md, v, value, self._path.name)
-        except ValueError as err:
-            self.free()
-            raise FmuError(str(err)) from err
-        except Exception as err:
-            raise self._error(f"set start value ({v.type})", err, v.name) from err
 
     def _set_inputs(self, context):
         for n in self._inputs:

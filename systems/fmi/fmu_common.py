@@ -503,8 +503,9 @@ def instantiate(fmu, fmi3: bool, log: FmuLog) -> None:
 class FmuInstanceOwner:
     """What both FMU wrappers share: FMI calls whose errors name the FMU, the call and the log.
 
-    A subclass sets ``_path``, ``_fmu`` (fmpy object), ``_tmp`` (unzip folder), ``_log``
-    (:class:`FmuLog`) and ``_freed = False`` once the FMU is loaded.
+    A subclass sets ``_path``, ``_md`` (fmpy model description), ``_fmu`` (fmpy object),
+    ``_tmp`` (unzip folder), ``_log`` (:class:`FmuLog`) and ``_freed = False`` once the FMU is
+    loaded.
     """
 
     def _call(self, fn: str, *args, variable: str | None = None, **kwargs):
@@ -516,6 +517,20 @@ class FmuInstanceOwner:
             return getattr(self._fmu, fn)(*args, **kwargs)
         except Exception as err:
             raise self._error(fn, err, variable) from err
+
+    def _set_start(self, v, value) -> None:
+        """Set the start value of the model variable ``v`` (needs ``_md``); errors name it.
+
+        A value the variable's type refuses frees the instance and raises :class:`FmuError`
+        with the reason; a failing FMI call raises the named error with the FMU's log.
+        """
+        try:
+            set_start_value(self._fmu, self._md, v, value, self._path.name)
+        except ValueError as err:
+            self.free()
+            raise FmuError(str(err)) from err
+        except Exception as err:
+            raise self._error(f"set start value ({v.type})", err, v.name) from err
 
     def _error(self, fn: str, err, variable: str | None = None) -> FmuError:
         where = f" (variable {variable!r})" if variable else ""

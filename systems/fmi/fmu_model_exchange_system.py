@@ -283,15 +283,6 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         self.event_times = []
         return info
 
-    def _set_start(self, v, value):
-        try:
-            set_start_value(self._fmu, self._md, v, value, self._path.name)
-        except ValueError as err:
-            self.free()
-            raise FmuError(str(err)) from err
-        except Exception as err:
-            raise self._error(f"set start value ({v.type})", err, v.name) from err
-
     def _set_input(self, n, value):
         try:
             self._pin[n].set(self._fmu, value, self._path.name)
