@@ -387,7 +387,7 @@ def simulate_fspac(
     sim.Initialize()
     try:
         sim.AdvanceTo(duration)
-    except (RuntimeError, ValueError) as err:
+    except (RuntimeError, ValueError, SystemExit) as err:  # Drake aborts with SystemExit
         if log is not None:
             write_fspac_log(log, _logged(loggers, ctx), _plant_units(plant))
         raise RuntimeError(
