@@ -241,7 +241,14 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         """The output port's calc: from the Context (a state), the shared entry, or the FMU."""
         if n in self._state_out:
             k = self._state_out[n]
-            return lambda c, o: o.SetAtIndex(0, c.get_continuous_state_vector().GetAtIndex(k))
+
+            def from_state(c, o):
+                if self._mode == "continuous":  # else (an event, terminated) the FMU's value
+                    o.SetAtIndex(0, c.get_continuous_state_vector().GetAtIndex(k))
+                else:
+                    o.SetFromVector(self._get(c, n))
+
+            return from_state
         if n in self._yspan:
             a, b = self._yspan[n]
             return lambda c, o: o.SetFromVector(self._y_entry.Eval(c)[a:b])
