@@ -138,7 +138,7 @@ class RecyclingProcessPool(Executor):
 @contextmanager
 def executor_from_spec(spec: str | None = None):
     """Yield an Executor for ``spec`` (``None``/``"local"``, ``"dask-local"``, ``"dask://HOST:PORT"``)."""
-    spec = check_executor_spec(spec)
+    spec = check_executor_spec(spec, probe=True)  # an unreachable scheduler fails at once
     if spec == "local":
         ex = RecyclingProcessPool(os.cpu_count(), MAX_TASKS_PER_CHILD)
         try:
