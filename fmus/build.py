@@ -431,8 +431,10 @@ def main(argv=None) -> int:
     """``python -m powerassist.fmus.build``: build every project FMU into ``build/fmus``."""
     for name in PROJECT_FMUS:
         for version in ("2.0", "3.0"):
+            suffix = "" if version == "2.0" else "_fmi3"
+            stale = needs_build(FMU_CACHE / f"{name}{suffix}.fmu", model_source(name), version)
             path = ensure_fmu(name, fmi_version=version)
-            print(f"built {path} (FMI {version})")
+            print(f"{'built' if stale else 'up to date:'} {path} (FMI {version})")
     return 0
 
 
