@@ -72,7 +72,10 @@ def guarded(command: str, func, args) -> int:
     except Exception as err:
         if debug:
             raise
-        say(one_line(err))
+        if isinstance(err, ValueError | OSError):
+            say(one_line(err))
+        else:  # not the user's input: say where to look
+            say(f"{one_line(err)} (POWERASSIST_DEBUG=1 shows the traceback)")
         return BAD_INPUT if isinstance(err, ValueError) else FAILED
 
 

@@ -458,3 +458,29 @@ if __name__ == "__main__":
 
     with tempfile.TemporaryDirectory() as d:
         print(figures(Path(d)))
+
+
+def _boom(args):
+    raise KeyError("a bug, not the user's input")
+
+
+def test_a_bug_is_one_line_with_the_debug_hint_and_debug_shows_it(capsys, monkeypatch):
+    from powerassist.app.cli_guard import guarded
+
+    monkeypatch.delenv("POWERASSIST_DEBUG", raising=False)
+    assert guarded("run", _boom, None) == 1
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith("powerassist run: KeyError:") and "POWERASSIST_DEBUG=1" in line
+    monkeypatch.setenv("POWERASSIST_DEBUG", "1")
+    with pytest.raises(KeyError):
+        guarded("run", _boom, None)
+
+
+def test_drake_systemexit_message_becomes_one_line(capsys):
+    from powerassist.app.cli_guard import guarded
+
+    def drake_abort(args):
+        raise SystemExit("Failure at systems/analysis/simulator.cc:317 in AdvanceTo(): condition")
+
+    assert guarded("fmu", drake_abort, None) == 1
+    assert capsys.readouterr().err.startswith("powerassist fmu: Failure at systems/analysis")
