@@ -194,12 +194,12 @@ def code_identity() -> dict[str, str]:
 
     root = Path(__file__).resolve().parents[1]  # powerassist/
     dirs = [root]
-    for sub in ("systems", "diagrams", "studies", "fmus"):
-        try:
-            mod = __import__(f"powerassist.{sub}", fromlist=["_"])
-            dirs.append(Path(mod.__file__).resolve().parent)
-        except ImportError:
-            pass
+    from importlib.util import find_spec
+
+    for sub in ("systems", "diagrams", "studies", "fmus"):  # located, not imported
+        spec = find_spec(f"powerassist.{sub}")
+        if spec is not None and spec.submodule_search_locations:
+            dirs += [Path(p).resolve() for p in spec.submodule_search_locations]
     h = hashlib.sha256()
     for d in dict.fromkeys(dirs):
         for p in sorted(d.rglob("*")):
