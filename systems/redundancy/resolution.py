@@ -73,7 +73,6 @@ _VERTEX_SIGNS = np.array(
     ]
 )
 
-_TWO_PI = 2.0 * np.pi
 
 
 # --------------------------------------------------------------------------------------------
@@ -99,6 +98,25 @@ def saturate_activation(a, upper):
 def sector_pair(k):
     """The antagonistic pair (0, 1, 2) that varies along sector ``k``'s edge: 2, 1, 0, 2, 1, 0."""
     return 2 - k % 3
+
+
+def wrap_angle(x):
+    """``x mod 2 pi`` in ``[0, 2 pi)`` (rad); float, numpy arrays or AutoDiffXd (floor has no slope)."""
+    return x - 2.0 * np.pi * np.floor(x / (2.0 * np.pi))
+
+
+def vertex_angle(Fx, Fy):
+    """The direction (rad, in ``[0, 2 pi)``) of a hexagon vertex's force ``(Fx, Fy)``, Tab. 5.2."""
+    return wrap_angle(np.arctan2(Fy, Fx))
+
+
+def sector_dist_span(theta, angle, next_angle, sg):
+    """How far ``theta`` lies into the sector from ``angle`` to ``next_angle`` (rad), and its span.
+
+    Both measured along the hexagon's orientation ``sg`` (+1 for ``sin theta2 > 0``); ``theta``
+    is in the sector when ``dist < span`` (Tab. 5.2).
+    """
+    return wrap_angle(sg * (theta - angle)), wrap_angle(sg * (next_angle - angle))
 
 
 def nlpdc_difference_mode(k, b1, b2, e1, e2, e3, f1, f2, f3):
@@ -127,14 +145,12 @@ def hexagon_sector_of(theta, work, sg):
     ``sin theta2 > 0``). Round-off at a boundary can leave a direction in no sector: the
     nearest one is taken. Scalar form of :func:`hexagon_sector`, tested equal.
     """
-    two_pi = 2.0 * np.pi
     k = 0
     best = np.inf
     dist_k = 0.0
     span_k = 1.0
     for j in range(6):
-        dist = (sg * (theta - work[2, j])) % two_pi
-        span = (sg * (work[2, (j + 1) % 6] - work[2, j])) % two_pi
+        dist, span = sector_dist_span(theta, work[2, j], work[2, (j + 1) % 6], sg)
         if dist < span:
             return j, dist, span
         if dist - span < best:
@@ -155,7 +171,7 @@ def max_force_direction_activations(theta, a, b, c, d, sg, Tv, V, limits6, r, me
     """
     for j in range(6):  # the vertices' forces (work[0], work[1]) and angles (work[2])
         work[0, j], work[1, j] = solve_2x2_transpose(a, b, c, d, Tv[j, 0], Tv[j, 1])
-        work[2, j] = np.arctan2(work[1, j], work[0, j]) % (2.0 * np.pi)
+        work[2, j] = vertex_angle(work[0, j], work[1, j])
     k, dist, span = hexagon_sector_of(theta, work, sg)
     kn = (k + 1) % 6
     if method == PDC:  # linear interpolation between the vertices (Tab. 5.2)
@@ -477,13 +493,7 @@ def vertex_angles(q, limits: MuscleLimits, lengths=(1.0, 1.0)) -> np.ndarray:
     from the Jacobian and the maximum muscle forces (thesis Sec. 5.4.1, step 1).
     """
     V = hexagon_vertices(q, limits, lengths)
-    ang = np.arctan2(V[..., 1], V[..., 0])
-    return ang + _TWO_PI * (values_of(ang) < 0)
-
-
-def _wrap(x):
-    """``x mod 2 pi`` for float or AutoDiffXd arrays (the branch from the values)."""
-    return x - _TWO_PI * np.floor(values_of(x) / _TWO_PI)
+    return vertex_angle(V[..., 0], V[..., 1])
 
 
 def hexagon_sector(theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0)):
@@ -506,8 +516,7 @@ def hexagon_sector(theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0)):
     ang = vertex_angles(q, limits, lengths)
     s = np.sign(np.sin(values_of(q)[..., 1]))[..., None]
     th = np.asarray(theta_f)[..., None]
-    dist = _wrap(s * (th - ang))  # (..., 6)
-    span = _wrap(s * (np.roll(ang, -1, axis=-1) - ang))
+    dist, span = sector_dist_span(th, ang, np.roll(ang, -1, axis=-1), s)  # (..., 6)
     dv, sv = np.broadcast_arrays(values_of(dist), values_of(span))
     inside = dv < sv
     # Round-off at a boundary can leave a direction in no sector: take the closest one.
