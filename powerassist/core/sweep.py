@@ -346,11 +346,12 @@ def run_sweep(
 
 
 def _drive(ex: Executor, fn, todo, fh, fps, desc, total, initial):
-    """Keep ``2 x workers`` cases in flight, store each result as it completes."""
+    """Keep ``2 x workers`` cases in flight (all of them on dask), store each as it completes."""
     out = {}
     pending = iter(todo.items())
     in_flight: dict[Future, str] = {}
-    width = 2 * (getattr(ex, "max_workers", None) or os.cpu_count() or 1)
+    workers = getattr(ex, "max_workers", None) or getattr(ex, "_max_workers", None)
+    width = 2 * workers if workers else len(todo)  # a cluster schedules what it is given
 
     def fill():
         for key, args in pending:
