@@ -218,5 +218,5 @@ def test_the_thesis_apparatus_are_valid():
 def test_the_diagram_factory_names_a_wrong_apparatus():
     from powerassist.diagrams.fspac_door import make_fspac_door_diagram
 
-    with pytest.raises(TypeError, match="apparatus must be a DoorApparatus .*got 'low'"):
+    with pytest.raises(TypeError, match=r"apparatus must be a DoorApparatus .*got 'low'"):
         make_fspac_door_diagram("low")
