@@ -367,8 +367,8 @@ def _drive(ex: Executor, fn, todo, fh, fps, desc, total, initial):
             fh.flush()
 
     try:
+        fill()  # the first workers fork before the progress bar starts its thread
         with tqdm(total=total, initial=initial, desc=desc, unit="case") as bar:
-            fill()
             while in_flight:
                 done, _ = wait(list(in_flight), return_when=FIRST_COMPLETED)
                 for fut in done:
