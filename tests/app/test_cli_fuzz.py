@@ -71,6 +71,8 @@ def _setup(tmp: Path) -> dict[str, str]:
     (full / "REPORT.md").symlink_to("/dev/full")  # a disk-full write
     places["full"] = str(full)
     (tmp / "locked").mkdir()
+    (tmp / "runfull" / "nonredundant").mkdir(parents=True)  # results.json's write hits a full disk
+    (tmp / "runfull" / "nonredundant" / "results.json.tmp").symlink_to("/dev/full")
     folder = tmp / "res_folder" / "tiny" / "results.json"
     folder.mkdir(parents=True)  # results.json is a folder
     places["folder"] = str(tmp / "res_folder")
@@ -134,6 +136,7 @@ CASES = [
     ("run-out-sys", ["run", "biwi_max_force", "--out", "/sys/powerassist_out"], False),
     ("run-out-locked", ["run", "biwi_max_force", "--out", "{tmp}/locked"], False),
     ("run-all-out-locked", ["run", "all", "--out", "{tmp}/locked"], False),
+    ("run-disk-full", ["run", "nonredundant", "--quick", "--out", "{tmp}/runfull"], False),
     ("run-executor-empty", ["run", "biwi_max_force", "--executor", "", "--out", "{tmp}/o2"], False),
     (
         "run-executor-case",
