@@ -39,6 +39,7 @@ import numpy as np
 from tqdm import tqdm
 
 from powerassist.core.results import Check, Results
+from powerassist.core.study import Computed, RunOptions, Study
 from powerassist.systems.arm.arm_kinematics import direction_vector
 from powerassist.systems.redundancy import resolution as rr
 
@@ -130,15 +131,180 @@ def _jump_ratio(tau: np.ndarray, stride: int = 10) -> float:
     return float(coarse / fine) if fine > 0 else float("inf")
 
 
-def run(config: BiwiConfig | None = None, quick: bool = False) -> Results:
-    """Compute every metric and series of the study (pure: returns data, writes nothing)."""
-    cfg = config or (BiwiConfig.quick() if quick else BiwiConfig())
+# --------------------------------------------------------------------------------------------
+# The checks table: the only home of each document value (the tests iterate it)
+# --------------------------------------------------------------------------------------------
+#: PDC's f_cal_err maxima on the thesis' 5 deg grid, thesis Figs. 6.18, 6.20 (issue #2).
+PDC_FCAL_ERR_DOC = {"I": 0.007, "II": 0.041, "III": 0.170, "IV": 0.268}
+
+CHECKS: dict[str, Check] = {
+    "example_pdc_activations": Check(
+        [0.0, 1.0, 1.0, 0.0, 0.25, 0.75],
+        "abs",
+        "thesis eq. (5.14), Tab. 5.2, Fig. 5.4(b)",
+        1e-12,
+        "e1, f1, e2, f2, e3, f3 in units of the 1 Nm maxima",
+    ),
+    "example_pdc_tau": Check([1.0, -1.0, 0.5], "abs", "thesis eqs. (5.15)-(5.17)", 1e-12),
+    "example_nlpdc_tau3": Check(
+        0.602,
+        "abs",
+        "thesis eq. (5.67), NLPDC paper eq. (16)",
+        5e-4,
+        "the documents round to 0.6; re-derived value 0.6022 (issue #2)",
+        says="0.6",
+    ),
+    **{
+        key: check
+        for name in CONFIG_NAMES
+        for key, check in (
+            (
+                f"fdiff_max_{name}",
+                Check(
+                    1.0 / 3.0,
+                    "abs",
+                    "thesis Figs. 6.15-6.16, eq. (6.8), Sec. 6.4.1",
+                    1e-12,
+                    "thesis reads 'about 0.35' off measurements; with equal limits the exact "
+                    "maximum is 1/3 (ERRATA), attained where T points along (1,0), (0,1) or (1,1)",
+                ),
+            ),
+            (
+                f"fdiff_min_{name}",
+                Check(
+                    -1e-12,
+                    "ge",
+                    "thesis Sec. 6.4.1: 'F_diff is always positive'",
+                    None,
+                    "document: >= 0, written -1e-12 to allow round-off; infinity-norm F^m >= "
+                    "2-norm F^m in every direction, equal where the 2-norm solution is already "
+                    "optimal (e.g. T along (1, -1))",
+                ),
+            ),
+        )
+    },
+    **{
+        key: check
+        for name in CONFIG_NAMES
+        for key, check in (
+            (
+                f"pdc_fcal_err_max_{name}",
+                Check(
+                    PDC_FCAL_ERR_DOC[name],
+                    "abs",
+                    "thesis Figs. 6.18, 6.20, eq. (6.9); issue #2",
+                    5e-4,
+                    "maximum over the thesis' 5 deg grid of theta_f* (Sec. 6.3.2); the documents "
+                    "give 3 decimals",
+                ),
+            ),
+            (
+                f"pdc_fcal_err_sup_{name}",
+                Check(
+                    None,
+                    "report",
+                    "extension",
+                    None,
+                    "supremum over all theta_f*, refined by a bounded scalar search; slightly "
+                    "above the 5 deg-grid maximum",
+                ),
+            ),
+        )
+    },
+    "pdc_fcal_err_max_list": Check(
+        None,
+        "increasing",
+        "thesis Sec. 6.4.2: 'increases significantly when the arm moves towards configuration IV'",
+    ),
+    "nlpdc_fcal_err_max_abs": Check(
+        1e-9,
+        "lt",
+        "thesis Sec. 6.4.2: NLPDC 'produces no error in calculation'",
+    ),
+    **{
+        k: Check(1e-9, "lt", "thesis Sec. 6.3.1, 6.5.2, Tab. 6.3 row F^m: the same F^m")
+        for k in ("lp_vs_infnorm_max_rel_diff", "nlpdc_vs_infnorm_max_rel_diff")
+    },
+    "appendix_c_search_vs_closed_form_max_rel_diff": Check(
+        1e-12,
+        "lt",
+        "thesis appendix C",
+        "appendix C's search done exactly by bisection agrees with the homogeneous closed form",
+    ),
+    **{
+        key: check
+        for m in rr.METHODS
+        for key, check in (
+            (
+                f"tab63_pattern_jump_ratio_min_{m}",
+                Check(
+                    5.0,
+                    "ge",
+                    "thesis Secs. 6.4.1-6.4.2, Tab. 6.3: torque patterns continuous in theta_f",
+                    None,
+                    "max |tau(theta+10H)-tau(theta)| / max |tau(theta+H)-tau(theta)| over the "
+                    "whole circle, H = the grid step: about 10 if continuous, about 1 at a jump",
+                ),
+            ),
+            (
+                f"tab63_seconds_per_direction_{m}",
+                Check(
+                    None,
+                    "report",
+                    "thesis Tab. 6.3 row 'Computation'",
+                    None,
+                    "median wall time per direction on this machine, vectorised numpy except LP "
+                    "(one HiGHS solve each); not a benchmark",
+                ),
+            ),
+        )
+    },
+    "tab63_pdc_piecewise_linear_max_curvature": Check(
+        1e-6,
+        "lt",
+        "thesis Tab. 6.3 row 'Linear' (PDC: yes)",
+        None,
+        "max |d2 tau / d theta_f^2| inside sectors, Nm/rad^2",
+    ),
+    "tab63_nlpdc_max_curvature": Check(
+        1e-3,
+        "ge",
+        "thesis Tab. 6.3 row 'Linear' (NLPDC: no)",
+        None,
+        "max |d2 tau / d theta_f^2| inside sectors, Nm/rad^2",
+    ),
+    "tab63_nlpdc_sigma_torque_change_max": Check(
+        1e-12,
+        "lt",
+        "thesis Tab. 6.3 row 'Design stiffness & torque independently' (NLPDC: yes)",
+        None,
+        "sigma = half its eq. (5.63) range changes no actuator torque (Nm)",
+    ),
+    "tab63_nlpdc_sigma_sum_mode_change_max": Check(
+        0.1,
+        "ge",
+        "thesis Tab. 6.3, eqs. (5.63), (5.68)-(5.70)",
+        None,
+        "... while it raises the sum modes (N), i.e. the joint stiffness: somewhere by at least "
+        "0.1 N (a sigma range of zero everywhere would make the torque check above empty)",
+    ),
+    "tab63_nlpdc_sigma_sum_mode_change_error": Check(
+        1e-12,
+        "lt",
+        "thesis eqs. (5.68)-(5.70): sigma_i is added to both muscles of pair i",
+        None,
+        "max |(e_i + f_i)(sigma) - (e_i + f_i)(0) - 2 sigma_i| over directions and pairs (N)",
+    ),
+}
+
+
+def compute(cfg: BiwiConfig, options: RunOptions) -> Computed:
+    """Every metric and series of the study (pure: returns data, writes nothing)."""
     limits = rr.MuscleLimits.symmetric(cfg.tau_max)
     L = cfg.lengths
     theta = _grid(cfg.theta_f_step_deg)
     theta5 = _grid(cfg.thesis_step_deg)
     metrics: dict = {}
-    checks: dict = {}
     series: dict = {}
 
     # ---- worked example, thesis Figs. 5.4(b) and 5.6(b) -------------------------------------
@@ -159,22 +325,6 @@ def run(config: BiwiConfig | None = None, quick: bool = False) -> Results:
     metrics["example_nlpdc_tau3"] = float(nl_tau[2])
     metrics["example_max_force_N"] = float(
         rr.max_force("lp", ex_th, ex_q, ex_lim, cfg.example_lengths).magnitude
-    )
-    checks["example_pdc_activations"] = Check(
-        [0.0, 1.0, 1.0, 0.0, 0.25, 0.75],
-        "abs",
-        "thesis eq. (5.14), Tab. 5.2, Fig. 5.4(b)",
-        1e-12,
-        "e1, f1, e2, f2, e3, f3 in units of the 1 Nm maxima",
-    )
-    checks["example_pdc_tau"] = Check([1.0, -1.0, 0.5], "abs", "thesis eqs. (5.15)-(5.17)", 1e-12)
-    checks["example_nlpdc_tau3"] = Check(
-        0.602,
-        "abs",
-        "thesis eq. (5.67), NLPDC paper eq. (16)",
-        5e-4,
-        "the documents round to 0.6; re-derived value 0.6022 (issue #2)",
-        says="0.6",
     )
 
     # ---- per configuration ------------------------------------------------------------------
@@ -246,104 +396,22 @@ def run(config: BiwiConfig | None = None, quick: bool = False) -> Results:
     for name, fdm, fmin in zip(CONFIG_NAMES, fdiff_max, fdiff_min, strict=True):
         metrics[f"fdiff_max_{name}"] = fdm
         metrics[f"fdiff_min_{name}"] = fmin
-        checks[f"fdiff_max_{name}"] = Check(
-            1.0 / 3.0,
-            "abs",
-            "thesis Figs. 6.15-6.16, eq. (6.8), Sec. 6.4.1",
-            1e-12,
-            "thesis reads 'about 0.35' off measurements; with equal limits the exact maximum is "
-            "1/3 (ERRATA), attained where T points along (1,0), (0,1) or (1,1)",
-        )
-        checks[f"fdiff_min_{name}"] = Check(
-            -1e-12,
-            "ge",
-            "thesis Sec. 6.4.1: 'F_diff is always positive'",
-            None,
-            "document: >= 0, written -1e-12 to allow round-off; infinity-norm F^m >= 2-norm F^m "
-            "in every direction, equal where the 2-norm solution is already optimal (e.g. T "
-            "along (1, -1))",
-        )
-    pdc_doc = {"I": 0.007, "II": 0.041, "III": 0.170, "IV": 0.268}
     for name, e5, sup, at in zip(CONFIG_NAMES, fcal5, fcal_sup, fcal_sup_at, strict=True):
         metrics[f"pdc_fcal_err_max_{name}"] = e5
         metrics[f"pdc_fcal_err_sup_{name}"] = sup
         metrics[f"pdc_fcal_err_sup_theta_f_deg_{name}"] = at
-        checks[f"pdc_fcal_err_max_{name}"] = Check(
-            pdc_doc[name],
-            "abs",
-            "thesis Figs. 6.18, 6.20, eq. (6.9); issue #2",
-            5e-4,
-            "maximum over the thesis' 5 deg grid of theta_f* (Sec. 6.3.2); the documents give 3 "
-            "decimals",
-        )
-        checks[f"pdc_fcal_err_sup_{name}"] = Check(
-            None,
-            "report",
-            "extension",
-            None,
-            "supremum over all theta_f*, refined by a bounded scalar search; slightly above the "
-            "5 deg-grid maximum",
-        )
     metrics["pdc_fcal_err_max_list"] = fcal5
-    checks["pdc_fcal_err_max_list"] = Check(
-        None,
-        "increasing",
-        "thesis Sec. 6.4.2: 'increases significantly when the arm moves towards configuration IV'",
-    )
     metrics["nlpdc_fcal_err_max_abs"] = float(max(nl_err_abs))
-    checks["nlpdc_fcal_err_max_abs"] = Check(
-        1e-9,
-        "lt",
-        "thesis Sec. 6.4.2: NLPDC 'produces no error in calculation'",
-    )
     metrics["lp_vs_infnorm_max_rel_diff"] = float(max(lp_rel))
     metrics["nlpdc_vs_infnorm_max_rel_diff"] = float(max(nl_rel))
-    for k in ("lp_vs_infnorm_max_rel_diff", "nlpdc_vs_infnorm_max_rel_diff"):
-        checks[k] = Check(1e-9, "lt", "thesis Sec. 6.3.1, 6.5.2, Tab. 6.3 row F^m: the same F^m")
     metrics["appendix_c_search_vs_closed_form_max_rel_diff"] = float(max(search_rel))
-    checks["appendix_c_search_vs_closed_form_max_rel_diff"] = Check(
-        1e-12,
-        "lt",
-        "thesis appendix C",
-        "appendix C's search done exactly by bisection agrees with the homogeneous closed form",
-    )
 
     # ---- Tab. 6.3 -----------------------------------------------------------------------
     for m in rr.METHODS:
         metrics[f"tab63_pattern_jump_ratio_min_{m}"] = float(min(jump[m]))
-        checks[f"tab63_pattern_jump_ratio_min_{m}"] = Check(
-            5.0,
-            "ge",
-            "thesis Secs. 6.4.1-6.4.2, Tab. 6.3: torque patterns continuous in theta_f",
-            None,
-            "max |tau(theta+10H)-tau(theta)| / max |tau(theta+H)-tau(theta)| over the whole "
-            "circle, H = the grid step: about 10 if continuous, about 1 at a jump",
-        )
         metrics[f"tab63_seconds_per_direction_{m}"] = float(np.median(timing[m]))
-        checks[f"tab63_seconds_per_direction_{m}"] = Check(
-            None,
-            "report",
-            "thesis Tab. 6.3 row 'Computation'",
-            None,
-            "median wall time per direction on this machine, vectorised numpy except LP (one "
-            "HiGHS solve each); not a benchmark",
-        )
     metrics["tab63_pdc_piecewise_linear_max_curvature"] = float(max(curvature["pdc"]))
     metrics["tab63_nlpdc_max_curvature"] = float(max(curvature["nlpdc"]))
-    checks["tab63_pdc_piecewise_linear_max_curvature"] = Check(
-        1e-6,
-        "lt",
-        "thesis Tab. 6.3 row 'Linear' (PDC: yes)",
-        None,
-        "max |d2 tau / d theta_f^2| inside sectors, Nm/rad^2",
-    )
-    checks["tab63_nlpdc_max_curvature"] = Check(
-        1e-3,
-        "ge",
-        "thesis Tab. 6.3 row 'Linear' (NLPDC: no)",
-        None,
-        "max |d2 tau / d theta_f^2| inside sectors, Nm/rad^2",
-    )
     # "Design stiffness & torque independently": NLPDC sum modes leave the torques unchanged.
     q2 = np.radians(cfg.configurations_deg["II"])
     upper = rr.nlpdc_sigma_range(theta, q2, limits, L)
@@ -352,22 +420,10 @@ def run(config: BiwiConfig | None = None, quick: bool = False) -> Results:
     metrics["tab63_nlpdc_sigma_torque_change_max"] = float(
         np.max(np.abs(rr.activations_to_torques(act1) - rr.activations_to_torques(act0)))
     )
-    metrics["tab63_nlpdc_sigma_sum_mode_change_max"] = float(
-        np.max(act1[:, 0::2] + act1[:, 1::2] - act0[:, 0::2] - act0[:, 1::2])
-    )
-    checks["tab63_nlpdc_sigma_torque_change_max"] = Check(
-        1e-12,
-        "lt",
-        "thesis Tab. 6.3 row 'Design stiffness & torque independently' (NLPDC: yes)",
-        None,
-        "sigma = half its eq. (5.63) range changes no actuator torque (Nm)",
-    )
-    checks["tab63_nlpdc_sigma_sum_mode_change_max"] = Check(
-        0.0,
-        "ge",
-        "thesis Tab. 6.3, eqs. (5.68)-(5.70)",
-        None,
-        "... while it raises the sum mode (N), i.e. the joint stiffness",
+    sum_change = act1[:, 0::2] + act1[:, 1::2] - act0[:, 0::2] - act0[:, 1::2]
+    metrics["tab63_nlpdc_sigma_sum_mode_change_max"] = float(np.max(sum_change))
+    metrics["tab63_nlpdc_sigma_sum_mode_change_error"] = float(
+        np.max(np.abs(sum_change - 2 * (0.5 * upper)))
     )
 
     notes = [
@@ -382,7 +438,7 @@ def run(config: BiwiConfig | None = None, quick: bool = False) -> Results:
     ]
     params = asdict(cfg)
     params["units"] = {"lengths": "m", "tau_max": "Nm", "angles": "deg (names say _deg)"}
-    return Results(NAME, TITLE, metrics, checks, params, series, notes=notes)
+    return Computed(metrics, series, params, notes)
 
 
 # --------------------------------------------------------------------------------------------
@@ -580,3 +636,15 @@ def _plot_example(results: Results, out_dir: Path, plt) -> str:
     ax.set_title("Thesis Figs. 5.4(b)/5.6(b): l = 1 m, θ = (-45°, 90°), 1 Nm limits", fontsize=9)
     fig.tight_layout()
     return save(fig, out_dir, "fig5_4_5_6_worked_example.png", dpi=110)
+
+
+STUDY = Study(
+    name=NAME,
+    title=TITLE,
+    artefacts=ARTEFACTS,
+    config=BiwiConfig,
+    compute=compute,
+    checks=CHECKS,
+    plot=plot,
+)
+run = STUDY.run  # run(config=None, quick=False) -> Results

@@ -29,6 +29,7 @@ nyquist.png, gain_vs_margin.png and margins.json.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,7 @@ from powerassist.analysis.fspac_analysis import (  # the library code; this stud
     write_analysis,
 )
 from powerassist.core.results import Check, Results
+from powerassist.core.study import Computed, RunOptions, Study
 
 NAME = "fspac_stability"
 TITLE = "FSPAC with VD-TG: margins, K_max(v), circle criterion, describing function, validated by simulation"
@@ -47,16 +49,112 @@ ARTEFACTS = (
 )
 
 
-def run(config=None, quick: bool = False) -> Results:
-    """Analyse both apparatus; the metrics state the margins and verdicts."""
-    n = 12 if quick else 40
-    metrics, checks, series, params = (
-        {},
-        {},
-        {},
-        {"n_velocities": n, "units": "gains N m s/rad, velocities rad/s"},
+APPARATUS = ("low", "high")
+
+
+@dataclass(frozen=True)
+class FspacStabilityConfig:
+    """Parameters of the study."""
+
+    n_velocities: int = 40  # operating velocities across [0, v3] per apparatus
+
+    @classmethod
+    def quick(cls) -> FspacStabilityConfig:
+        """A reduced sweep for smoke tests: 12 velocities."""
+        return cls(n_velocities=12)
+
+
+_SRC_431 = (
+    "thesis Sec. 4.3.1: VD-TG stability 'can not be proof[ed] using the gain margin approach'"
+)
+
+#: The checks table: the only home of each document value (the tests iterate it).
+CHECKS: dict[str, Check] = {
+    key: check
+    for a in APPARATUS
+    for key, check in (
+        (
+            f"circle_criterion_holds_{a}",
+            Check(
+                True,
+                "equal",
+                _SRC_431,
+                None,
+                "extension: absolute stability for any gain in [0, VGmax] where |v| >= v1; "
+                "assumptions in margins.json",
+            ),
+        ),
+        (
+            f"df_limit_cycles_{a}",
+            Check(
+                0,
+                "equal",
+                "thesis Secs. 4.2-4.3: VD-TG avoids oscillation when stopping",
+                None,
+                "describing function of u = VDTG(|e|) e",
+            ),
+        ),
+        (
+            f"sim_below_k_max_{a}",
+            Check(
+                "settled",
+                "equal",
+                "validation of K_max by simulation",
+                None,
+                "constant gain 0.8 K_max, non-linear diagram",
+            ),
+        ),
+        (
+            f"sim_above_k_max_{a}",
+            Check(
+                "oscillating",
+                "equal",
+                "validation of K_max by simulation",
+                None,
+                "constant gain 1.2 K_max, non-linear diagram",
+            ),
+        ),
+        (
+            f"sim_vdtg_{a}",
+            Check("settled", "equal", "validation of the circle criterion by simulation", None, ""),
+        ),
+        (
+            f"vdtg_max_over_k_max_{a}",
+            Check(
+                None,
+                "report",
+                "thesis Sec. 4.3.1",
+                None,
+                "in the model the linear loop tolerates gains far above VGmax; the thesis' "
+                "constant gains were found by experiment and reflect what the model lacks (see "
+                "notes)",
+            ),
+        ),
     )
-    for a in ("low", "high"):
+}
+
+NOTES = [
+    "K_max(v) of the modelled loop is orders of magnitude above VGmax for |v| >= v1: with the "
+    "thesis' parameters the gain-margin argument itself is not binding in the model. The thesis' "
+    "limit (the constant gains 0.6 and 1.7 'experimentally determined') comes from what the model "
+    "lacks: structural modes of door and link, amplifier bandwidth, sensor noise.",
+    "The circle criterion answers the thesis' real question: it covers any time variation of the "
+    "gain inside [0, VGmax], which a frozen-gain margin cannot.",
+    "Below v1 the linearised open loop is unstable at some velocities (negative slope of the "
+    "Stribeck friction: stick-slip); the VD-TG is zero there, so no gain choice changes it.",
+    "K_max(v) is numerically sensitive near v3 (slow modes near z = 1): a random 1e-12 relative "
+    "perturbation of the loop matrix moved K_max(v3) by up to 8e-4 (measured with the high-"
+    "friction door). The margins at v2 and the circle sector are not; the conclusions above "
+    "do not depend on K_max's last digits (it is ~800x VGmax).",
+]
+
+
+def compute(cfg: FspacStabilityConfig, options: RunOptions) -> Computed:
+    """Analyse both apparatus; the metrics state the margins and verdicts."""
+    n = cfg.n_velocities
+    metrics, series = {}, {}
+    params = {"n_velocities": n, "units": "gains N m s/rad, velocities rad/s"}
+    for a in APPARATUS:
         r = analyze(a, n_velocities=n, validate=True)
         active = r.velocities >= r.v1
         metrics[f"k_max_min_vdtg_region_{a}"] = float(np.min(r.k_max[active]))
@@ -89,67 +187,25 @@ def run(config=None, quick: bool = False) -> Results:
             "L_imag": r.loop_response.imag,
         }
         params[f"margins_{a}"] = _clean(r.margins_json())
-        src = "thesis Sec. 4.3.1: VD-TG stability 'can not be proof[ed] using the gain margin approach'"
-        checks[f"circle_criterion_holds_{a}"] = Check(
-            True,
-            "equal",
-            src,
-            None,
-            "extension: absolute stability for any gain in [0, VGmax] where |v| >= v1; assumptions in margins.json",
-        )
-        checks[f"df_limit_cycles_{a}"] = Check(
-            0,
-            "equal",
-            "thesis Secs. 4.2-4.3: VD-TG avoids oscillation when stopping",
-            None,
-            "describing function of u = VDTG(|e|) e",
-        )
-        checks[f"sim_below_k_max_{a}"] = Check(
-            "settled",
-            "equal",
-            "validation of K_max by simulation",
-            None,
-            "constant gain 0.8 K_max, non-linear diagram",
-        )
-        checks[f"sim_above_k_max_{a}"] = Check(
-            "oscillating",
-            "equal",
-            "validation of K_max by simulation",
-            None,
-            "constant gain 1.2 K_max, non-linear diagram",
-        )
-        checks[f"sim_vdtg_{a}"] = Check(
-            "settled", "equal", "validation of the circle criterion by simulation", None, ""
-        )
-        checks[f"vdtg_max_over_k_max_{a}"] = Check(
-            None,
-            "report",
-            "thesis Sec. 4.3.1",
-            None,
-            "in the model the linear loop tolerates gains far above VGmax; the thesis' constant gains "
-            "were found by experiment and reflect what the model lacks (see notes)",
-        )
-    notes = [
-        "K_max(v) of the modelled loop is orders of magnitude above VGmax for |v| >= v1: with the "
-        "thesis' parameters the gain-margin argument itself is not binding in the model. The thesis' "
-        "limit (the constant gains 0.6 and 1.7 'experimentally determined') comes from what the model "
-        "lacks: structural modes of door and link, amplifier bandwidth, sensor noise.",
-        "The circle criterion answers the thesis' real question: it covers any time variation of the "
-        "gain inside [0, VGmax], which a frozen-gain margin cannot.",
-        "Below v1 the linearised open loop is unstable at some velocities (negative slope of the "
-        "Stribeck friction: stick-slip); the VD-TG is zero there, so no gain choice changes it.",
-        "K_max(v) is numerically sensitive near v3 (slow modes near z = 1): a random 1e-12 relative "
-        "perturbation of the loop matrix moved K_max(v3) by up to 8e-4 (measured with the high-"
-        "friction door). The margins at v2 and the circle sector are not; the conclusions above "
-        "do not depend on K_max's last digits (it is ~800x VGmax).",
-    ]
-    return Results(NAME, TITLE, metrics, checks, params, series, notes=notes)
+    return Computed(metrics, series, params, list(NOTES))
 
 
 def plot(results: Results, out_dir: Path) -> list[str]:
     """Re-runs the quick linear analysis (no simulation) for the figures of both apparatus."""
     files = []
     n = int(results.parameters.get("n_velocities", 12))
-    for a in ("low", "high"):
+    for a in APPARATUS:
         files += write_analysis(analyze(a, n_velocities=n, validate=False), out_dir, suffix=f"_{a}")
     return files
+
+
+STUDY = Study(
+    name=NAME,
+    title=TITLE,
+    artefacts=ARTEFACTS,
+    config=FspacStabilityConfig,
+    compute=compute,
+    checks=CHECKS,
+    plot=plot,
+)
+run = STUDY.run  # run(config=None, quick=False) -> Results

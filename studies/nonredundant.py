@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from powerassist.core.results import Check, Results
+from powerassist.core.study import Computed, RunOptions, Study
 from powerassist.systems.arm.nonredundant_arm import max_force_two_actuators
 
 NAME = "nonredundant"
@@ -79,14 +80,54 @@ def simulate_tracking(configuration: str, cfg: NonredundantConfig, log=None):
     )
 
 
-def run(config: NonredundantConfig | None = None, quick: bool = False, *, log=None) -> Results:
-    """Statics (Fig. E.3) and the two tracking runs (Figs. E.4-E.6).
+def checks(cfg: NonredundantConfig) -> dict[str, Check]:
+    """The checks table (one pair per posture of ``cfg``): the only home of the document values."""
+    table = {}
+    for k in range(1, len(cfg.postures_deg) + 1):
+        table[f"vertical_force_ratio_posture{k}"] = Check(
+            1.0,
+            "abs",
+            "thesis App. E, Fig. E.3: the same force perpendicular to the ground",
+            1e-9,
+            "mono-bi / mono-mono at theta_f = 90 deg",
+        )
+        table[f"horizontal_force_ratio_posture{k}"] = Check(
+            1.0,
+            "ge",
+            "thesis App. E, Fig. E.3: bigger horizontally with mono-bi",
+            None,
+            "mono-bi / mono-mono at theta_f = 0 deg",
+        )
+    table["theta1_final_error_smaller_mono_bi"] = Check(
+        True,
+        "equal",
+        "thesis App. E, Fig. E.6 (weaker form, see notes): theta1_err is the one that does not converge with mono-mono",
+        None,
+        "|theta1 error| at the end of the run",
+    )
+    table["disturbance_joint_torque_demand_Nm"] = Check(
+        None,
+        "report",
+        "J^T F on the path at the disturbance's onset",
+        None,
+        "Nm; limits 1 Nm (mono-mono T1 <= 1, mono-bi T1 <= 2)",
+    )
+    return table
 
-    With ``log`` (an open McapLog, ``--log``) the tracking runs are logged as runs
-    ``figE6_mono_mono`` and ``figE6_mono_bi`` (arm channels; Meshcat replays follow).
-    """
-    cfg = config or (NonredundantConfig.quick() if quick else NonredundantConfig())
-    metrics, checks, series = {}, {}, {}
+
+NOTES = [
+    "Fig. E.6 is not reproduced in its strong form (mono-mono never converges, mono-bi does): "
+    "with Tab. E.1 (5 kg links, I = 2.25 kg m^2, 1 Nm limits) following the path needs up to "
+    "1.1 Nm at joint 1, and the 3.5 N disturbance asks 5.3 and 2.7 Nm, so both configurations "
+    "saturate long and both recover slowly; mono-bi, with up to 2 Nm at joint 1, tracks better. "
+    "The PID gains (30, 3, 30) are chosen (the thesis gives none); gains tried from (10, 1, 15) "
+    "to (200, 50, 60) change the errors, not this conclusion.",
+]
+
+
+def static_metrics(cfg: NonredundantConfig) -> tuple[dict, dict]:
+    """Fig. E.3: the force ratios per posture (metrics) and the polar curves (series)."""
+    metrics, series = {}, {}
     th = np.radians(np.arange(0.0, 360.0, cfg.static_step_deg))
     for k, qdeg in enumerate(cfg.postures_deg, start=1):
         q = np.radians(qdeg)
@@ -100,21 +141,12 @@ def run(config: NonredundantConfig | None = None, quick: bool = False, *, log=No
         i0, i90 = 0, round(90 / cfg.static_step_deg)
         metrics[f"vertical_force_ratio_posture{k}"] = float(Fmb[i90] / Fmm[i90])
         metrics[f"horizontal_force_ratio_posture{k}"] = float(Fmb[i0] / Fmm[i0])
-        checks[f"vertical_force_ratio_posture{k}"] = Check(
-            1.0,
-            "abs",
-            "thesis App. E, Fig. E.3: the same force perpendicular to the ground",
-            1e-9,
-            "mono-bi / mono-mono at theta_f = 90 deg",
-        )
-        checks[f"horizontal_force_ratio_posture{k}"] = Check(
-            1.0,
-            "ge",
-            "thesis App. E, Fig. E.3: bigger horizontally with mono-bi",
-            None,
-            "mono-bi / mono-mono at theta_f = 0 deg",
-        )
-    final = {}
+    return metrics, series
+
+
+def tracking_metrics(cfg: NonredundantConfig, log=None) -> tuple[dict, dict]:
+    """Figs. E.4-E.6: the two tracking runs (``log``: an open McapLog, runs ``figE6_*``)."""
+    metrics, series, final = {}, {}, {}
     for c in ("mono-mono", "mono-bi"):
         if log is not None:
             log.begin_run(f"figE6_{c.replace('-', '_')}")
@@ -141,45 +173,32 @@ def run(config: NonredundantConfig | None = None, quick: bool = False, *, log=No
     metrics["theta1_final_error_smaller_mono_bi"] = bool(
         final["mono-bi"][0] < final["mono-mono"][0]
     )
-    checks["theta1_final_error_smaller_mono_bi"] = Check(
-        True,
-        "equal",
-        "thesis App. E, Fig. E.6 (weaker form, see notes): theta1_err is the one that does not converge with mono-mono",
-        None,
-        "|theta1 error| at the end of the run",
-    )
+    return metrics, series
+
+
+def disturbance_demand(cfg: NonredundantConfig) -> list[float]:
+    """J^T F (Nm) on the path at the disturbance's onset."""
     from powerassist.systems.arm.arm_kinematics import inverse_kinematics, jacobian
     from powerassist.systems.arm.nonredundant_arm import cubic_path
 
     x3 = cubic_path(cfg.disturbance_window[0], 1.0, 1.8, 5.0)[0]
     q3 = inverse_kinematics(np.array([x3, 0.0]), (1.0, 1.0))
-    metrics["disturbance_joint_torque_demand_Nm"] = (
-        jacobian(q3, (1.0, 1.0)).T @ [0.0, cfg.disturbance_N]
-    ).tolist()
-    checks["disturbance_joint_torque_demand_Nm"] = Check(
-        None,
-        "report",
-        "J^T F on the path at the disturbance's onset",
-        None,
-        "Nm; limits 1 Nm (mono-mono T1 <= 1, mono-bi T1 <= 2)",
-    )
-    notes = [
-        "Fig. E.6 is not reproduced in its strong form (mono-mono never converges, mono-bi does): "
-        "with Tab. E.1 (5 kg links, I = 2.25 kg m^2, 1 Nm limits) following the path needs up to "
-        "1.1 Nm at joint 1, and the 3.5 N disturbance asks 5.3 and 2.7 Nm, so both configurations "
-        "saturate long and both recover slowly; mono-bi, with up to 2 Nm at joint 1, tracks better. "
-        "The PID gains (30, 3, 30) are chosen (the thesis gives none); gains tried from (10, 1, 15) "
-        "to (200, 50, 60) change the errors, not this conclusion.",
-    ]
-    return Results(
-        NAME,
-        TITLE,
-        metrics,
-        checks,
-        {"config": cfg.__dict__, "units": "SI; angles in deg where named"},
-        series,
-        notes=notes,
-    )
+    return (jacobian(q3, (1.0, 1.0)).T @ [0.0, cfg.disturbance_N]).tolist()
+
+
+def compute(cfg: NonredundantConfig, options: RunOptions) -> Computed:
+    """Statics (Fig. E.3) and the two tracking runs (Figs. E.4-E.6).
+
+    With ``options.log`` (an open McapLog, ``--log``) the tracking runs are logged as runs
+    ``figE6_mono_mono`` and ``figE6_mono_bi`` (arm channels; Meshcat replays follow).
+    """
+    metrics, series = static_metrics(cfg)
+    m, s = tracking_metrics(cfg, options.log)
+    metrics |= m
+    series |= s
+    metrics["disturbance_joint_torque_demand_Nm"] = disturbance_demand(cfg)
+    params = {"config": cfg.__dict__, "units": "SI; angles in deg where named"}
+    return Computed(metrics, series, params, list(NOTES))
 
 
 def plot(results: Results, out_dir: Path) -> list[str]:
@@ -225,3 +244,16 @@ def plot(results: Results, out_dir: Path) -> list[str]:
     fig.tight_layout()
     files.append(save(fig, out_dir, "figE6_tracking.png"))
     return files
+
+
+STUDY = Study(
+    name=NAME,
+    title=TITLE,
+    artefacts=ARTEFACTS,
+    config=NonredundantConfig,
+    compute=compute,
+    checks=checks,
+    plot=plot,
+    logs=True,
+)
+run = STUDY.run  # run(config=None, quick=False, *, log=None) -> Results

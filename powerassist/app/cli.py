@@ -24,12 +24,11 @@ from powerassist import __version__
 
 
 def logging_studies() -> list[str]:
-    """The studies whose ``run`` takes a log (``--log``): those with single runs."""
-    import inspect
-
+    """The studies that log (``--log``): those with single runs, as their declaration says."""
+    from powerassist.core.study import study_options
     from powerassist.studies import all_studies
 
-    return [n for n, m in all_studies().items() if "log" in inspect.signature(m.run).parameters]
+    return [n for n, m in all_studies().items() if "log" in study_options(m)]
 
 
 def _cmd_studies(args) -> int:
@@ -59,15 +58,14 @@ def run_study(
     Studies that sweep take ``executor``, ``resume`` and a ``work_dir`` for their sweep store;
     studies that log take ``log`` (an open McapLog on ``out/NAME/runs.mcap``).
     """
-    import inspect
-
     from powerassist.core.logs import McapLog
+    from powerassist.core.study import study_options
     from powerassist.studies import get_study
 
     mod = get_study(name)
     t0 = time.perf_counter()
     study_dir = Path(out) / name
-    params = inspect.signature(mod.run).parameters
+    params = study_options(mod)  # from the study's declaration and its config dataclass
     kwargs = {}
     if "executor" in params:
         kwargs.update(executor=executor, resume=resume, work_dir=study_dir)
