@@ -154,6 +154,13 @@ CHECKS: dict[str, Check] = {
         "the documents round to 0.6; re-derived value 0.6022 (issue #2)",
         says="0.6",
     ),
+    "example_vertex_angles_deg": Check(
+        [0.0, 45.0, 135.0, 180.0, 225.0, 315.0],
+        "abs",
+        "thesis Fig. 5.4(b)",
+        1e-9,
+        "deg; the hexagon's vertex directions at theta = (-45, 90) deg, l = 1 m, 1 Nm limits",
+    ),
     **{
         key: check
         for name in CONFIG_NAMES

@@ -8,6 +8,7 @@ import pytest
 
 from powerassist.app.cli import main
 from powerassist.core.results import Check, verdict
+from powerassist.studies import STUDY_MODULES
 
 
 def test_studies_lists_artefacts(capsys):
@@ -41,8 +42,14 @@ def test_report_without_results(tmp_path, capsys):
     assert "no study results" in capsys.readouterr().err
 
 
-def test_run_all_quick_writes_results_and_report(tmp_path):
-    assert main(["run", "all", "--quick", "--out", str(tmp_path), "--strict"]) == 0
+def test_run_all_quick_writes_results_and_report(quick_run_all):
+    # `powerassist run all --quick --strict`, once per session (tests/conftest.py); the study
+    # tests read their results from the same folder
+    tmp_path, code, stdout = quick_run_all
+    assert code == 0, stdout
+    for name in STUDY_MODULES:
+        assert f"{name}: " in stdout and (tmp_path / name / "results.json").exists()
+    assert f"report: {tmp_path / 'REPORT.md'}" in stdout
     data = json.loads((tmp_path / "biwi_max_force" / "results.json").read_text())
     assert data["figures"] and all(
         (tmp_path / "biwi_max_force" / f).exists() for f in data["figures"]

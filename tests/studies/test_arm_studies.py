@@ -1,20 +1,23 @@
-"""The closed-loop arm studies against the papers (infinity-norm and NLPDC papers, thesis App. E)."""
+"""The closed-loop arm studies against the papers (infinity-norm and NLPDC papers, thesis App. E).
+
+The quick runs are the session's (tests/conftest.py: each study runs once per session).
+"""
 
 import numpy as np
 import pytest
 
-from powerassist.studies import infnorm_dynamic, nlpdc_dynamic, nonredundant
+from powerassist.studies import nlpdc_dynamic
 from powerassist.systems.arm.nonredundant_arm import cubic_path, inverse_kinematics, saturate
 
 
 @pytest.fixture(scope="module")
-def inf():
-    return infnorm_dynamic.run(quick=True)
+def inf(quick_runs):
+    return quick_runs.results("infnorm_dynamic")
 
 
 @pytest.fixture(scope="module")
-def nl():
-    return nlpdc_dynamic.run(quick=True)
+def nl(quick_runs):
+    return quick_runs.results("nlpdc_dynamic")
 
 
 @pytest.mark.parametrize(
@@ -84,14 +87,6 @@ def test_nlpdc_grid_engines_agree():
         assert a.metrics[f"errconf_{m}"] == pytest.approx(b.metrics[f"errconf_{m}"], rel=1e-3)
     with pytest.raises(ValueError, match="engine must be"):
         nlpdc_dynamic.sweep_case(("pdc", 30, 90.0, 0.01, 3.0, 1e-6, "gpu"))
-
-
-@pytest.mark.parametrize("k", [1, 2, 3])
-def test_nonredundant_static_claims(k):
-    # thesis App. E, Fig. E.3: same vertical force, more horizontal force with mono-bi
-    r = nonredundant.run(nonredundant.NonredundantConfig(duration=0.1))
-    assert r.metrics[f"vertical_force_ratio_posture{k}"] == pytest.approx(1.0, abs=1e-9)
-    assert r.metrics[f"horizontal_force_ratio_posture{k}"] > 1.0
 
 
 @pytest.mark.parametrize(

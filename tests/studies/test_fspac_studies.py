@@ -1,4 +1,8 @@
-"""The fspac_door and fspac_stability studies and `powerassist analyze fspac`."""
+"""The fspac_door and fspac_stability studies and `powerassist analyze fspac`.
+
+fspac_stability's document checks are its CHECKS table (test_document_checks.py); the quick
+runs are the session's (tests/conftest.py).
+"""
 
 import json
 
@@ -6,12 +10,12 @@ import numpy as np
 import pytest
 
 from powerassist.app.cli import main
-from powerassist.studies import fspac_door, fspac_stability
+from powerassist.studies import fspac_stability
 
 
 @pytest.fixture(scope="module")
-def door():
-    return fspac_door.run(quick=True)
+def door(quick_runs):
+    return quick_runs.results("fspac_door")
 
 
 @pytest.mark.parametrize(
@@ -42,9 +46,10 @@ def test_fspac_door_all_checks_pass(door):
     assert {k: v for k, v in door.verdicts().items() if v == "fail"} == {}
 
 
-def test_fspac_door_series_and_figures(door, tmp_path):
-    files = fspac_door.plot(door, tmp_path)
-    assert len(files) == 5 and all((tmp_path / f).stat().st_size > 20_000 for f in files)
+def test_fspac_door_series_and_figures(quick_runs, door):
+    # the figures `run fspac_door --quick` drew from the study's results
+    files, folder = door.figures, quick_runs.out / "fspac_door"
+    assert len(files) == 5 and all((folder / f).stat().st_size > 20_000 for f in files)
     s = door.series["hand_high_vdtg"]
     assert np.all(np.diff(s["time_s"]) > 0)
 
