@@ -42,6 +42,7 @@ def test_report_without_results(tmp_path, capsys):
     assert "no study results" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # every study's quick run, then the report: ~60-95 s
 def test_run_all_quick_writes_results_and_report(quick_run_all):
     # `powerassist run all --quick --strict`, once per session (tests/conftest.py); the study
     # tests read their results from the same folder

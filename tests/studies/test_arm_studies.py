@@ -38,11 +38,13 @@ def nl(quick_runs):
         ("tau_ratio_max_150", 1.0, 1e-9),
     ],
 )
+@pytest.mark.slow  # the infnorm_dynamic quick run: ~13 s
 def test_infnorm_paper_values(inf, metric, expected, tol):
     assert inf.metrics[metric] == pytest.approx(expected, abs=tol)
 
 
 @pytest.mark.parametrize("key", [30, 90, 150])
+@pytest.mark.slow
 def test_tau_ratio_is_reciprocal_of_acc_ratio(inf, key):
     # infinity-norm paper Sec. VII
     assert inf.metrics[f"tau_ratio_times_acc_ratio_max_dev_{key}"] < 0.01
@@ -69,14 +71,14 @@ def test_nlpdc_grid_claims(nl):
     assert nl.metrics["unsettled_runs_pdc"] == 0 and nl.metrics["unsettled_runs_nlpdc"] == 0
 
 
-@pytest.mark.slow
-def test_nlpdc_full_theta2_15_sweep():
+def test_nlpdc_full_theta2_15_sweep():  # ~3 s with the compiled batch: not `slow`
     # NLPDC paper Fig. 8 at 1 deg steps: PDC st_max 1.81 (ERRATA: 1.800), errconf 0.0030
     r = nlpdc_dynamic.run(nlpdc_dynamic.NlpdcConfig(theta2_deg=(15,)))
     assert r.metrics["pdc_st_max_15"] == pytest.approx(1.800, abs=2e-3)
     assert r.metrics["pdc_errconf_15"] == pytest.approx(0.0030, abs=5e-5)
 
 
+@pytest.mark.slow  # one Drake ensemble diagram per theta2: ~6-9 s
 def test_nlpdc_grid_engines_agree():
     # the compiled per-arm batch (default) and one Drake ensemble diagram per theta2
     cfg = dict(theta2_deg=(30,), theta_des_step_deg=45.0)

@@ -10,6 +10,11 @@ from powerassist.core.results import verdict
 from powerassist.core.study import Study, checked, describe_check
 from powerassist.studies import all_studies
 
+#: Studies whose quick run takes more than 5 s on the 2-core machine (measured 2026-12-15 under
+#: load 3-5: fspac_door 35 s, fspac_stability 15 s, infnorm_dynamic 13 s; biwi_max_force 5 s,
+#: nlpdc_dynamic 4 s, nonredundant 3 s): their checks are `slow` (pytest -m "not slow" skips them).
+SLOW_QUICK_RUNS = {"fspac_door", "fspac_stability", "infnorm_dynamic"}
+
 #: The studies declared as a :class:`Study`, with their quick config's checks table.
 TABLES = {
     name: mod.STUDY.checks_for(mod.STUDY.make_config(quick=True))
@@ -20,7 +25,11 @@ TABLES = {
 
 @pytest.mark.parametrize(
     ("study", "name"),
-    [pytest.param(s, k, id=f"{s}:{k}") for s, table in TABLES.items() for k in checked(table)],
+    [
+        pytest.param(s, k, id=f"{s}:{k}", marks=[pytest.mark.slow] if s in SLOW_QUICK_RUNS else [])
+        for s, table in TABLES.items()
+        for k in checked(table)
+    ],
 )
 def test_document_check(quick_runs, study, name):
     check = TABLES[study][name]
@@ -28,7 +37,10 @@ def test_document_check(quick_runs, study, name):
     assert verdict(value, check) == "pass", describe_check(name, value, check)
 
 
-@pytest.mark.parametrize("study", TABLES)
+@pytest.mark.parametrize(
+    "study",
+    [pytest.param(s, marks=[pytest.mark.slow] if s in SLOW_QUICK_RUNS else []) for s in TABLES],
+)
 def test_results_carry_the_checks_table(quick_runs, study):
     # results.json (what the report reads) holds exactly the study's table, value by value
     assert quick_runs.results(study).checks == TABLES[study]

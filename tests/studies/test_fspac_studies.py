@@ -28,10 +28,12 @@ def door(quick_runs):
         ("weight_home_time_vdtg_high", 1.3, 0.1),  # thesis Sec. 4.2.2, Fig. 4.12(b): "around 1.3 s"
     ],
 )
+@pytest.mark.slow  # the fspac_door quick run: ~15-35 s
 def test_fspac_door_document_values(door, metric, expected, tol):
     assert door.metrics[metric] == pytest.approx(expected, abs=tol)
 
 
+@pytest.mark.slow
 def test_vdtg_torque_rises_faster(door):
     # thesis Sec. 4.2.2, Fig. 4.12: at 0.5 s about 0 N m (constant) vs about 0.7 N m (VD-TG)
     assert (
@@ -42,10 +44,12 @@ def test_vdtg_torque_rises_faster(door):
     )
 
 
+@pytest.mark.slow
 def test_fspac_door_all_checks_pass(door):
     assert {k: v for k, v in door.verdicts().items() if v == "fail"} == {}
 
 
+@pytest.mark.slow
 def test_fspac_door_series_and_figures(quick_runs, door):
     # the figures `run fspac_door --quick` drew from the study's results
     files, folder = door.figures, quick_runs.out / "fspac_door"
