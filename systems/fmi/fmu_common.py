@@ -387,6 +387,8 @@ def set_start_value(fmu, md, v, value, fmu_name: str) -> None:
 # ---- loading, logging, freeing -----------------------------------------------------------------
 
 _LIVE_FOLDERS: set[str] = set()
+#: the members of an FMU extracted for running it (fmpy.simulate_fmu extracts the same)
+_RUNTIME_PATHS = ("binaries/", "resources/")
 
 
 @atexit.register
@@ -413,7 +415,10 @@ def load_fmu(path: Path, md, fmu_class, model_identifier: str):
     _LIVE_FOLDERS.add(tmp)
     try:
         with zipfile.ZipFile(path) as zf:
-            zf.extractall(tmp)
+            # only what the binary may read at run time, as fmpy's simulate_fmu extracts:
+            # binaries/ and resources/ (not sources/, documentation/, extra/; the model
+            # description is read from the zip)
+            zf.extractall(tmp, [n for n in zf.namelist() if n.startswith(_RUNTIME_PATHS)])
         fmu = fmu_class(
             guid=md.guid,
             unzipDirectory=tmp,

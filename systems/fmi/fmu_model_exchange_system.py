@@ -17,6 +17,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import math
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +50,14 @@ from powerassist.systems.fmi.fmu_common import (  # noqa: F401  (re-exported API
 from powerassist.systems.ports import eval_input
 
 _port_name = port_name  # the old private name
+
+
+def _nothing(context, value) -> None:
+    """The calc of a flag cache entry: evaluating it only marks it up to date."""
+
+
+class _ContextToken:
+    """A Python object each Context holds in its cache; it dies when the Context does."""
 
 
 class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
@@ -123,6 +132,7 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
             md.modelExchange.modelIdentifier,
         )
         self._log = FmuLog()
+        self._token = None  # weak reference to the token of the Context the FMU holds
         self._freed = False
         self._mode = "none"
         self.terminated_at = None
@@ -190,6 +200,28 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
                 ),
                 {self.time_ticket(), self.all_state_ticket()},
             )
+        # What the FMU holds, as flags in the Context's cache: up to date while the Context's
+        # time and state (and, second flag, continuous inputs) are those last pushed into the
+        # FMU from this very Context (see _push_fast); Drake clears them when any changes.
+        # Their calc does nothing: evaluating one after a push marks it up to date. The first
+        # holds a token per Context (AbstractValue clones deep-copy it), which dies with it.
+        xu = {self.time_ticket(), self.all_state_ticket()}
+        self._held_x = self.DeclareCacheEntry(
+            f"{self._path.stem} time and states held by the FMU",
+            ValueProducer(allocate=AbstractValue.Make(_ContextToken()).Clone, calc=_nothing),
+            set(xu),
+        )
+        for n in self._cont_in:
+            xu.add(self.input_port_ticket(self._in_ports[n].get_index()))
+        self._held_xu = (
+            self.DeclareCacheEntry(
+                f"{self._path.stem} time, states and inputs held by the FMU",
+                ValueProducer(allocate=AbstractValue.Make(0).Clone, calc=_nothing),
+                xu,
+            )
+            if self._cont_in
+            else self._held_x
+        )
         for n in self._outputs:
             tickets = {self.time_ticket(), self.all_state_ticket()}
             for i in self._deps[n]:  # no dependency list: every input (conservative)
@@ -204,7 +236,7 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
             self.MakeWitnessFunction(
                 f"{self._path.stem} event indicator {i}",
                 WitnessFunctionDirection.kCrossesZero,
-                lambda c, i=i: self._indicators(c)[i],
+                self._indicator(i),
                 UnrestrictedUpdateEvent(self._on_event),
             )
             for i in range(self._nz)
@@ -241,12 +273,15 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         """The output port's calc: from the Context (a state), the shared entry, or the FMU."""
         if n in self._state_out:
             k = self._state_out[n]
+            held, xbuf = self._held_x, self._xbuf
 
             def from_state(c, o):
-                if self._mode == "continuous":  # else (an event, terminated) the FMU's value
-                    o.SetAtIndex(0, c.get_continuous_state_vector().GetAtIndex(k))
-                else:
+                if self._mode != "continuous":  # an event, terminated: the FMU's value
                     o.SetFromVector(self._get(c, n))
+                elif c is self._x_ctx and not held.is_out_of_date(c):
+                    o.SetAtIndex(0, xbuf[k])  # the Context's state, as pushed into the FMU
+                else:
+                    o.SetAtIndex(0, c.get_continuous_state_vector().GetAtIndex(k))
 
             return from_state
         if n in self._yspan:
@@ -307,6 +342,7 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
 
     def _terminate(self, t: float):
         self.terminated_at = float(t)
+        self._invalidate()
         self._call("terminate")
         self._mode = "terminated"
 
@@ -467,6 +503,21 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
             )
         return v
 
+    def _indicator(self, i):
+        """Event indicator ``i``'s witness calc: the cached value when the FMU holds the Context.
+
+        Drake evaluates every witness function at the start and at the end of each step, and
+        a step starts where the previous one ended: the second evaluation is one flag check.
+        """
+        held, zbuf = self._held_xu, self._zbuf
+
+        def calc(c):
+            if self._z_ok and c is self._xu_ctx and not held.is_out_of_date(c):
+                return zbuf[i]
+            return self._indicators(c)[i]
+
+        return calc
+
     def _indicators(self, context):
         """The event indicators at ``context`` (a ctypes array, shared by every witness function).
 
@@ -558,28 +609,38 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
     def _push_fast(self, context, inputs=True) -> bool:
         """Make the FMU hold ``context``'s time, states (and continuous inputs) by the raw calls.
 
-        Skips the calls when the FMU holds these values already; a change clears the cached
-        event indicators and outputs. ``False``: the slow path must run (it names the error).
+        Skips the calls when the FMU holds them already: the last push came from this very
+        Context (the same Python object: pybind11 hands a callback the wrapper that is alive)
+        and Drake has not invalidated the flag entry ``_held_x`` (``_held_xu`` with the
+        inputs) since, one ``is_out_of_date`` check. A push clears the cached event
+        indicators. ``False``: the slow path must run (it names the error).
         """
         if self._mode != "continuous":
             return False
-        t = context.get_time()
-        if self._nx:
-            x = context.get_continuous_state_vector().CopyToVector()
-            key = (t, x.tobytes())
-        else:
-            key = (t, b"")
-        if key != self._key:
-            self._key = None
+        if context is not self._x_ctx or self._held_x.is_out_of_date(context):
+            self._x_ctx = self._xu_ctx = None
             self._z_ok = False
-            if self._raw_set_time(t) > 1:
+            if self._raw_set_time(context.get_time()) > 1:
                 return False
             if self._nx:
-                self._xview[:] = x
+                v = context.get_continuous_state_vector()
+                self._xview[:] = v.get_value() if type(v) is BasicVector else v.CopyToVector()
                 if self._raw_set_x() > 1:
                     return False
-            self._key = key
-        if self._cont_in and inputs:
+            token = self._held_x.Eval(context)  # marks the flag up to date
+            if self._token is None or self._token() is not token:
+                # drop the held wrapper when this Context dies: pybind11 would hand it out for
+                # a new object at the same address
+                self._token = weakref.ref(token, self._context_gone)
+            self._x_ctx = context
+            if not self._cont_in:
+                self._xu_ctx = context
+        if (
+            self._cont_in
+            and inputs
+            and (context is not self._xu_ctx or self._held_xu.is_out_of_date(context))
+        ):
+            self._xu_ctx = None
             values = []
             for n in self._cont_in:
                 try:
@@ -588,22 +649,31 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
                     return False
                 values.extend(v.tolist())
             u = tuple(values)
-            if u == self._u_key:
-                return True
-            self._u_key = None
-            self._z_ok = False
-            if not all(map(math.isfinite, u)):
-                return False  # the slow path names the input
-            self._in_buf[: len(u)] = u
-            if self._raw_set_inputs(*((len(u),) if self._fmi3 else ())) > 1:
-                return False
-            self._u_key = u
+            if u != self._u_key:  # the FMU keeps its inputs when time or states are set
+                self._u_key = None
+                self._z_ok = False
+                if not all(map(math.isfinite, u)):
+                    return False  # the slow path names the input
+                self._in_buf[: len(u)] = u
+                if self._raw_set_inputs(*((len(u),) if self._fmi3 else ())) > 1:
+                    return False
+                self._u_key = u
+            self._held_xu.EvalAbstract(context)
+            self._xu_ctx = context
         return True
+
+    def _context_gone(self, token) -> None:
+        if token is self._token:
+            self._token = self._x_ctx = self._xu_ctx = None
 
     def _invalidate(self) -> None:
         """Forget what the fast path knows the FMU holds (after any slow call or event)."""
-        self._key = self._u_key = None
+        self._x_ctx = self._xu_ctx = self._u_key = None
         self._z_ok = False
+
+    def free(self) -> None:
+        self._invalidate()  # no Context wrapper held past the instance
+        super().free()
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         if self._mode == "terminated" or not self._nx:

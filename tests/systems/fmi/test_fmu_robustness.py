@@ -49,6 +49,58 @@ def test_public_api_fallback_gives_identical_results(ball):
     np.testing.assert_array_equal(fast_out, slow_out)
 
 
+def _evaluations(s, contexts):
+    """Derivatives, event indicator and outputs at each Context in turn (the FMU alternates)."""
+    calc_z = s._indicator(0) if s._fast is not None else (lambda c: s._indicators(c)[0])
+    return [
+        [
+            *s.EvalTimeDerivatives(c).CopyToVector(),
+            calc_z(c),
+            *(s.get_output_port(i).Eval(c)[0] for i in range(2)),
+        ]
+        for c in contexts
+    ]
+
+
+def test_fast_path_knows_which_context_the_fmu_holds(ball):
+    """Two Contexts in turn, a state changed in place, a Context that dies: the public API's values.
+
+    The fast path skips pushing time and states when the FMU holds them from the same Context
+    (a flag in that Context's cache); it must notice the other Context, the change, and drop
+    the Context it holds when the Context dies (else pybind11 would hand the dead wrapper out
+    for a new Context at the same address: a crash).
+    """
+    import gc
+
+    fast, slow = FmuModelExchangeSystem(ball), FmuModelExchangeSystem(ball, fast=False)
+    got = []
+    for s in (fast, slow):
+        a, b = s.CreateDefaultContext(), s.CreateDefaultContext()
+        s.set_continuous_state(b, [0.5, -2.0])
+        rows = _evaluations(s, [a, b, a, b])
+        b.SetTime(0.25)  # the same Context, another time: pushed again
+        s.set_continuous_state(a, [0.75, 1.0])
+        rows += _evaluations(s, [b, a, a])
+        got.append(np.array(rows))
+    np.testing.assert_array_equal(got[0], got[1])
+    # three distinct states (the ball's equations do not depend on time)
+    assert len({tuple(r) for r in got[0]}) == 3
+    builder = DiagramBuilder()
+    builder.AddSystem(fast)
+    sim = Simulator(builder.Build())  # a subcontext, owned by C++: its death is seen
+    sim.Initialize()
+    sim.AdvanceTo(0.1)
+    assert fast._x_ctx is not None
+    del sim
+    gc.collect()
+    assert fast._x_ctx is None
+    for _ in range(50):  # new Contexts, likely at the dead one's address
+        c = fast.CreateDefaultContext()
+        np.testing.assert_array_equal(fast.EvalTimeDerivatives(c).CopyToVector(), [0.0, -9.81])
+    fast.free()
+    slow.free()
+
+
 def test_cached_fast_path_matches_public_api_with_inputs():
     """The door FMU (inputs, outputs depending on them): the cached raw calls equal fmpy's."""
     from pydrake.systems.primitives import ConstantVectorSource, Sine
