@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from powerassist.core.results import Check, Results, verdict
+from powerassist.core.results import Check, Results
 
 #: Run-time options of a sweeping study (``--executor``, ``--resume``) and of a logging one.
 SWEEP_OPTIONS = ("executor", "resume")
@@ -163,15 +163,6 @@ def describe_check(name: str, value: Any, check: Check) -> str:
 def checked(table: Mapping[str, Check]) -> list[str]:
     """The names of the checks that give a verdict (all but ``"report"``)."""
     return [k for k, c in table.items() if c.comparison != "report"]
-
-
-def failures(results: Results, table: Mapping[str, Check]) -> list[str]:
-    """:func:`describe_check` of every check of ``table`` that ``results`` fails."""
-    return [
-        describe_check(k, results.metrics.get(k), c)
-        for k, c in table.items()
-        if verdict(results.metrics.get(k), c) == "fail"
-    ]
 
 
 def study_options(module) -> tuple[str, ...]:
