@@ -300,7 +300,7 @@ CHECKS: dict[str, Check] = {
         "lt",
         "thesis eqs. (5.68)-(5.70): sigma_i is added to both muscles of pair i",
         None,
-        "max |(e_i + f_i)(sigma) - (e_i + f_i)(0) - 2 sigma_i| over directions and pairs (N)",
+        "max of abs((e_i + f_i)(sigma) - (e_i + f_i)(0) - 2 sigma_i) over directions and pairs (N)",
     ),
 }
 
