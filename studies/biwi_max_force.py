@@ -305,16 +305,9 @@ CHECKS: dict[str, Check] = {
 }
 
 
-def compute(cfg: BiwiConfig, options: RunOptions) -> Computed:
-    """Every metric and series of the study (pure: returns data, writes nothing)."""
-    limits = rr.MuscleLimits.symmetric(cfg.tau_max)
-    L = cfg.lengths
-    theta = _grid(cfg.theta_f_step_deg)
-    theta5 = _grid(cfg.thesis_step_deg)
+def worked_example(cfg: BiwiConfig) -> dict:
+    """Thesis Figs. 5.4(b) and 5.6(b): the PDC and NLPDC worked example (metrics)."""
     metrics: dict = {}
-    series: dict = {}
-
-    # ---- worked example, thesis Figs. 5.4(b) and 5.6(b) -------------------------------------
     ex_q = np.radians(cfg.example_q_deg)
     ex_th = np.radians(cfg.example_theta_f_deg)
     ex_lim = rr.MuscleLimits.symmetric((1.0, 1.0, 1.0))  # e_i^m r = f_i^m r = 1 Nm
@@ -333,8 +326,14 @@ def compute(cfg: BiwiConfig, options: RunOptions) -> Computed:
     metrics["example_max_force_N"] = float(
         rr.max_force("lp", ex_th, ex_q, ex_lim, cfg.example_lengths).magnitude
     )
+    return metrics
 
-    # ---- per configuration ------------------------------------------------------------------
+
+def configurations(cfg: BiwiConfig, limits, theta, theta5) -> tuple[dict, dict]:
+    """Figs. 6.15-6.20, eqs. (6.8)-(6.9) and Tab. 6.3 in configurations I-IV: metrics, series."""
+    L = cfg.lengths
+    metrics: dict = {}
+    series: dict = {}
     fdiff_max, fdiff_min, fcal5, fcal_sup, fcal_sup_at = [], [], [], [], []
     nl_err_abs, lp_rel, nl_rel, search_rel = [], [], [], []
     jump = {m: [] for m in rr.METHODS}
@@ -412,14 +411,18 @@ def compute(cfg: BiwiConfig, options: RunOptions) -> Computed:
     metrics["lp_vs_infnorm_max_rel_diff"] = float(max(lp_rel))
     metrics["nlpdc_vs_infnorm_max_rel_diff"] = float(max(nl_rel))
     metrics["appendix_c_search_vs_closed_form_max_rel_diff"] = float(max(search_rel))
-
-    # ---- Tab. 6.3 -----------------------------------------------------------------------
     for m in rr.METHODS:
         metrics[f"tab63_pattern_jump_ratio_min_{m}"] = float(min(jump[m]))
         metrics[f"tab63_seconds_per_direction_{m}"] = float(np.median(timing[m]))
     metrics["tab63_pdc_piecewise_linear_max_curvature"] = float(max(curvature["pdc"]))
     metrics["tab63_nlpdc_max_curvature"] = float(max(curvature["nlpdc"]))
-    # "Design stiffness & torque independently": NLPDC sum modes leave the torques unchanged.
+    return metrics, series
+
+
+def sigma_modes(cfg: BiwiConfig, limits, theta) -> dict:
+    """Tab. 6.3 'Design stiffness & torque independently': NLPDC's sum modes in configuration II."""
+    L = cfg.lengths
+    metrics: dict = {}
     q2 = np.radians(cfg.configurations_deg["II"])
     upper = rr.nlpdc_sigma_range(theta, q2, limits, L)
     act0 = rr.nlpdc_activations(theta, q2, limits, L)
@@ -432,7 +435,19 @@ def compute(cfg: BiwiConfig, options: RunOptions) -> Computed:
     metrics["tab63_nlpdc_sigma_sum_mode_change_error"] = float(
         np.max(np.abs(sum_change - 2 * (0.5 * upper)))
     )
+    return metrics
 
+
+def compute(cfg: BiwiConfig, options: RunOptions) -> Computed:
+    """Every metric and series of the study (pure: returns data, writes nothing)."""
+    limits = rr.MuscleLimits.symmetric(cfg.tau_max)
+    theta = _grid(cfg.theta_f_step_deg)
+    theta5 = _grid(cfg.thesis_step_deg)
+    metrics = worked_example(cfg)
+    per_config, series = configurations(cfg, limits, theta, theta5)
+    metrics |= per_config
+    metrics |= sigma_modes(cfg, limits, theta)
+    fcal_sup = [metrics[f"pdc_fcal_err_sup_{name}"] for name in CONFIG_NAMES]
     notes = [
         "The thesis' measured curves (Figs. 6.15-6.16, 6.19 and f_mea_err of Fig. 6.20) need the "
         "BiWi hardware and are not reproduced; every calculated curve is.",
