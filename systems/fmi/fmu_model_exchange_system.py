@@ -56,6 +56,30 @@ def _nothing(context, value) -> None:
     """The calc of a flag cache entry: evaluating it only marks it up to date."""
 
 
+def _bound(fn, *args):
+    """``fn`` (an fmpy ctypes function) with all its arguments bound, called unconverted.
+
+    The arguments are converted once to the types fmpy declared for the function
+    (``argtypes``) and passed to a bare pointer to the same C function, which ctypes calls
+    without converting them again (about half the cost of a checked call). A changing
+    argument is a ctypes object bound here whose ``value`` is set before each call. Anything
+    else (no ``argtypes``, a wrapper that is not a ctypes function) keeps the checked call.
+    """
+    types = getattr(fn, "argtypes", None)
+    if not isinstance(fn, ctypes._CFuncPtr) or not types or len(types) != len(args):
+        return functools.partial(fn, *args)
+    conv = [
+        a
+        if isinstance(a, t)
+        else ctypes.cast(a, t)  # buffers: the cast keeps them alive
+        if issubclass(t, ctypes._Pointer)
+        else t(a)
+        for a, t in zip(args, types, strict=True)
+    ]
+    bare = ctypes.CFUNCTYPE(fn.restype)(ctypes.cast(fn, ctypes.c_void_p).value)
+    return functools.partial(bare, *conv)
+
+
 class _ContextToken:
     """A Python object each Context holds in its cache; it dies when the Context does."""
 
@@ -200,27 +224,12 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
                 ),
                 {self.time_ticket(), self.all_state_ticket()},
             )
-        # What the FMU holds, as flags in the Context's cache: up to date while the Context's
-        # time and state (and, second flag, continuous inputs) are those last pushed into the
-        # FMU from this very Context (see _push_fast); Drake clears them when any changes.
-        # Their calc does nothing: evaluating one after a push marks it up to date. The first
-        # holds a token per Context (AbstractValue clones deep-copy it), which dies with it.
-        xu = {self.time_ticket(), self.all_state_ticket()}
-        self._held_x = self.DeclareCacheEntry(
-            f"{self._path.stem} time and states held by the FMU",
+        # A token per Context in its cache (AbstractValue clones deep-copy it; computed once),
+        # which dies with the Context: the fast path then drops the Context it holds
+        self._token_entry = self.DeclareCacheEntry(
+            f"{self._path.stem} context token",
             ValueProducer(allocate=AbstractValue.Make(_ContextToken()).Clone, calc=_nothing),
-            set(xu),
-        )
-        for n in self._cont_in:
-            xu.add(self.input_port_ticket(self._in_ports[n].get_index()))
-        self._held_xu = (
-            self.DeclareCacheEntry(
-                f"{self._path.stem} time, states and inputs held by the FMU",
-                ValueProducer(allocate=AbstractValue.Make(0).Clone, calc=_nothing),
-                xu,
-            )
-            if self._cont_in
-            else self._held_x
+            {self.nothing_ticket()},
         )
         for n in self._outputs:
             tickets = {self.time_ticket(), self.all_state_ticket()}
@@ -232,6 +241,14 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
                 self._output_calc(n),
                 prerequisites_of_calc=tickets,
             )
+        # the flag "the FMU holds this Context's states" (with the time compared): the
+        # fmu_state port's cache entry, out of date whenever the states change; its calc is
+        # Drake's (a copy), so marking it after a push costs no Python call
+        self._x_flag = (
+            self.DeclareStateOutputPort("fmu_state", self._state).cache_entry()
+            if self._nx
+            else None
+        )
         self._witnesses = [
             self.MakeWitnessFunction(
                 f"{self._path.stem} event indicator {i}",
@@ -253,8 +270,6 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
                     UnrestrictedUpdateEvent(self._on_event),
                 )
             )
-        if self._nx:
-            self.DeclareStateOutputPort("fmu_state", self._state)
         # completedIntegratorStep after every step unless the FMU does not need it (FMI 2.0:
         # completedIntegratorStepNotNeeded; FMI 3.0: needsCompletedIntegratorStep; from the XML)
         flags = interface_attributes(self._path, "ModelExchange")
@@ -273,15 +288,12 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         """The output port's calc: from the Context (a state), the shared entry, or the FMU."""
         if n in self._state_out:
             k = self._state_out[n]
-            held, xbuf = self._held_x, self._xbuf
 
             def from_state(c, o):
-                if self._mode != "continuous":  # an event, terminated: the FMU's value
-                    o.SetFromVector(self._get(c, n))
-                elif c is self._x_ctx and not held.is_out_of_date(c):
-                    o.SetAtIndex(0, xbuf[k])  # the Context's state, as pushed into the FMU
-                else:
+                if self._mode == "continuous":  # else (an event, terminated) the FMU's value
                     o.SetAtIndex(0, c.get_continuous_state_vector().GetAtIndex(k))
+                else:
+                    o.SetFromVector(self._get(c, n))
 
             return from_state
         if n in self._yspan:
@@ -507,12 +519,20 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         """Event indicator ``i``'s witness calc: the cached value when the FMU holds the Context.
 
         Drake evaluates every witness function at the start and at the end of each step, and
-        a step starts where the previous one ended: the second evaluation is one flag check.
+        a step starts where the previous one ended: the second evaluation is one flag check
+        (with continuous inputs, :meth:`_indicators` compares them).
         """
-        held, zbuf = self._held_xu, self._zbuf
+        flag, zbuf = self._x_flag, self._zbuf
+        if self._cont_in:
+            return lambda c: self._indicators(c)[i]
 
         def calc(c):
-            if self._z_ok and c is self._xu_ctx and not held.is_out_of_date(c):
+            if (
+                self._z_ok
+                and c is self._x_ctx
+                and c.get_time() == self._t_held
+                and (flag is None or not flag.is_out_of_date(c))
+            ):
                 return zbuf[i]
             return self._indicators(c)[i]
 
@@ -542,8 +562,7 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         names the call or the output.
         """
         if self._fast is not None and self._get_outputs and self._push_fast(context, False):
-            fn, vr, nvr, n = self._get_outputs
-            status = fn(self._fmu.component, vr, nvr, self._ybuf, *((n,) if self._fmi3 else ()))
+            status = self._get_outputs()
             if status <= 1 and math.isfinite(sum(self._ybuf)):
                 value.set_value(np.array(self._ybuf))
                 return
@@ -590,20 +609,29 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         # the raw calls with their fixed arguments bound (the component, the buffers)
         fn = [funcs[n] for n in names]
         c = self._fmu.component
-        self._raw_set_time = functools.partial(fn[0], c)
-        self._raw_set_x = functools.partial(fn[1], c, self._xbuf, self._nx)
-        self._raw_set_inputs = functools.partial(
-            fn[2], c, self._in_vr_buf, len(self._cont_in), self._in_buf
+        nv = (self._n_in_values,) if self._fmi3 else ()  # FMI 3.0 passes nValues too
+        self._t_arg = ctypes.c_double()  # the time of _raw_set_time
+        self._raw_set_time = _bound(fn[0], c, self._t_arg)
+        self._raw_set_x = _bound(fn[1], c, self._xbuf, self._nx)
+        self._raw_set_inputs = _bound(
+            fn[2], c, self._in_vr_buf, len(self._cont_in), self._in_buf, *nv
         )
-        self._raw_get_dx = functools.partial(fn[3], c, self._dxbuf, self._nx)
-        self._raw_get_z = functools.partial(fn[4], c, self._zbuf, self._nz)
+        self._raw_get_dx = _bound(fn[3], c, self._dxbuf, self._nx)
+        self._raw_get_z = _bound(fn[4], c, self._zbuf, self._nz)
         get_real = funcs.get("fmi3GetFloat64" if self._fmi3 else "fmi2GetReal")
         if get_real is not None and self._yspan:
             # the shared outputs in one call (each port slices the cache entry)
             vrs = [self._pout[n].value_reference for n in self._yspan]
             k = max(b for _, b in self._yspan.values())
             self._ybuf = (ctypes.c_double * k)()
-            self._get_outputs = (get_real, (ctypes.c_uint * len(vrs))(*vrs), len(vrs), k)
+            self._get_outputs = _bound(
+                get_real,
+                c,
+                (ctypes.c_uint * len(vrs))(*vrs),
+                len(vrs),
+                self._ybuf,
+                *((k,) if self._fmi3 else ()),
+            )
         return (self._fmi3, *(funcs[n] for n in names))
 
     def _push_fast(self, context, inputs=True) -> bool:
@@ -611,36 +639,38 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
 
         Skips the calls when the FMU holds them already: the last push came from this very
         Context (the same Python object: pybind11 hands a callback the wrapper that is alive)
-        and Drake has not invalidated the flag entry ``_held_x`` (``_held_xu`` with the
-        inputs) since, one ``is_out_of_date`` check. A push clears the cached event
-        indicators. ``False``: the slow path must run (it names the error).
+        at the same time, and the ``fmu_state`` port's cache entry, marked up to date by the
+        push, has not been invalidated by a change of the states since. Inputs are compared
+        by value. A push clears the cached event indicators. ``False``: the slow path must
+        run (it names the error).
         """
         if self._mode != "continuous":
             return False
-        if context is not self._x_ctx or self._held_x.is_out_of_date(context):
-            self._x_ctx = self._xu_ctx = None
+        t = context.get_time()
+        if (
+            context is not self._x_ctx
+            or t != self._t_held
+            or (self._nx and self._x_flag.is_out_of_date(context))
+        ):
+            if context is not self._x_ctx:
+                token = self._token_entry.Eval(context)
+                if self._token is None or self._token() is not token:
+                    # drop the held wrapper when this Context dies: pybind11 would hand it
+                    # out for a new object at the same address
+                    self._token = weakref.ref(token, self._context_gone)
+            self._x_ctx = None
             self._z_ok = False
-            if self._raw_set_time(context.get_time()) > 1:
+            self._t_arg.value = t
+            if self._raw_set_time() > 1:
                 return False
             if self._nx:
-                v = context.get_continuous_state_vector()
+                v = context.get_continuous_state_vector()  # a BasicVector: a view, no copy
                 self._xview[:] = v.get_value() if type(v) is BasicVector else v.CopyToVector()
                 if self._raw_set_x() > 1:
                     return False
-            token = self._held_x.Eval(context)  # marks the flag up to date
-            if self._token is None or self._token() is not token:
-                # drop the held wrapper when this Context dies: pybind11 would hand it out for
-                # a new object at the same address
-                self._token = weakref.ref(token, self._context_gone)
-            self._x_ctx = context
-            if not self._cont_in:
-                self._xu_ctx = context
-        if (
-            self._cont_in
-            and inputs
-            and (context is not self._xu_ctx or self._held_xu.is_out_of_date(context))
-        ):
-            self._xu_ctx = None
+                self._x_flag.EvalAbstract(context)  # marks the flag up to date
+            self._x_ctx, self._t_held = context, t
+        if self._cont_in and inputs:
             values = []
             for n in self._cont_in:
                 try:
@@ -649,26 +679,25 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
                     return False
                 values.extend(v.tolist())
             u = tuple(values)
-            if u != self._u_key:  # the FMU keeps its inputs when time or states are set
-                self._u_key = None
-                self._z_ok = False
-                if not all(map(math.isfinite, u)):
-                    return False  # the slow path names the input
-                self._in_buf[: len(u)] = u
-                if self._raw_set_inputs(*((len(u),) if self._fmi3 else ())) > 1:
-                    return False
-                self._u_key = u
-            self._held_xu.EvalAbstract(context)
-            self._xu_ctx = context
+            if u == self._u_key:  # the FMU keeps its inputs when time or states are set
+                return True
+            self._u_key = None
+            self._z_ok = False
+            if not all(map(math.isfinite, u)):
+                return False  # the slow path names the input
+            self._in_buf[: len(u)] = u
+            if self._raw_set_inputs() > 1:
+                return False
+            self._u_key = u
         return True
 
     def _context_gone(self, token) -> None:
         if token is self._token:
-            self._token = self._x_ctx = self._xu_ctx = None
+            self._token = self._x_ctx = None
 
     def _invalidate(self) -> None:
         """Forget what the fast path knows the FMU holds (after any slow call or event)."""
-        self._x_ctx = self._xu_ctx = self._u_key = None
+        self._x_ctx = self._t_held = self._u_key = None
         self._z_ok = False
 
     def free(self) -> None:
