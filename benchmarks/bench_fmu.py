@@ -18,6 +18,11 @@ each event against Drake's sample, which Drake publishes before the event's upda
 information, BouncingBall is also timed with witness isolation (accuracy 1e-6), which locates
 each bounce to 1e-8 s at the cost of extra derivative and indicator evaluations.
 
+Both sides do the same work around the loop: read the model description without
+validating it against the XML schema (fmpy's ``validate=False``; its default validation
+costs ~2 ms a run that our wrapper does not spend), extract the binaries into a temporary
+folder, instantiate, initialise, free and remove the folder.
+
 ``--count-calls`` counts the FMI calls per step of each side (fmpy's call logger; on our side
 a counter around every function of fmpy's ctypes table), in an untimed run.
 
@@ -62,6 +67,7 @@ def run_fmpy(path, stop, step, call_logger=None):
         start_values=start,
         output=["door_angle"],
         fmi_call_logger=call_logger,
+        validate=False,  # as our wrapper reads the XML (no schema check; ~2 ms a run)
     )
     return float(r["door_angle"][-1])
 
@@ -123,6 +129,7 @@ def run_fmpy_reference(path, stop, step, call_logger=None):
         output_interval=step,
         stop_time=stop,
         fmi_call_logger=call_logger,
+        validate=False,  # as our wrapper reads the XML (no schema check; ~2 ms a run)
     )
 
 
