@@ -397,11 +397,12 @@ def _zip_atomically(root: Path, out_path: Path) -> None:
             os.remove(tmp)
 
 
-def build_source_fmu(source_dir: Path, out_path: Path) -> Path:
+def build_source_fmu(source_dir: Path, out_path: Path, digest: str | None = None) -> Path:
     """Compile a source FMU folder (``modelDescription.xml`` + ``sources/`` with its
     ``buildDescription.xml``, Reference-FMUs layout) into the binary FMU ``out_path``.
 
     Used for test FMUs written on the Reference FMUs' strict framework (``tests/fmus/strict_events``).
+    ``digest`` (:func:`tree_digest`, given by :func:`cached_source_fmu`) is stored in the FMU.
     """
     from fmpy.build import build_platform_binary
 
@@ -419,8 +420,89 @@ def build_source_fmu(source_dir: Path, out_path: Path) -> Path:
             raise RuntimeError(
                 f"build_source_fmu: compiling {source_dir.name} failed: {err}"
             ) from err
+        if digest is not None:
+            (root / DIGEST_MEMBER).write_text(digest + "\n")
         _zip_atomically(root, out_path)
     return out_path
+
+
+#: Where FMUs built from other folders (the tests' models) are cached (never committed).
+TEST_FMU_CACHE = FMU_CACHE.parent / "test_fmus"
+
+
+def tree_digest(source_dir: Path) -> str:
+    """SHA-256 of every file under ``source_dir`` (paths and contents) and this build script."""
+    import hashlib
+
+    source_dir = Path(source_dir)
+    h = hashlib.sha256(b"source fmu\n")
+    files = {
+        f.relative_to(source_dir).as_posix(): f
+        for f in sorted(source_dir.rglob("*"))
+        if f.is_file() and not {"build", "__pycache__"} & set(f.relative_to(source_dir).parts)
+    }
+    files["(build script)"] = Path(__file__).resolve()
+    for name, f in files.items():
+        data = f.read_bytes()
+        h.update(f"{name} {len(data)}\n".encode())
+        h.update(data)
+    return h.hexdigest()
+
+
+def _cached(key: str, filename: str, digest: str, cache: Path | None, build) -> Path:
+    """``cache/KEY-DIGEST/FILENAME``, built by ``build(path)`` unless there (stale ones go).
+
+    The file keeps its name (error messages name the FMU file); the folder holds the digest.
+    """
+    import shutil
+
+    cache = Path(cache or TEST_FMU_CACHE)
+    out = cache / f"{key}-{digest[:16]}" / filename
+    if built_digest(out) != digest:
+        build(out)  # written atomically: a concurrent reader sees the old file or the new one
+        for old in cache.glob(f"{key}-*"):  # earlier builds of other sources
+            if old != out.parent and old.is_dir():
+                shutil.rmtree(old, ignore_errors=True)
+    return out
+
+
+def cached_fmu(
+    model_dir: Path,
+    fmi_version: str = "2.0",
+    filename: str | None = None,
+    cache: Path | None = None,
+) -> Path:
+    """:func:`build_fmu` of ``model_dir`` once per content, for the tests' models.
+
+    The FMU is ``build/test_fmus/NAME[_fmi3]-DIGEST/FILENAME`` (default ``NAME.fmu``), keyed on
+    :func:`source_digest` (model, framework and this script) and checked against the digest
+    the FMU carries; rebuilt when they differ, so an edited model is never run stale.
+    """
+    model_dir = Path(model_dir)
+    digest = source_digest(model_dir, fmi_version)
+    key = model_dir.name + ("" if fmi_version == "2.0" else "_fmi3")
+    return _cached(
+        key,
+        filename or f"{model_dir.name}.fmu",
+        digest,
+        cache,
+        lambda out: build_fmu(model_dir, out, fmi_version),
+    )
+
+
+def cached_source_fmu(
+    source_dir: Path, filename: str | None = None, cache: Path | None = None
+) -> Path:
+    """:func:`build_source_fmu` of ``source_dir`` once per content (:func:`tree_digest`)."""
+    source_dir = Path(source_dir)
+    digest = tree_digest(source_dir)
+    return _cached(
+        source_dir.name,
+        filename or f"{source_dir.name}.fmu",
+        digest,
+        cache,
+        lambda out: build_source_fmu(source_dir, out, digest=digest),
+    )
 
 
 #: The project's own FMU models (folders of ``fmus/``).

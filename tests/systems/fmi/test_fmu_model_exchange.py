@@ -14,19 +14,15 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from powerassist.fmus.build import build_fmu
+from powerassist.fmus.build import cached_fmu
 from powerassist.systems.fmi.fmu_model_exchange_system import FmuError, FmuModelExchangeSystem
 
 HERE = Path(__file__).resolve().parents[2]  # tests/
 
 
 @pytest.fixture(scope="module", params=["2.0", "3.0"], ids=["fmi2", "fmi3"])
-def ball(request, tmp_path_factory):
-    return build_fmu(
-        HERE / "fmus" / "bouncing_ball",
-        tmp_path_factory.mktemp("fmu") / "bouncing_ball.fmu",
-        request.param,
-    )
+def ball(request):
+    return cached_fmu(HERE / "fmus" / "bouncing_ball", request.param)  # built once per content
 
 
 def _simulate(system, port, t_end, accuracy=1e-8):
@@ -223,7 +219,7 @@ def test_fmu_cli_holds_inputs_and_reads_flags_from_the_xml(tmp_path, capsys, fmi
     from powerassist.fmus.build import ensure_fmu
     from powerassist.systems.arm.arm_dynamics import TwoLinkArmParameters, mass_matrix
 
-    arm = ensure_fmu("two_link_arm", cache=tmp_path, fmi_version=fmi)
+    arm = ensure_fmu("two_link_arm", fmi_version=fmi)
     assert main(["fmu", "info", str(arm)]) == 0
     flag = "providesDirectionalDerivative" + ("s" if fmi == "3.0" else "")
     assert flag in capsys.readouterr().out  # fmpy misreads FMI 3.0's flag; we read the XML
@@ -257,7 +253,7 @@ def test_door_fmu_reproduces_the_native_plant(name, tmp_path, fmi):
     from powerassist.systems.door.fmu_door_plant import FmuDoorPlant
 
     app = door_apparatus(name)
-    fmu = ensure_fmu("door", cache=tmp_path, fmi_version=fmi)
+    fmu = ensure_fmu("door", fmi_version=fmi)
     a = simulate_fspac(make_fspac_door_diagram(app, "vdtg", "weight"), 1.0, np.radians(67.0))
     b = simulate_fspac(
         make_fspac_door_diagram(app, "vdtg", "weight", plant=FmuDoorPlant(app.plant, fmu)),
@@ -275,7 +271,7 @@ def test_door_fmu_checks_its_parameters(tmp_path):
     from powerassist.systems.door.door_apparatus import LOW_FRICTION
     from powerassist.systems.door.fmu_door_plant import FmuDoorPlant
 
-    fmu = ensure_fmu("door", cache=tmp_path)
+    fmu = ensure_fmu("door")
     bad = dataclasses.replace(
         LOW_FRICTION.plant, linkage=dataclasses.replace(LOW_FRICTION.plant.linkage, branch=-1)
     )
@@ -355,7 +351,7 @@ def test_linearize_through_an_fmu_plant(tmp_path, fmi, monkeypatch):
     from powerassist.systems.door.door_plant import DoorPlant
     from powerassist.systems.door.fmu_door_plant import FmuDoorPlant
 
-    fmu = ensure_fmu("door", cache=tmp_path, fmi_version=fmi)
+    fmu = ensure_fmu("door", fmi_version=fmi)
     calls = []
     original = FmuDoorPlant.jacobians
     monkeypatch.setattr(
@@ -436,7 +432,7 @@ def test_composed_linearisation_equals_autodiff_in_a_feedback_loop():
 @pytest.mark.parametrize("fmi", ["2.0", "3.0"], ids=["fmi2", "fmi3"])
 def test_time_events(tmp_path, fmi):
     # x' = -k x with a time event resetting x to x0 every period
-    fmu = build_fmu(HERE / "fmus" / "reset_decay", tmp_path / "reset_decay.fmu", fmi)
+    fmu = cached_fmu(HERE / "fmus" / "reset_decay", fmi)
     t, x = _simulate(FmuModelExchangeSystem(fmu), "x", 2.5)
     for tc, expected in (
         (0.99, np.exp(-2 * 0.99)),
@@ -464,7 +460,7 @@ def test_arm_fmu_reproduces_the_native_plant(method, tmp_path):
     from powerassist.systems.arm.arm_controllers import desired_positions
     from powerassist.systems.arm.fmu_arm_plant import FmuArmPlant
 
-    fmu = ensure_fmu("two_link_arm", cache=tmp_path)
+    fmu = ensure_fmu("two_link_arm")
     q0 = np.radians([0.0, 15.0])
     Xd = desired_positions(q0, np.radians(90.0), 0.01)
     a = simulate_arms(make_arm_diagram(method, 1), q0, Xd, 3.0)
@@ -513,7 +509,7 @@ def test_door_co_simulation_error_is_first_order_in_the_step(tmp_path, fmi):
     from powerassist.systems.door.door_apparatus import HIGH_FRICTION as app
     from powerassist.systems.door.fmu_door_plant import FmuDoorPlantCoSimulation
 
-    fmu = ensure_fmu("door", cache=tmp_path, fmi_version=fmi)
+    fmu = ensure_fmu("door", fmi_version=fmi)
     a = simulate_fspac(make_fspac_door_diagram(app, "vdtg", "weight"), 1.0, np.radians(67.0))
     errs = {}
     for h in (1e-3, 2.5e-4):
@@ -535,7 +531,7 @@ def test_directional_derivatives_of_the_door_fmu(tmp_path, fmi):
     from powerassist.systems.door.door_apparatus import HIGH_FRICTION as app
     from powerassist.systems.door.fmu_door_plant import FmuDoorPlant
 
-    pl = FmuDoorPlant(app.plant, ensure_fmu("door", cache=tmp_path, fmi_version=fmi))
+    pl = FmuDoorPlant(app.plant, ensure_fmu("door", fmi_version=fmi))
     assert pl.provides_directional_derivative
     ctx = pl.CreateDefaultContext()
     pl.set_door_state(ctx, np.radians(60.0), 0.1)
@@ -562,7 +558,7 @@ def test_directional_derivatives_of_the_door_fmu(tmp_path, fmi):
 @pytest.mark.parametrize("fmi", ["2.0", "3.0"], ids=["fmi2", "fmi3"])
 def test_non_finite_values_stop_with_an_error_naming_the_call(tmp_path, fmi):
     # a NaN start value is refused before the FMU sees it, naming the variable
-    fmu = build_fmu(HERE / "fmus" / "reset_decay", tmp_path / "reset_decay.fmu", fmi)
+    fmu = cached_fmu(HERE / "fmus" / "reset_decay", fmi)
     with pytest.raises(FmuError, match=r"reset_decay\.fmu: variable 'k' \(\w+\) must be finite"):
         FmuModelExchangeSystem(fmu, parameters={"k": float("nan")})
     # x' = 1e308 x overflows: the FMU returns an error from its get-derivatives function, which

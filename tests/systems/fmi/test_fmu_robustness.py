@@ -9,7 +9,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from powerassist.fmus.build import build_fmu
+from powerassist.fmus.build import cached_fmu
 from powerassist.systems.fmi.fmu_common import FmuError, live_folders
 from powerassist.systems.fmi.fmu_model_exchange_system import FmuModelExchangeSystem
 
@@ -17,10 +17,8 @@ HERE = Path(__file__).resolve().parents[2]  # tests/
 
 
 @pytest.fixture(scope="module")
-def ball(tmp_path_factory):
-    return build_fmu(
-        HERE / "fmus" / "bouncing_ball", tmp_path_factory.mktemp("fmu") / "bouncing_ball.fmu", "3.0"
-    )
+def ball():
+    return cached_fmu(HERE / "fmus" / "bouncing_ball", "3.0")  # built once per content
 
 
 def _run(system):

@@ -24,7 +24,7 @@ from fmpy.fmi3 import FMU3Model, FMU3Slave
 
 from powerassist.fmus.build import (
     DIGEST_MEMBER,
-    build_fmu,
+    cached_fmu,
     needs_build,
     settable_states,
     source_digest,
@@ -39,9 +39,8 @@ VR = {"h": 0, "der(h)": 1, "v": 2, "g": 4, "e": 5}
 
 
 @pytest.fixture(scope="module", params=["2.0", "3.0"], ids=["fmi2", "fmi3"])
-def ball(request, tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmu") / "bouncing_ball.fmu"
-    return build_fmu(BALL, out, request.param), request.param
+def ball(request):
+    return cached_fmu(BALL, request.param), request.param  # built once per content
 
 
 class Instance:
@@ -281,3 +280,23 @@ def test_build_cache_is_keyed_on_content_not_times(ball, tmp_path):
     (tmp_path / "junk.fmu").write_bytes(b"not a zip")
     assert needs_build(tmp_path / "junk.fmu", BALL, version)
     assert needs_build(tmp_path / "missing.fmu", BALL, version)
+
+
+def test_test_fmus_are_built_once_per_content(ball, tmp_path):
+    """cached_fmu: the same sources give the same file, untouched; an edit builds anew."""
+    path, version = ball
+    assert cached_fmu(BALL, version) == path  # the fixture's build, reused
+    stamp = path.stat().st_mtime_ns
+    assert cached_fmu(BALL, version) == path and path.stat().st_mtime_ns == stamp
+    # an edited copy of the model in its own cache: built, named like the original, and the
+    # earlier build of the same model in that cache (a copy of the fixture's) removed
+    cache = tmp_path / "cache"
+    earlier = cache / path.parent.name
+    shutil.copytree(path.parent, earlier)
+    src = tmp_path / "bouncing_ball"
+    shutil.copytree(BALL, src)
+    (src / "model.c").write_text((src / "model.c").read_text() + "\n/* changed */\n")
+    edited = cached_fmu(src, version, cache=cache)
+    assert edited.name == "bouncing_ball.fmu" and edited.parent != earlier
+    assert not needs_build(edited, src, version) and needs_build(edited, BALL, version)
+    assert not earlier.exists()

@@ -19,7 +19,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from powerassist.fmus.build import build_source_fmu
+from powerassist.fmus.build import cached_source_fmu
 from powerassist.systems.fmi.fmu_co_simulation_system import FmuCoSimulationSystem
 from powerassist.systems.fmi.fmu_common import FmuError
 from powerassist.systems.fmi.fmu_model_exchange_system import FmuModelExchangeSystem
@@ -31,8 +31,8 @@ STOP, H = 2.5, 0.05
 
 
 @pytest.fixture(scope="module")
-def strict(tmp_path_factory):
-    return build_source_fmu(HERE, tmp_path_factory.mktemp("strict") / "StrictEvents.fmu")
+def strict():
+    return cached_source_fmu(HERE, "StrictEvents.fmu")  # built once per content
 
 
 def _ours(system_factory, accuracy=1e-9):
