@@ -3,6 +3,7 @@
 The ``ball`` fixture runs each of its tests on both builds of the bouncing ball.
 """
 
+import functools
 import re
 import zipfile
 from pathlib import Path
@@ -23,6 +24,44 @@ HERE = Path(__file__).resolve().parents[2]  # tests/
 @pytest.fixture(scope="module", params=["2.0", "3.0"], ids=["fmi2", "fmi3"])
 def ball(request):
     return cached_fmu(HERE / "fmus" / "bouncing_ball", request.param)  # built once per content
+
+
+@functools.cache
+def _native_fspac(name: str):
+    """The native FSPAC door run (VD-TG, weight, 1 s) the FMU plants are compared with.
+
+    One per apparatus for the whole module: the ME tests (both FMI versions) and the
+    Co-Simulation tests compare against the same run, which is only read.
+    """
+    from powerassist.diagrams.fspac_door import make_fspac_door_diagram, simulate_fspac
+    from powerassist.systems.door.door_apparatus import door_apparatus
+
+    app = door_apparatus(name)
+    return simulate_fspac(make_fspac_door_diagram(app, "vdtg", "weight"), 1.0, np.radians(67.0))
+
+
+@functools.cache
+def _native_study(study: str):
+    """A study's single runs on the native plant, shared by the tests of both FMU builds."""
+    if study == "nlpdc_dynamic":
+        from powerassist.studies import nlpdc_dynamic
+
+        return nlpdc_dynamic.run(NLPDC_CONFIG).metrics
+    from powerassist.studies import infnorm_dynamic
+
+    return infnorm_dynamic.run(INFNORM_CONFIG).metrics
+
+
+def _configs():
+    from powerassist.studies import infnorm_dynamic, nlpdc_dynamic
+
+    return (
+        nlpdc_dynamic.NlpdcConfig(theta2_deg=(15,), theta_des_step_deg=90.0),
+        infnorm_dynamic.InfnormConfig(sweep_configs_deg=(), response_time=0.5),
+    )
+
+
+NLPDC_CONFIG, INFNORM_CONFIG = _configs()
 
 
 def _simulate(system, port, t_end, accuracy=1e-8):
@@ -254,7 +293,7 @@ def test_door_fmu_reproduces_the_native_plant(name, tmp_path, fmi):
 
     app = door_apparatus(name)
     fmu = ensure_fmu("door", fmi_version=fmi)
-    a = simulate_fspac(make_fspac_door_diagram(app, "vdtg", "weight"), 1.0, np.radians(67.0))
+    a = _native_fspac(name)
     b = simulate_fspac(
         make_fspac_door_diagram(app, "vdtg", "weight", plant=FmuDoorPlant(app.plant, fmu)),
         1.0,
@@ -476,27 +515,25 @@ def test_arm_fmu_reproduces_the_native_plant(method, tmp_path):
 def test_nlpdc_single_runs_with_the_arm_fmu(plant):
     from powerassist.studies import nlpdc_dynamic
 
-    cfg = nlpdc_dynamic.NlpdcConfig(theta2_deg=(15,), theta_des_step_deg=90.0)
-    a = nlpdc_dynamic.run(cfg)
-    b = nlpdc_dynamic.run(cfg, plant=plant)
+    a = _native_study("nlpdc_dynamic")
+    b = nlpdc_dynamic.run(NLPDC_CONFIG, plant=plant)
     for k in ("pdc_st_90", "pdc_errtot_90", "nlpdc_st_90", "nlpdc_errtot_90"):
-        assert b.metrics[k] == pytest.approx(a.metrics[k], rel=1e-6)
+        assert b.metrics[k] == pytest.approx(a[k], rel=1e-6)
 
 
 @pytest.mark.parametrize("plant", ["fmu", "fmu3"])
 def test_infnorm_time_responses_with_the_arm_fmu(plant):
     from powerassist.studies import infnorm_dynamic
 
-    cfg = infnorm_dynamic.InfnormConfig(sweep_configs_deg=(), response_time=0.5)
-    a = infnorm_dynamic.run(cfg)
-    b = infnorm_dynamic.run(cfg, plant=plant)
+    a = _native_study("infnorm_dynamic")
+    b = infnorm_dynamic.run(INFNORM_CONFIG, plant=plant)
     for k in (
         "tau_max_2norm",
         "tau_max_infnorm",
         "acc_max_2norm_limited",
         "acc_max_infnorm_limited",
     ):
-        assert b.metrics[k] == pytest.approx(a.metrics[k], rel=1e-6)
+        assert b.metrics[k] == pytest.approx(a[k], rel=1e-6)
 
 
 @pytest.mark.parametrize("fmi", ["2.0", "3.0"], ids=["fmi2", "fmi3"])
@@ -510,7 +547,7 @@ def test_door_co_simulation_error_is_first_order_in_the_step(tmp_path, fmi):
     from powerassist.systems.door.fmu_door_plant import FmuDoorPlantCoSimulation
 
     fmu = ensure_fmu("door", fmi_version=fmi)
-    a = simulate_fspac(make_fspac_door_diagram(app, "vdtg", "weight"), 1.0, np.radians(67.0))
+    a = _native_fspac("high")
     errs = {}
     for h in (1e-3, 2.5e-4):
         b = simulate_fspac(
@@ -569,12 +606,19 @@ def test_non_finite_values_stop_with_an_error_naming_the_call(tmp_path, fmi):
     assert s._freed
 
 
+@functools.cache
+def _native_fspac_analysis():
+    from powerassist.studies.fspac_stability import analyze
+
+    return analyze("high", n_velocities=6, validate=False)  # shared by both FMU builds
+
+
 @pytest.mark.parametrize("plant", ["fmu", "fmu3"])
 def test_fspac_analysis_with_the_door_fmu_equals_the_native_one(plant):
     # issue #5 sec. 2: "The FSPAC analysis uses it with an FMU plant" (analyze fspac --plant fmu)
     from powerassist.studies.fspac_stability import analyze
 
-    nat = analyze("high", n_velocities=6, validate=False)
+    nat = _native_fspac_analysis()
     fmu = analyze("high", n_velocities=6, validate=False, plant=plant)
     # the plant Jacobians agree to ~1e-9 (test above); K_max(v) is ill-conditioned in the loop
     # matrix near v3 (measured: a random 1e-12 relative perturbation of L.A moves K_max(v3) by up
