@@ -11,9 +11,7 @@ the same equations solved by scipy, and the limit cycle's amplitude (about 2.01 
 """
 
 import argparse
-import os
 import sys
-from pathlib import Path
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -21,24 +19,17 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import FirstOrderLowPassFilter, LogVectorOutput, Multiplexer
 from scipy.integrate import solve_ivp
 
+from powerassist.fmus.reference import missing_message, reference_fmus_folder
 from powerassist.systems import FmuModelExchangeSystem
 
 SKIP = 77  # exit status: the Reference FMUs are not on this machine
 TAU = 0.05  # s, the sensor's time constant
 
 
-def reference_fmus() -> Path | None:
-    """The Reference FMUs' folder: $POWERASSIST_REFERENCE_FMUS, else ../shared/reference-fmus."""
-    env = os.environ.get("POWERASSIST_REFERENCE_FMUS")
-    root = Path(__file__).resolve().parents[1]
-    folder = Path(env) if env else root.parent / "shared" / "reference-fmus"
-    return folder if folder.is_dir() else None
-
-
 def main(fmi_version: str, mu: float, stop: float = 20.0) -> None:
-    folder = reference_fmus()
+    folder = reference_fmus_folder()  # $POWERASSIST_REFERENCE_FMUS or ../shared/reference-fmus
     if folder is None:
-        print("skipped: the Reference FMUs are not here (set POWERASSIST_REFERENCE_FMUS)")
+        print(f"skipped: {missing_message()}")
         sys.exit(SKIP)
     path = folder / fmi_version / "VanDerPol.fmu"
 

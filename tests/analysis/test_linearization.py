@@ -1,7 +1,6 @@
 """powerassist.linearize and open_loop on diagrams with known answers, and the FSPAC loop through
 the generic path against its piecewise construction (issue #10 items 1-2, issue #9 item 9)."""
 
-import os
 from pathlib import Path
 
 import control
@@ -19,6 +18,7 @@ from powerassist.diagrams.fspac_linearization import (
     linearize_plant,
     operating_point,
 )
+from powerassist.fmus import reference
 from powerassist.systems.door.door_apparatus import HIGH_FRICTION, LOW_FRICTION
 from powerassist.systems.fspac.velocity_dependent_triangular_gain import vdtg_gain
 
@@ -284,21 +284,11 @@ def test_fspac_generic_path_equals_the_piecewise_loop(app, plant, door_fmu):
 
 # ---- FMU directional derivatives checked against finite differences -----------------------------
 
-REFERENCE_FMUS = Path(
-    os.environ.get(
-        "POWERASSIST_REFERENCE_FMUS", Path(__file__).parents[3] / "shared" / "reference-fmus"
-    )
-)
-
 
 @pytest.mark.parametrize("fmi", ["2.0", "3.0"])
 def test_wrong_directional_derivatives_are_replaced_by_finite_differences(fmi):
     # issue #9 item 9: the Reference VanDerPol reports d(x0)/d(x0) = 0 for its output x0
-    fmu = REFERENCE_FMUS / fmi / "VanDerPol.fmu"
-    if not fmu.exists():
-        pytest.skip(
-            f"the Reference FMUs are not at {REFERENCE_FMUS} (set POWERASSIST_REFERENCE_FMUS)"
-        )
+    fmu = reference.need(fmi, "VanDerPol.fmu")
     from powerassist.systems.fmi.fmu_model_exchange_system import FmuModelExchangeSystem
 
     s = FmuModelExchangeSystem(fmu)

@@ -1,13 +1,11 @@
 """Units an FMU declares, by port name, and the MCAP channels of `fmu simulate` that carry them."""
 
 import json
-import os
-from pathlib import Path
 
-import pytest
 from mcap.reader import make_reader
 
 from powerassist.app.cli import main
+from powerassist.fmus import reference
 from powerassist.fmus.build import ensure_fmu
 from powerassist.systems import LOW_FRICTION, FmuDoorPlant
 from powerassist.systems.fmi.fmu_units import declared_units, port_units
@@ -47,12 +45,5 @@ def test_fmu_simulate_mcap_channels_carry_units(tmp_path):
     assert props["drive_torque"]["description"] == "N.m"
 
 
-REFERENCE = Path(
-    os.environ.get("POWERASSIST_REFERENCE_FMUS")
-    or Path(__file__).resolve().parents[3].parent / "shared" / "reference-fmus"
-)
-
-
-@pytest.mark.skipif(not REFERENCE.is_dir(), reason=f"no Reference FMUs at {REFERENCE}")
 def test_units_of_a_reference_fmu():
-    assert declared_units(REFERENCE / "3.0" / "BouncingBall.fmu")["v"] == "m/s"
+    assert declared_units(reference.need("3.0", "BouncingBall.fmu"))["v"] == "m/s"
