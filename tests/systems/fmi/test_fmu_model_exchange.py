@@ -57,7 +57,9 @@ def _configs():
 
     return (
         nlpdc_dynamic.NlpdcConfig(theta2_deg=(15,), theta_des_step_deg=90.0),
-        infnorm_dynamic.InfnormConfig(sweep_configs_deg=(), response_time=0.5),
+        # the compared peaks (tau_max, acc_max) all occur in the first 0.15 s: the metrics of
+        # 0.25 s and 0.5 s responses are identical to 1e-9 (measured), so 0.25 s
+        infnorm_dynamic.InfnormConfig(sweep_configs_deg=(), response_time=0.25),
     )
 
 
