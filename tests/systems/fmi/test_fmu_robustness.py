@@ -253,3 +253,23 @@ def test_cli_an_integrator_that_cannot_advance_stops_with_an_error(capsys):
     assert main(["fmu", "simulate", str(door), "--start", "actuator_force=1e12"]) == 2
     err = capsys.readouterr().err.strip()
     assert "simulation stopped at t = " in err and "minimum" in err and "\n" not in err
+
+
+def test_bound_raw_calls_equal_the_checked_ones():
+    """_bound: arguments converted once to the declared argtypes, the same result as ctypes'."""
+    import ctypes
+
+    from powerassist.systems.fmi.fmu_model_exchange_system import _bound
+
+    libc = ctypes.CDLL(None)
+    labs, strlen = libc.labs, libc.strlen
+    labs.argtypes, labs.restype = [ctypes.c_long], ctypes.c_long
+    strlen.argtypes, strlen.restype = [ctypes.c_char_p], ctypes.c_size_t
+    arg = ctypes.c_long(-7)  # a changing argument: bound as an object, its value set later
+    call = _bound(labs, arg)
+    assert call() == labs(-7) == 7
+    arg.value = -12
+    assert call() == 12
+    assert _bound(strlen, b"fmu")() == strlen(b"fmu") == 3
+    # not a ctypes function (the benchmark's call counter): the call is kept as it is
+    assert _bound(lambda a, b: a - b, 5, 2)() == 3
