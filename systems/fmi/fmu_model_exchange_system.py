@@ -289,11 +289,19 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         if n in self._state_out:
             k = self._state_out[n]
 
+            xbuf = self._xbuf
+
             def from_state(c, o):
-                if self._mode == "continuous":  # else (an event, terminated) the FMU's value
-                    o.SetAtIndex(0, c.get_continuous_state_vector().GetAtIndex(k))
-                else:
+                if self._mode != "continuous":  # an event, terminated: the FMU's value
                     o.SetFromVector(self._get(c, n))
+                elif (
+                    c is self._x_ctx
+                    and c.get_time() == self._t_held
+                    and not self._x_flag.is_out_of_date(c)
+                ):
+                    o.SetAtIndex(0, xbuf[k])  # the Context's state as pushed into the FMU
+                else:
+                    o.SetAtIndex(0, c.get_continuous_state_vector().GetAtIndex(k))
 
             return from_state
         if n in self._yspan:
