@@ -106,6 +106,9 @@ class FmuModelExchangeSystem(FmuInstanceOwner, LeafSystem):
         (tested fmpy range pinned in pyproject.toml), skipping calls whose values the FMU
         holds already, and give scalar outputs that are continuous states from the Context;
         ``False`` uses fmpy's public, checked calls only. Both give identical results (tested).
+        The fast path remembers the Context it last pushed into the FMU (a reference to its
+        Python wrapper, dropped when the Context dies); a Context created from Python stays
+        alive until another Context is evaluated or the system is freed.
 
     Notes
     -----
