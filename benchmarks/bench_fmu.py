@@ -32,7 +32,6 @@ Targets: door (issue #5) at most 2x fmpy's loop; VanDerPol and BouncingBall (iss
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import time
 from collections import Counter
@@ -45,6 +44,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from powerassist.fmus.build import ensure_fmu
+from powerassist.fmus.reference import missing_message, reference_fmus_folder
 from powerassist.systems.door.door_apparatus import HIGH_FRICTION
 from powerassist.systems.door.fmu_door_plant import FmuDoorPlant, door_fmu_parameters
 
@@ -114,10 +114,7 @@ def count_calls(system, counter: Counter) -> None:
     system._fast = system._fast_calls()  # the hot path picks up the counting functions
 
 
-REFERENCE = Path(
-    os.environ.get("POWERASSIST_REFERENCE_FMUS")
-    or Path(__file__).resolve().parents[1].parent / "shared" / "reference-fmus"
-)
+REFERENCE = reference_fmus_folder() or Path("reference-fmus-not-found")
 
 
 def run_fmpy_reference(path, stop, step, call_logger=None):
@@ -174,7 +171,7 @@ def _calls_per_step(name, path, stop, step, n):
 def bench_reference(name, stop, step, repeat, count):
     path = REFERENCE / "3.0" / f"{name}.fmu"
     if not path.exists():
-        print(f"{name}: not found at {path} (set POWERASSIST_REFERENCE_FMUS); skipped")
+        print(f"{name}: not found ({missing_message()}); skipped")
         return
     tf, td = [], []
     for _ in range(repeat):

@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import atexit
+import functools
 import re
 import shutil
 import tempfile
@@ -58,6 +59,25 @@ def read_description_xml(path: Path) -> bytes:
 
 
 def _xml_root(path: Path):
+    """The parsed ``modelDescription.xml``, read from the zip once per FMU file version.
+
+    Cached by (resolved path, size, modification time), so the flag queries of one FMU do not
+    unzip it again, and a rebuilt FMU is read anew. Callers only read the tree.
+    """
+    path = Path(path)
+    try:
+        st = path.stat()
+    except OSError:
+        return _parse_xml_root(path)  # raises the named FileNotFoundError / FmuError
+    return _cached_xml_root(str(path.resolve()), st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_xml_root(path: str, size: int, mtime_ns: int):
+    return _parse_xml_root(Path(path))
+
+
+def _parse_xml_root(path: Path):
     import xml.etree.ElementTree as ET
 
     data = read_description_xml(path)

@@ -19,9 +19,7 @@ Each FMU and interface is one test id. Compared with ``fmpy.simulate_fmu`` at th
 from __future__ import annotations
 
 import csv
-import os
 import zipfile
-from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -30,22 +28,17 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
+from powerassist.fmus import reference
 from powerassist.systems.fmi.fmu_co_simulation_system import FmuCoSimulationSystem
 from powerassist.systems.fmi.fmu_common import NUMERIC_TYPES, open_model_description, port_name
 from powerassist.systems.fmi.fmu_model_exchange_system import FmuModelExchangeSystem
 
-ROOT = Path(__file__).resolve().parents[3]  # the project root (tests/systems/fmi/ -> root)
-ENV, REQUIRE = "POWERASSIST_REFERENCE_FMUS", "POWERASSIST_REQUIRE_REFERENCE_FMUS"
-
-
-def reference_folder() -> Path:
-    """``$POWERASSIST_REFERENCE_FMUS``, else ``../shared/reference-fmus`` from the project root."""
-    return Path(os.environ.get(ENV) or ROOT.parent / "shared" / "reference-fmus")
+ROOT = reference.PROJECT_ROOT
 
 
 def _fmus():
-    folder = reference_folder()
-    found = sorted(folder.glob("[23].0/*.fmu")) if folder.is_dir() else []
+    folder = reference.reference_fmus_folder()
+    found = sorted(folder.glob("[23].0/*.fmu")) if folder is not None else []
     if found:
         return [pytest.param(p, id=f"{p.parent.name}-{p.stem}") for p in found]
     return [pytest.param(None, id="reference-fmus-missing")]
@@ -56,13 +49,7 @@ FMUS = _fmus()
 
 def _need(path):
     if path is None:
-        msg = (
-            f"the Reference FMUs are not at {reference_folder()} (set {ENV} to their folder: "
-            "FMI 2.0 and 3.0 FMUs in 2.0/ and 3.0/)"
-        )
-        if os.environ.get(REQUIRE) == "1":
-            pytest.fail(f"{REQUIRE}=1 and {msg}")
-        pytest.skip(msg)
+        reference.need()  # skips, or fails under POWERASSIST_REQUIRE_REFERENCE_FMUS=1
     return path
 
 
@@ -324,8 +311,22 @@ def test_cli_info_shows_every_variable_and_interface(path, capsys):
 
 
 def test_the_folder_is_found_from_the_project_root_not_the_cwd(monkeypatch, tmp_path):
-    monkeypatch.delenv(ENV, raising=False)
+    monkeypatch.delenv(reference.ENV, raising=False)
     monkeypatch.chdir(tmp_path)
-    assert reference_folder() == ROOT.parent / "shared" / "reference-fmus"
-    monkeypatch.setenv(ENV, str(tmp_path))
-    assert reference_folder() == tmp_path
+    assert reference.candidates()[0] == ROOT.parent / "shared" / "reference-fmus"
+    monkeypatch.setenv(reference.ENV, str(tmp_path))
+    assert reference.candidates() == [tmp_path]
+    assert reference.reference_fmus_folder() is None  # no 2.0/ or 3.0/ inside
+    (tmp_path / "3.0").mkdir()
+    assert reference.reference_fmus_folder() == tmp_path
+
+
+def test_a_clone_finds_the_folder_beside_its_local_origin(monkeypatch, tmp_path):
+    monkeypatch.delenv(reference.ENV, raising=False)
+    origin = tmp_path / "work" / "main"
+    (tmp_path / "work" / "shared" / "reference-fmus" / "2.0").mkdir(parents=True)
+    monkeypatch.setattr(reference, "PROJECT_ROOT", tmp_path / "elsewhere" / "clone")
+    monkeypatch.setattr(
+        reference, "_origin_folder", lambda: origin.parent / "shared" / "reference-fmus"
+    )
+    assert reference.reference_fmus_folder() == tmp_path / "work" / "shared" / "reference-fmus"
