@@ -116,6 +116,60 @@ def _compared(panels: list[dict], most: int = 8) -> str:
     return ". ".join(parts)
 
 
+_GREEK = {
+    "alpha": "α",
+    "beta": "β",
+    "gamma": "γ",
+    "delta": "δ",
+    "Delta": "Δ",
+    "epsilon": "ε",
+    "zeta": "ζ",
+    "theta": "θ",
+    "lambda": "λ",
+    "mu": "μ",
+    "pi": "π",
+    "rho": "ρ",
+    "sigma": "σ",
+    "tau": "τ",
+    "phi": "φ",
+    "omega": "ω",
+    "Omega": "Ω",
+    "infty": "∞",
+    "leq": "≤",
+    "geq": "≥",
+    "le": "≤",
+    "ge": "≥",
+    "pm": "±",
+    "times": "×",
+    "cdot": "·",
+    "circ": "°",
+    "approx": "≈",
+}
+
+
+def plain_text(text: str) -> str:
+    """A matplotlib mathtext label as readable Unicode text (for captions in HTML/Markdown).
+
+    ``"Bode of $K\\,L(e^{j\\omega T})$"`` -> ``"Bode of K L(e^(jωT))"``;
+    ``"$\\mathrm{VG}_{max}$"`` -> ``"VG_max"``. Text outside ``$...$`` is kept as it is.
+    """
+
+    def convert(m: re.Match) -> str:
+        s = m.group(1)
+        s = re.sub(r"\\(?:mathrm|mathit|mathbf|text|operatorname)\{([^{}]*)\}", r"\1", s)
+        s = re.sub(r"\\[,;:! ]", " ", s)
+        s = re.sub(r"\\([A-Za-z]+) ?", lambda g: _GREEK.get(g.group(1), g.group(1)), s)
+        s = re.sub(
+            r"\^\{([^{}]*)\}",
+            lambda g: "^" + (g.group(1) if len(g.group(1)) == 1 else f"({g.group(1)})"),
+            s,
+        )
+        s = re.sub(r"_\{([^{}]*)\}", r"_\1", s)
+        return s.replace("{", "").replace("}", "")
+
+    return re.sub(r"\$([^$]*)\$", convert, text)
+
+
 def caption_of(png_path) -> str:
     """The caption recorded beside a figure (its ``.json``), with what it compares, or ``""``."""
     meta_path = Path(png_path).with_suffix(".json")
@@ -123,8 +177,8 @@ def caption_of(png_path) -> str:
         meta = json.loads(meta_path.read_text())
     except (OSError, ValueError):
         return ""
-    caption = str(meta.get("caption", ""))
-    compared = str(meta.get("compared", ""))
+    caption = plain_text(str(meta.get("caption", "")))
+    compared = plain_text(str(meta.get("compared", "")))
     if caption and compared:
         return f"{caption.rstrip('.')}. {compared}."
     return caption or compared
