@@ -28,10 +28,13 @@ Nyquist plots and margins.json.
 analyze fspac: the built-in FSPAC door loop, cut at the feedback gain, at operating velocities
 across [0, v3]: gain and phase margins, K_max(v), the circle criterion for the VD-TG's sector,
 describing-function limit cycles, and validating non-linear simulations. Gains in N m s/rad,
-velocities in rad/s. It takes about 8-10 s with the simulations and 40 velocities on a 2-core
-machine (about 3 s with --no-validate --velocities 10).
+velocities in rad/s. Writes bode.png, nyquist.png, gain_vs_margin.png and margins.json to
+out/analyze_fspac_APPARATUS/. Wall time on a quiet 2-core machine, imports included: 5-6 s with
+the simulations and 40 velocities, about 4 s with --no-validate --velocities 10 (2-4 times that
+while other jobs load the cores).
 
 analyze MODULE:FACTORY: your own diagram. FACTORY() returns a Diagram (or a DiagramBuilder);
+MODULE must be importable (installed, or PYTHONPATH=. for a file in the current folder);
 --break-at names the connection to cut as SYSTEM.PORT (nested systems joined with /, an input
 port cuts its connection, an output port all of its connections). L is the loop transfer in
 negative-feedback convention (L = -returned/injected; the diagram's own loop is gain 1), so the
@@ -39,7 +42,9 @@ gain margin is the factor by which the loop may be scaled. --operating-point MOD
 function called as FUNC(diagram) that returns the diagram's Context at the operating point, or a
 dict {label: Context} for several (K_max over all of them); default: the default Context, with
 unconnected inputs at zero. Continuous, discrete and sampled-data diagrams (the exact
-zero-order-hold model at the sample period) and FMU systems all work.
+zero-order-hold model at the sample period) and FMU systems all work. Writes bode.png,
+nyquist.png and margins.json (K_max, gain and phase margins, disk margins per operating point;
+frequencies in rad/s) to out/analyze_FACTORY/.
 """
 
 
@@ -55,7 +60,10 @@ def add_parser(sub) -> None:
         "target", metavar="fspac|MODULE:FACTORY", help="the built-in FSPAC loop, or your factory"
     )
     an.add_argument(
-        "--out", type=Path, default=None, help="output folder (default: out/analyze_NAME)"
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: out/analyze_fspac_APPARATUS or out/analyze_FACTORY)",
     )
     an.add_argument(
         "--gain",
@@ -80,7 +88,7 @@ def add_parser(sub) -> None:
         "--velocities",
         type=positive_int,
         default=40,
-        help="number of operating velocities (default 40)",
+        help="number of operating velocities, log-spaced from v1/20 to v3, plus 0, v1 and v3 (default 40)",
     )
     f.add_argument(
         "--no-validate", action="store_true", help="skip the validating non-linear simulations"
@@ -90,8 +98,8 @@ def add_parser(sub) -> None:
         choices=["native", "fmu", "fmu3", "fmu_cs"],
         default="native",
         help="door plant: native DoorPlant or the door FMU, Model Exchange FMI 2.0 (fmu) or 3.0 "
-        "(fmu3), or Co-Simulation at the sample period (fmu_cs); "
-        "linearised through its FMI directional derivatives",
+        "(fmu3), linearised through its FMI directional derivatives, or Co-Simulation at the "
+        "sample period (fmu_cs), its communication step linearised by central differences",
     )
     g = an.add_argument_group("your diagram (MODULE:FACTORY)")
     g.add_argument(
@@ -105,7 +113,8 @@ def add_parser(sub) -> None:
         "--operating-point",
         default=None,
         metavar="MODULE:FUNC",
-        help="FUNC(diagram) -> Context, or {label: Context} for several operating points",
+        help="FUNC(diagram) -> Context, or {label: Context} for several operating points "
+        "(default: the default Context, unconnected inputs at zero)",
     )
     g.add_argument(
         "--hold",

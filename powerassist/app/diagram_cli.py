@@ -572,8 +572,10 @@ def add_parser(sub) -> None:
         "diagram",
         help="draw a diagram (top to bottom, glue blocks folded) as SVG, PNG or Graphviz text",
         description="Draw a registered diagram, a study's diagram or your own factory "
-        "(MODULE:FACTORY, called without arguments). Needs Graphviz's dot for SVG/PNG "
-        "(apt-get install graphviz). `powerassist diagram --list` names the diagrams.",
+        "(MODULE:FACTORY: FACTORY() called without arguments returns a Diagram; MODULE must be "
+        "importable: installed, or PYTHONPATH=. for a file in the current folder). Needs "
+        "Graphviz's dot for SVG/PNG (apt-get install graphviz). `powerassist diagram --list` "
+        "names the diagrams.",
     )
     d.add_argument("name", nargs="?", help="a diagram or study name from --list, or MODULE:FACTORY")
     fmt = d.add_mutually_exclusive_group()

@@ -346,15 +346,18 @@ def add_parser(sub) -> None:
     i = fs.add_parser(
         "info",
         help="interfaces (ME, CS, SE), platforms, variables (type, causality, variability, unit, size)",
+        description="Print the FMU's interfaces (Model Exchange, Co-Simulation, Scheduled "
+        "Execution) with their capability flags, binary platforms, default experiment (s) and "
+        "every variable: type, causality, variability, unit, array size and start value.",
     )
-    i.add_argument("fmu", type=Path)
+    i.add_argument("fmu", type=Path, help="the .fmu file (FMI 2.0 or 3.0)")
     i.set_defaults(func=_info_cmd)
     s = fs.add_parser(
         "simulate",
         help="run the FMU in a Drake diagram and write time and outputs as CSV",
         description=__doc__.split("\n\n", 1)[1],
     )
-    s.add_argument("fmu", type=Path)
+    s.add_argument("fmu", type=Path, help="the .fmu file (FMI 2.0 or 3.0)")
     s.add_argument(
         "--interface",
         choices=["me", "cs"],
@@ -368,7 +371,10 @@ def add_parser(sub) -> None:
         help="s (default: the FMU's default experiment, else 0)",
     )
     s.add_argument(
-        "--stop-time", type=float, default=None, help="s (default: the FMU's default experiment)"
+        "--stop-time",
+        type=float,
+        default=None,
+        help="s (default: the FMU's default experiment, else the start time + 1 s)",
     )
     s.add_argument(
         "--step",
@@ -397,9 +403,18 @@ def add_parser(sub) -> None:
         help="Model Exchange: smallest error-controlled step, s (default 1e-9 of the span); "
         "an integrator that needs a smaller one stops with an error",
     )
-    s.add_argument("--out", type=Path, default=None, help="CSV file (default: print a summary)")
     s.add_argument(
-        "--mcap", type=Path, default=None, help="also write the outputs as an MCAP log (Foxglove)"
+        "--out",
+        type=Path,
+        default=None,
+        help="CSV file: time (s) and every output (in the units `fmu info` lists), one row per "
+        "step (default: print a summary)",
+    )
+    s.add_argument(
+        "--mcap",
+        type=Path,
+        default=None,
+        help="also write the outputs as an MCAP log (Foxglove), each field with the FMU's unit",
     )
     s.set_defaults(func=_simulate_cmd)
 
