@@ -55,7 +55,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Relative tolerance of the check of an FMU's directional derivatives against central differences.
 from powerassist.analysis.jacobians import (  # noqa: F401  (re-exported: the public names)
     DIRECTIONAL_DERIVATIVE_ATOL,
     DIRECTIONAL_DERIVATIVE_RTOL,
@@ -67,6 +66,9 @@ from powerassist.analysis.jacobians import (  # noqa: F401  (re-exported: the pu
     _leaf_jacobians,
     _period_of,
 )
+
+#: Relative tolerance of the check of an FMU's directional derivatives against central differences.
+from powerassist.systems.ports import system_label
 
 # ---- small helpers ---------------------------------------------------------------------------
 
@@ -182,7 +184,7 @@ def _find_leaf(flat: _Flat, path: str):
         if p == path:
             return k, leaf
     raise ValueError(
-        f"linearize: {flat.root.get_name()} has no leaf system {path!r}; its leaves: "
+        f"linearize: {system_label(flat.root)} has no leaf system {path!r}; its leaves: "
         f"{[p for p, _ in flat.leaves]}"
     )
 
