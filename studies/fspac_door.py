@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from powerassist.core.results import Check, Results
+from powerassist.core.study import Computed, RunOptions, Study, option
 from powerassist.systems.door.door_apparatus import door_apparatus
 from powerassist.systems.fspac.velocity_dependent_triangular_gain import vdtg_crossings, vdtg_gain
 
@@ -57,6 +58,8 @@ class FspacDoorConfig:
     stop_window: float = 1.0  # s after the weight's home limit, for oscillation metrics
     deadband_velocity: float = 1e-3  # rad/s: sign changes smaller than this are not counted
     deadband_torque: float = 0.02  # N m
+    # the door: "native", or the door FMU ("fmu": FMI 2.0, "fmu3": FMI 3.0), --plant
+    plant: str = option("native", "the door plant (--plant)")
 
     def durations(self):
         return self.hand_duration or {"low": 11.0, "high": 9.5}
@@ -132,28 +135,96 @@ def _sign_changes(x, deadband):
     return int(np.count_nonzero(np.diff(s)))
 
 
-def run(
-    config: FspacDoorConfig | None = None,
-    quick: bool = False,
-    *,
-    executor=None,
-    resume: bool = False,
-    work_dir=None,
-    plant: str = "native",
-    log=None,
-) -> Results:
+#: Thesis Sec. 4.3.1 with ERRATA 8: the VD-TG's crossing velocities with the constant gain (rad/s).
+CROSSINGS_DOC = {"low_rise": 0.0368, "low_fall": 0.388, "high_rise": 0.0390, "high_fall": 0.443}
+
+#: The checks table: the only home of each document value (the tests iterate it).
+CHECKS: dict[str, Check] = {
+    **{
+        f"crossing_{k}": Check(
+            val,
+            "abs",
+            "thesis Sec. 4.3.1, Figs. 4.7, 4.10, 4.13 (ERRATA 8: v_lb and v_hb swapped)",
+            5e-5 if k.endswith("rise") else 5e-4,  # the documents' last digit
+            "rad/s",
+        )
+        for k, val in CROSSINGS_DOC.items()
+    },
+    "torque_at_0_5s_const_high": Check(
+        0.0,
+        "report",
+        "thesis Sec. 4.2.2, Fig. 4.12(a): 'about 0'",
+        None,
+        "N m; measured, read off a plot. The model's constant-gain torque is already ~0.4 N m: "
+        "the real ballscrew's stiction (not modelled beyond Stribeck) delays it",
+    ),
+    "torque_at_0_5s_vdtg_high": Check(
+        0.7,
+        "report",
+        "thesis Sec. 4.2.2, Fig. 4.12(b): 'about 0.7 N m'",
+        None,
+        "N m; measured, read off a plot",
+    ),
+    "torque_at_0_5s_ratio_vdtg_over_const_high": Check(
+        1.5,
+        "ge",
+        "thesis Sec. 4.2.2: 'the assistance torque rises faster' with VD-TG",
+        None,
+        "ratio of |T1| at 0.5 s, VD-TG over constant gain",
+    ),
+    "weight_home_time_constant_high": Check(
+        1.5,
+        "report",
+        "thesis Sec. 4.2.2, Fig. 4.12(a): 'around seconds 1.5'",
+        None,
+        "calibration target of the pulley position (see DoorApparatus)",
+    ),
+    "weight_home_time_vdtg_high": Check(
+        1.3,
+        "abs",
+        "thesis Sec. 4.2.2, Fig. 4.12(b): 'around seconds 1.3'",
+        0.1,
+        "s; not calibrated: follows from the model. Tolerance: a reading of 'around' off a plot",
+    ),
+    "weight_home_earlier_vdtg_high_s": Check(
+        0.0,
+        "ge",
+        "thesis Sec. 4.2.2: VD-TG 'allows the system to better track the input'",
+        None,
+        "s",
+    ),
+}
+
+NOTES = [
+    "The plants' inertia, friction, linkage, encoders and the pulley are assumptions "
+    "(systems/door/door_apparatus.py); the controller parameters are the thesis' Tabs. 4.3-4.6.",
+    "With the thesis' gains (0.6 and 1.7 N m s/rad against B_n = 4.4 and 29.15 N m s/rad) the "
+    "assist is a small fraction of the input torque: the steady-state door admittance rises by "
+    "about 2 % (low friction); most assistance comes in transients, where v_m leads v_a.",
+    "The thesis' oscillation of the constant-gain torque when the low-friction door stops "
+    "(Fig. 4.8(a), 2.1-2.7 s) comes from friction non-linearities of the real guide; the "
+    "stop_* metrics report how many sign changes the modelled friction produces.",
+]
+
+
+def _without_plant(cfg: FspacDoorConfig) -> dict:
+    """The config without its plant (stored beside it, as before the plant was a config field)."""
+    return {k: v for k, v in cfg.__dict__.items() if k != "plant"}
+
+
+def compute(cfg: FspacDoorConfig, options: RunOptions) -> Computed:
     """Simulate the 8 cases (2 apparatus x 2 gains x 2 inputs) and compute the metrics.
 
-    With ``log`` (an open McapLog, ``--log``) each case's signals are logged as run
+    With ``options.log`` (an open McapLog, ``--log``) each case's signals are logged as run
     ``APPARATUS_GAIN_USER`` (``/low_vdtg_weight/door/plant`` ...), with units.
 
-    The cases run through :func:`powerassist.core.sweep.run_sweep` (``executor``, ``resume``,
-    ``work_dir/sweep.jsonl``). ``plant="fmu"`` (``"fmu3"``: its FMI 3.0 build) swaps the native door for the door FMU (Model
-    Exchange, built from ``fmus/door`` on first use).
+    The cases run through :func:`powerassist.core.sweep.run_sweep` (``options.executor``,
+    ``resume``, ``work_dir/sweep.jsonl``). ``cfg.plant="fmu"`` (``"fmu3"``: its FMI 3.0 build)
+    swaps the native door for the door FMU (Model Exchange, built from ``fmus/door`` on first use).
     """
     from powerassist.core.sweep import run_sweep
 
-    cfg = config or (FspacDoorConfig.quick() if quick else FspacDoorConfig())
+    plant, log = cfg.plant, options.log
     from powerassist.diagrams.plants import plant_fmu
 
     plant_fmu("door", plant)  # checks the kind; builds the FMU here once, not in every worker
@@ -163,15 +234,15 @@ def run(
             for g in GAINS:
                 d = cfg.weight_duration if u == "weight" else cfg.durations()[a]
                 cases[f"{a}/{g}/{u}/{d}s/{plant}"] = (a, g, u, d, cfg.hand_start_angle_deg, plant)
-    store = Path(work_dir) / "sweep.jsonl" if work_dir is not None else None
+    store = Path(options.work_dir) / "sweep.jsonl" if options.work_dir is not None else None
     res = run_sweep(
         _simulate_case,
         cases,
         store=store,
-        executor=executor,
-        resume=resume,
+        executor=options.executor,
+        resume=options.resume,
         desc="FSPAC door cases",
-        context={"study": NAME, "config": cfg.__dict__},
+        context={"study": NAME, "config": _without_plant(cfg)},
     )
     logs = {
         args[:3]: {k: np.asarray(v) for k, v in res[key].items()} for key, args in cases.items()
@@ -180,7 +251,6 @@ def run(
         _write_logs(log, logs, plant)
 
     metrics: dict = {}
-    checks: dict = {}
     series: dict = {}
     for a in APPARATUS:
         app = door_apparatus(a)
@@ -194,18 +264,6 @@ def run(
             "vdtg": vdtg_gain(v, c.vdtg),
             "constant": np.full_like(v, c.constant_gain),
         }
-    doc = {"low_rise": 0.0368, "low_fall": 0.388, "high_rise": 0.0390, "high_fall": 0.443}
-    for k, val in doc.items():
-        a, edge = k.split("_")
-        tol = 5e-5 if edge == "rise" else 5e-4  # the documents' last digit
-        checks[f"crossing_{a}_{edge}"] = Check(
-            val,
-            "abs",
-            "thesis Sec. 4.3.1, Figs. 4.7, 4.10, 4.13 (ERRATA 8: v_lb and v_hb swapped)",
-            tol,
-            "rad/s",
-        )
-
     for (a, g, u), log in logs.items():
         t = log["time"]
         key = f"{g}_{a}"
@@ -262,76 +320,16 @@ def run(
                 T1[idle], cfg.deadband_torque
             )
 
-    checks["torque_at_0_5s_const_high"] = Check(
-        0.0,
-        "report",
-        "thesis Sec. 4.2.2, Fig. 4.12(a): 'about 0'",
-        None,
-        "N m; measured, read off a plot. The model's constant-gain torque is already ~0.4 N m: "
-        "the real ballscrew's stiction (not modelled beyond Stribeck) delays it",
-    )
-    checks["torque_at_0_5s_vdtg_high"] = Check(
-        0.7,
-        "report",
-        "thesis Sec. 4.2.2, Fig. 4.12(b): 'about 0.7 N m'",
-        None,
-        "N m; measured, read off a plot",
-    )
     metrics["torque_at_0_5s_const_high"] = metrics["torque_at_0_5s_constant_high"]
     metrics["torque_at_0_5s_vdtg_high"] = metrics["torque_at_0_5s_vdtg_high"]
     metrics["torque_at_0_5s_ratio_vdtg_over_const_high"] = metrics[
         "torque_at_0_5s_vdtg_high"
     ] / max(metrics["torque_at_0_5s_const_high"], 1e-12)
-    checks["torque_at_0_5s_ratio_vdtg_over_const_high"] = Check(
-        1.5,
-        "ge",
-        "thesis Sec. 4.2.2: 'the assistance torque rises faster' with VD-TG",
-        None,
-        "ratio of |T1| at 0.5 s, VD-TG over constant gain",
-    )
-    checks["weight_home_time_constant_high"] = Check(
-        1.5,
-        "report",
-        "thesis Sec. 4.2.2, Fig. 4.12(a): 'around seconds 1.5'",
-        None,
-        "calibration target of the pulley position (see DoorApparatus)",
-    )
-    checks["weight_home_time_vdtg_high"] = Check(
-        1.3,
-        "abs",
-        "thesis Sec. 4.2.2, Fig. 4.12(b): 'around seconds 1.3'",
-        0.1,
-        "s; not calibrated: follows from the model. Tolerance: a reading of 'around' off a plot",
-    )
     metrics["weight_home_earlier_vdtg_high_s"] = (
         metrics["weight_home_time_constant_high"] - metrics["weight_home_time_vdtg_high"]
     )
-    checks["weight_home_earlier_vdtg_high_s"] = Check(
-        0.0,
-        "ge",
-        "thesis Sec. 4.2.2: VD-TG 'allows the system to better track the input'",
-        None,
-        "s",
-    )
-    notes = [
-        "The plants' inertia, friction, linkage, encoders and the pulley are assumptions "
-        "(systems/door/door_apparatus.py); the controller parameters are the thesis' Tabs. 4.3-4.6.",
-        "With the thesis' gains (0.6 and 1.7 N m s/rad against B_n = 4.4 and 29.15 N m s/rad) the "
-        "assist is a small fraction of the input torque: the steady-state door admittance rises by "
-        "about 2 % (low friction); most assistance comes in transients, where v_m leads v_a.",
-        "The thesis' oscillation of the constant-gain torque when the low-friction door stops "
-        "(Fig. 4.8(a), 2.1-2.7 s) comes from friction non-linearities of the real guide; the "
-        "stop_* metrics report how many sign changes the modelled friction produces.",
-    ]
-    return Results(
-        NAME,
-        TITLE,
-        metrics,
-        checks,
-        {"config": cfg.__dict__, "plant": plant, "units": "SI; gains N m s/rad"},
-        series,
-        notes=notes,
-    )
+    params = {"config": _without_plant(cfg), "plant": plant, "units": "SI; gains N m s/rad"}
+    return Computed(metrics, series, params, list(NOTES))
 
 
 def plot(results: Results, out_dir: Path) -> list[str]:
@@ -414,3 +412,17 @@ def plot(results: Results, out_dir: Path) -> list[str]:
     fig.tight_layout()
     files.append(save(fig, out_dir, "fig4_13_gains.png"))
     return files
+
+
+STUDY = Study(
+    name=NAME,
+    title=TITLE,
+    artefacts=ARTEFACTS,
+    config=FspacDoorConfig,
+    compute=compute,
+    checks=CHECKS,
+    plot=plot,
+    sweeps=True,
+    logs=True,
+)
+run = STUDY.run  # run(config=None, quick=False, *, executor, resume, work_dir, log, plant)

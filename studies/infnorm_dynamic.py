@@ -25,6 +25,7 @@ import numpy as np
 from tqdm import tqdm
 
 from powerassist.core.results import Check, Results
+from powerassist.core.study import Computed, RunOptions, Study, option
 from powerassist.diagrams.arm_closed_loop import make_arm_diagram, simulate_arms
 from powerassist.systems.arm.arm_control import operational_space_pd, resolve_with_limit
 from powerassist.systems.arm.arm_controllers import PAPER_GAINS, desired_positions
@@ -59,7 +60,7 @@ class InfnormConfig:
     sweep_time: float = 0.3  # s: the peaks are at the step (t = 0) or within 0.05 s
     dt: float = 1e-3  # s, evaluation grid of the dense output
     # the plant of the single (Figs. 5-6) runs: a kind of diagrams.plants.make_plant("arm", ...)
-    plant: str = "native"
+    plant: str = option("native", "the plant of the Figs. 5-6 single runs (--plant)")
 
     @classmethod
     def quick(cls):
@@ -111,27 +112,92 @@ def special_directions(q0, p: TwoLinkArmParameters, dist: float) -> tuple[np.nda
     return dirs([(1, 1), (0, 1), (1, 0)]), dirs([(1, -1), (2, 1), (1, 2)])
 
 
-def run(
-    config: InfnormConfig | None = None,
-    quick: bool = False,
-    *,
-    plant: str | None = None,
-    log=None,
-) -> Results:
-    """Time responses (single runs, on ``plant``) and the Fig. 7 sweeps (native ensembles).
+_SRC5 = "infinity-norm paper Fig. 5, Sec. VI.A"
+_SRC6 = "infinity-norm paper Fig. 6, Sec. VI.A"
+_SRC7 = "infinity-norm paper Fig. 7, Sec. VII"
 
-    With ``log`` (an open McapLog, ``--log``) each time response is logged as run
+
+def checks(cfg: InfnormConfig) -> dict[str, Check]:
+    """The checks table: the only home of each document value (one Fig. 7 set per config)."""
+    table = {
+        "tau_max_2norm": Check(
+            0.7681, "abs", _SRC5, 5e-5, "Nm; needs I = 5/3 kg m^2 exactly (ERRATA)"
+        ),
+        "tau_max_infnorm": Check(0.5760, "abs", _SRC5, 5e-5, "Nm"),
+        "tau_ratio": Check(0.75, "abs", _SRC5, 5e-3),
+        "acc_max_2norm_limited": Check(
+            0.2964,
+            "abs",
+            _SRC6,
+            2e-4,
+            "m/s^2; the paper's loop scales T by 0.1 % steps, so its result may sit up to 0.1 % "
+            "(3e-4) below the exact scaling's; the exact variant gives 0.29641",
+        ),
+        "acc_max_infnorm_limited": Check(
+            0.3941,
+            "report",
+            _SRC6,
+            None,
+            "m/s^2; reproduced 0.3946 with the paper's loop: a 0.13 % gap nobody has explained "
+            "(ERRATA)",
+        ),
+        "acc_max_infnorm_limited_vs_errata": Check(
+            0.3946,
+            "abs",
+            "ERRATA (reproduced with the paper's loop; the paper's 0.3941)",
+            5e-5,
+            "m/s^2; pins the reproduced value beside the paper's",
+        ),
+        "acc_ratio": Check(1.33, "abs", _SRC6, 5e-3),
+        "acc_max_2norm_limited_exact": Check(
+            0.2964, "abs", _SRC6 + " (exact scaling variant)", 5e-5, "m/s^2"
+        ),
+    }
+    n_grid = round(360 / cfg.sweep_step_deg)
+    extremes = (
+        f"over the {n_grid} directions of the {cfg.sweep_step_deg} deg grid and the 12 of "
+        "Tab. II, where the extremes are"
+    )
+    for qdeg in cfg.sweep_configs_deg:
+        key = int(qdeg[1])
+        table[f"tau_ratio_min_{key}"] = Check(0.75, "abs", _SRC7, 1e-9, extremes)
+        table[f"tau_ratio_max_{key}"] = Check(1.0, "abs", _SRC7, 1e-9, extremes)
+        table[f"tau_ratio_at_A_to_F_{key}"] = Check(
+            [0.75] * 6, "abs", "infinity-norm paper Tab. II, points A-F", 1e-9
+        )
+        table[f"tau_ratio_at_a_to_f_{key}"] = Check(
+            [1.0] * 6, "abs", "infinity-norm paper Tab. II and eq. (19), points a-f", 1e-9
+        )
+        table[f"tau_ratio_times_acc_ratio_max_dev_{key}"] = Check(
+            0.01,
+            "lt",
+            "infinity-norm paper Sec. VII: tau_ratio = 1/acc_ratio",
+            None,
+            "exact at the step; the small deviation is the acceleration peak moving off t = 0 "
+            "under the limit",
+        )
+    return table
+
+
+NOTES = [
+    "The 2-norm acceleration peak under the limit is not at t = 0 but ~0.03 s later (0.2963 vs "
+    "0.2959 at the step): the configuration changes while the torque stays saturated.",
+    "In the sweeps the actuator limit of each direction is its own infinity-norm peak (the rule "
+    "of Fig. 6), applied with the exact scaling.",
+]
+
+
+def compute(cfg: InfnormConfig, options: RunOptions) -> Computed:
+    """Time responses (single runs, on ``cfg.plant``) and the Fig. 7 sweeps (native ensembles).
+
+    With ``options.log`` (an open McapLog, ``--log``) each time response is logged as run
     ``response_MODE_METHOD`` (``/response_exact_infinity_norm/arm0/joint`` ...).
     """
     from powerassist.diagrams.plants import make_plant
 
-    cfg = config or (InfnormConfig.quick() if quick else InfnormConfig())
-    if plant is not None:
-        import dataclasses
-
-        cfg = dataclasses.replace(cfg, plant=plant)
+    log = options.log
     p = TwoLinkArmParameters()
-    metrics, checks, series = {}, {}, {}
+    metrics, series = {}, {}
     q0 = np.radians(cfg.q0_deg)
     Xd = desired_positions(q0, np.radians(cfg.theta_des_deg), cfg.dist)
     peak = {}
@@ -167,31 +233,7 @@ def run(
     metrics["acc_ratio"] = metrics["acc_max_infnorm_limited"] / metrics["acc_max_2norm_limited"]
     metrics["acc_max_2norm_limited_exact"] = peak[("two_norm", "exact")][1]
     metrics["acc_max_infnorm_limited_exact"] = peak[("infinity_norm", "exact")][1]
-    src5, src6 = "infinity-norm paper Fig. 5, Sec. VI.A", "infinity-norm paper Fig. 6, Sec. VI.A"
-    checks["tau_max_2norm"] = Check(
-        0.7681, "abs", src5, 5e-5, "Nm; needs I = 5/3 kg m^2 exactly (ERRATA)"
-    )
-    checks["tau_max_infnorm"] = Check(0.5760, "abs", src5, 5e-5, "Nm")
-    checks["tau_ratio"] = Check(0.75, "abs", src5, 5e-3)
-    checks["acc_max_2norm_limited"] = Check(
-        0.2964,
-        "abs",
-        src6,
-        2e-4,
-        "m/s^2; the paper's loop scales T by 0.1 % steps, so its result may sit up to 0.1 % (3e-4) "
-        "below the exact scaling's; the exact variant gives 0.29641",
-    )
-    checks["acc_max_infnorm_limited"] = Check(
-        0.3941,
-        "report",
-        src6,
-        None,
-        "m/s^2; reproduced 0.3946 with the paper's loop: a 0.13 % gap nobody has explained (ERRATA)",
-    )
-    checks["acc_ratio"] = Check(1.33, "abs", src6, 5e-3)
-    checks["acc_max_2norm_limited_exact"] = Check(
-        0.2964, "abs", src6 + " (exact scaling variant)", 5e-5, "m/s^2"
-    )
+    metrics["acc_max_infnorm_limited_vs_errata"] = metrics["acc_max_infnorm_limited"]
 
     # Fig. 7: the sweeps
     ratios = {}
@@ -235,32 +277,7 @@ def run(
             "tau_ratio": tr[:n_grid],
             "acc_ratio": ar[:n_grid],
         }
-        src7 = "infinity-norm paper Fig. 7, Sec. VII"
-        extremes = f"over the {n_grid} directions of the {cfg.sweep_step_deg} deg grid and the 12 of Tab. II, where the extremes are"
-        checks[f"tau_ratio_min_{key}"] = Check(0.75, "abs", src7, 1e-9, extremes)
-        checks[f"tau_ratio_max_{key}"] = Check(1.0, "abs", src7, 1e-9, extremes)
-        checks[f"tau_ratio_at_A_to_F_{key}"] = Check(
-            [0.75] * 6, "abs", "infinity-norm paper Tab. II, points A-F", 1e-9
-        )
-        checks[f"tau_ratio_at_a_to_f_{key}"] = Check(
-            [1.0] * 6, "abs", "infinity-norm paper Tab. II and eq. (19), points a-f", 1e-9
-        )
-        checks[f"tau_ratio_times_acc_ratio_max_dev_{key}"] = Check(
-            0.01,
-            "lt",
-            "infinity-norm paper Sec. VII: tau_ratio = 1/acc_ratio",
-            None,
-            "exact at the step; the small deviation is the acceleration peak moving off t = 0 under the limit",
-        )
-    notes = [
-        "The 2-norm acceleration peak under the limit is not at t = 0 but ~0.03 s later (0.2963 vs "
-        "0.2959 at the step): the configuration changes while the torque stays saturated.",
-        "In the sweeps the actuator limit of each direction is its own infinity-norm peak (the rule "
-        "of Fig. 6), applied with the exact scaling.",
-    ]
-    return Results(
-        NAME, TITLE, metrics, checks, {"config": cfg.__dict__, "units": "SI"}, series, notes=notes
-    )
+    return Computed(metrics, series, {"config": cfg.__dict__, "units": "SI"}, list(NOTES))
 
 
 def plot(results: Results, out_dir: Path) -> list[str]:
@@ -312,3 +329,16 @@ def plot(results: Results, out_dir: Path) -> list[str]:
     fig.tight_layout()
     files.append(save(fig, out_dir, "fig7_ratios.png"))
     return files
+
+
+STUDY = Study(
+    name=NAME,
+    title=TITLE,
+    artefacts=ARTEFACTS,
+    config=InfnormConfig,
+    compute=compute,
+    checks=checks,
+    plot=plot,
+    logs=True,
+)
+run = STUDY.run  # run(config=None, quick=False, *, log=None, plant=None) -> Results

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from powerassist.core.results import Check, Results
+from powerassist.core.study import Computed, RunOptions, Study, option
 
 NAME = "nlpdc_dynamic"
 TITLE = "NLPDC vs PDC in closed loop: settling time and position error"
@@ -57,7 +58,7 @@ class NlpdcConfig:
     accuracy: float = 1e-6
     # the plant of the single (Fig. 7) runs: a kind of diagrams.plants.make_plant("arm", ...)
     # ("native", "multibody", "fmu", "fmu3", "cs" or an .fmu path)
-    plant: str = "native"
+    plant: str = option("native", "the plant of the Fig. 7 single runs (--plant)")
 
     @classmethod
     def quick(cls):
@@ -94,46 +95,91 @@ def _single(method, dist, duration, log=None, plant="native"):
     return run, ts, X, Xd[0]
 
 
-def run(
-    config: NlpdcConfig | None = None,
-    quick: bool = False,
-    *,
-    executor=None,
-    resume: bool = False,
-    work_dir=None,
-    log=None,
-    plant: str | None = None,
-) -> Results:
-    """The step runs, the theta2 = 15 deg sweep and the full grid.
+_SRC7 = "NLPDC paper Fig. 7, Sec. VI (ERRATA 9: the case is theta_des = 90 deg)"
+_SRC8 = "NLPDC paper Fig. 8, Sec. VI"
+#: NLPDC paper Fig. 7: (settling time s, errtot m s) of the step run.
+FIG7 = {"pdc": (1.22, 0.0045), "nlpdc": (0.95, 0.0025)}
 
-    ``executor``, ``resume`` and ``work_dir`` go to :func:`powerassist.core.sweep.run_sweep` (the grid
-    is stored in ``work_dir/sweep.jsonl``); ``log`` (an open McapLog) records the two step runs.
-    """
-    from powerassist.core.sweep import run_sweep
+
+def checks(cfg: NlpdcConfig) -> dict[str, Check]:
+    """The checks table: the only home of each document value (Fig. 8's need theta2 = 15)."""
+    table = {}
+    for m, (st_doc, et_doc) in FIG7.items():
+        table[f"{m}_st_90"] = Check(st_doc, "abs", _SRC7, 5e-3, "s; the paper gives two decimals")
+        table[f"{m}_errtot_90"] = Check(
+            et_doc, "abs", _SRC7, 5e-5, "m s; the paper gives two significant digits"
+        )
+    for m in ("pdc", "nlpdc"):
+        table[f"unsettled_runs_{m}"] = Check(
+            0, "equal", "every run settles within the simulated 3 s", None, ""
+        )
+    if 15 in cfg.theta2_deg:
+        table["pdc_st_max_15"] = Check(
+            1.81, "report", _SRC8, None, "s; re-derived 1.800 (ERRATA), checked below"
+        )
+        table["pdc_st_max_15_vs_errata"] = Check(
+            1.800,
+            "abs",
+            "ERRATA (re-derived; the paper's 1.81)",
+            2e-3 if cfg.theta_des_step_deg <= 1 else 0.05,
+            "s",
+        )
+        table["pdc_errconf_15"] = Check(0.0030, "abs", _SRC8, 5e-5, "m s")
+        table["nlpdc_st_max_15"] = Check(
+            0.98,
+            "report",
+            _SRC8,
+            None,
+            "s; not reproduced by any reading (ERRATA): NLPDC is exactly inertia-compensated PD, "
+            "whose settling time is 0.949 s in every configuration",
+        )
+        table["nlpdc_st_max_15_vs_pd"] = Check(
+            0.9483, "abs", "ERRATA: ideal PD with P = 39.5, D = 8.9 settles at 0.9483 s", 2e-3, "s"
+        )
+        table["nlpdc_errconf_15"] = Check(0.0025, "abs", _SRC8, 5e-5, "m s")
+    table["nlpdc_st_max_all_configurations_spread"] = Check(
+        0.01,
+        "lt",
+        "NLPDC paper Fig. 9: NLPDC's settling time is the same in every configuration",
+        None,
+        "s",
+    )
+    table["pdc_slower_than_nlpdc_everywhere"] = Check(
+        True, "equal", "NLPDC paper Fig. 9 and conclusions", None, ""
+    )
+    return table
+
+
+NOTES = [
+    "F^v of eq. (19) meets the inertia compensation of Fig. 6 through the equivalent force "
+    "F_eq = J^-T I J^-1 (F^v - Jdot qdot), whose direction is resolved and scaled by eq. (20) "
+    "(ERRATA); resolving F^v itself does not reproduce Fig. 7.",
+    "Muscle maxima are set far above what the 0.01 m steps need (the paper: 'big enough not to saturate').",
+]
+
+
+def step_runs(cfg: NlpdcConfig, log=None) -> tuple[dict, dict]:
+    """Fig. 7: the two step runs (Drake diagrams on ``cfg.plant``): metrics and series."""
     from powerassist.diagrams.arm_closed_loop import settling
 
-    cfg = config or (NlpdcConfig.quick() if quick else NlpdcConfig())
-    if plant is not None:
-        import dataclasses
-
-        cfg = dataclasses.replace(cfg, plant=plant)
-    metrics, checks, series = {}, {}, {}
-    src7 = "NLPDC paper Fig. 7, Sec. VI (ERRATA 9: the case is theta_des = 90 deg)"
-    for m, st_doc, et_doc in (("pdc", 1.22, 0.0045), ("nlpdc", 0.95, 0.0025)):
+    metrics, series = {}, {}
+    for m in FIG7:
         r, ts, X, Xd = _single(m, cfg.dist, cfg.duration, log, cfg.plant)
         st, et = settling(r, cfg.dist)
         metrics[f"{m}_st_90"] = float(st[0])
         metrics[f"{m}_errtot_90"] = float(et[0])
-        checks[f"{m}_st_90"] = Check(st_doc, "abs", src7, 5e-3, "s; the paper gives two decimals")
-        checks[f"{m}_errtot_90"] = Check(
-            et_doc, "abs", src7, 5e-5, "m s; the paper gives two significant digits"
-        )
         series[f"step_{m}"] = {
             "time_s": ts,
             "x_m": X[:, 0],
             "y_m": X[:, 1],
             "err_m": np.hypot(Xd[0] - X[:, 0], Xd[1] - X[:, 1]),
         }
+    return metrics, series
+
+
+def grid(cfg: NlpdcConfig, options: RunOptions) -> dict:
+    """Figs. 8-9: the grid through the sweep engine; ``(method, theta2) -> (st, errtot)``."""
+    from powerassist.core.sweep import run_sweep
 
     cases = {
         f"{m}/theta2={t2}/step={cfg.theta_des_step_deg}/{cfg.engine}": (
@@ -148,6 +194,7 @@ def run(
         for t2 in cfg.theta2_deg
         for m in ("pdc", "nlpdc")
     }
+    work_dir = options.work_dir
     store = Path(work_dir) / "sweep.jsonl" if work_dir is not None else None
     if cfg.engine == "compiled":
         from powerassist.diagrams.arm_batch import warm_up
@@ -157,28 +204,34 @@ def run(
         sweep_case,
         cases,
         store=store,
-        executor=executor,
-        resume=resume,
+        executor=options.executor,
+        resume=options.resume,
         desc="NLPDC grid",
         context={"study": NAME, "config": cfg.__dict__},
     )
-    got = {
+    return {
         (a[0], a[1]): (
             np.asarray(res[k]["st"], dtype=float),
             np.asarray(res[k]["errtot"], dtype=float),
         )
         for k, a in cases.items()
     }
+
+
+def compute(cfg: NlpdcConfig, options: RunOptions) -> Computed:
+    """The step runs, the theta2 = 15 deg sweep and the full grid.
+
+    ``options.executor``, ``resume`` and ``work_dir`` go to
+    :func:`powerassist.core.sweep.run_sweep` (the grid is stored in ``work_dir/sweep.jsonl``);
+    ``options.log`` (an open McapLog) records the two step runs.
+    """
+    metrics, series = step_runs(cfg, options.log)
+    got = grid(cfg, options)
     th2 = list(cfg.theta2_deg)
     for m in ("pdc", "nlpdc"):
-        stmax = [float(np.nanmax(got[(m, t)][0])) for t in th2]
-        errc = [float(np.nanmean(got[(m, t)][1])) for t in th2]
-        metrics[f"st_max_{m}"] = stmax
-        metrics[f"errconf_{m}"] = errc
+        metrics[f"st_max_{m}"] = [float(np.nanmax(got[(m, t)][0])) for t in th2]
+        metrics[f"errconf_{m}"] = [float(np.nanmean(got[(m, t)][1])) for t in th2]
         metrics[f"unsettled_runs_{m}"] = int(sum(np.isnan(got[(m, t)][0]).sum() for t in th2))
-        checks[f"unsettled_runs_{m}"] = Check(
-            0, "equal", "every run settles within the simulated 3 s", None, ""
-        )
         if 15 in th2:
             st15, et15 = got[(m, 15)]
             metrics[f"{m}_st_max_15"] = float(np.nanmax(st15))
@@ -189,62 +242,15 @@ def run(
                 "errtot_m_s": et15,
             }
     metrics["theta2_deg"] = th2
-    src8 = "NLPDC paper Fig. 8, Sec. VI"
     if "pdc_st_max_15" in metrics:
-        checks["pdc_st_max_15"] = Check(
-            1.81, "report", src8, None, "s; re-derived 1.800 (ERRATA), checked below"
-        )
         metrics["pdc_st_max_15_vs_errata"] = metrics["pdc_st_max_15"]
-        checks["pdc_st_max_15_vs_errata"] = Check(
-            1.800,
-            "abs",
-            "ERRATA (re-derived; the paper's 1.81)",
-            2e-3 if cfg.theta_des_step_deg <= 1 else 0.05,
-            "s",
-        )
-        checks["pdc_errconf_15"] = Check(0.0030, "abs", src8, 5e-5, "m s")
-        checks["nlpdc_st_max_15"] = Check(
-            0.98,
-            "report",
-            src8,
-            None,
-            "s; not reproduced by any reading (ERRATA): NLPDC is exactly inertia-compensated PD, "
-            "whose settling time is 0.949 s in every configuration",
-        )
         metrics["nlpdc_st_max_15_vs_pd"] = metrics["nlpdc_st_max_15"]
-        checks["nlpdc_st_max_15_vs_pd"] = Check(
-            0.9483, "abs", "ERRATA: ideal PD with P = 39.5, D = 8.9 settles at 0.9483 s", 2e-3, "s"
-        )
-        checks["nlpdc_errconf_15"] = Check(0.0025, "abs", src8, 5e-5, "m s")
     metrics["nlpdc_st_max_all_configurations_spread"] = float(np.ptp(metrics["st_max_nlpdc"]))
-    checks["nlpdc_st_max_all_configurations_spread"] = Check(
-        0.01,
-        "lt",
-        "NLPDC paper Fig. 9: NLPDC's settling time is the same in every configuration",
-        None,
-        "s",
-    )
     metrics["pdc_slower_than_nlpdc_everywhere"] = bool(
         np.all(np.array(metrics["st_max_pdc"]) >= np.array(metrics["st_max_nlpdc"]))
     )
-    checks["pdc_slower_than_nlpdc_everywhere"] = Check(
-        True, "equal", "NLPDC paper Fig. 9 and conclusions", None, ""
-    )
-    notes = [
-        "F^v of eq. (19) meets the inertia compensation of Fig. 6 through the equivalent force "
-        "F_eq = J^-T I J^-1 (F^v - Jdot qdot), whose direction is resolved and scaled by eq. (20) "
-        "(ERRATA); resolving F^v itself does not reproduce Fig. 7.",
-        "Muscle maxima are set far above what the 0.01 m steps need (the paper: 'big enough not to saturate').",
-    ]
-    return Results(
-        NAME,
-        TITLE,
-        metrics,
-        checks,
-        {"config": cfg.__dict__, "units": "s, m, m s"},
-        series,
-        notes=notes,
-    )
+    params = {"config": cfg.__dict__, "units": "s, m, m s"}
+    return Computed(metrics, series, params, list(NOTES))
 
 
 def plot(results: Results, out_dir: Path) -> list[str]:
@@ -307,3 +313,17 @@ def plot(results: Results, out_dir: Path) -> list[str]:
     fig.tight_layout()
     files.append(save(fig, out_dir, "fig9_configurations.png"))
     return files
+
+
+STUDY = Study(
+    name=NAME,
+    title=TITLE,
+    artefacts=ARTEFACTS,
+    config=NlpdcConfig,
+    compute=compute,
+    checks=checks,
+    plot=plot,
+    sweeps=True,
+    logs=True,
+)
+run = STUDY.run  # run(config=None, quick=False, *, executor, resume, work_dir, log, plant)

@@ -166,15 +166,11 @@ def checked(table: Mapping[str, Check]) -> list[str]:
 
 
 def study_options(module) -> tuple[str, ...]:
-    """What the command line may pass to a study module's ``run``.
-
-    A declarative study (``STUDY``) says so in its declaration. A study module not yet declared
-    as a :class:`Study` names them by the keywords of its ``run`` (transitional).
-    """
+    """What the command line may pass to a study module's ``run``: its declaration's options."""
     spec = getattr(module, "STUDY", None)
-    if isinstance(spec, Study):
-        return spec.options
-    import inspect
-
-    params = inspect.signature(module.run).parameters
-    return tuple(o for o in (*SWEEP_OPTIONS, *LOG_OPTIONS, "plant") if o in params)
+    if not isinstance(spec, Study):
+        raise TypeError(
+            f"{module.__name__} declares no STUDY = Study(...) (powerassist.core.study); "
+            "the CLI reads a study's options from its declaration"
+        )
+    return spec.options

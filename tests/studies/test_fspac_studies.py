@@ -1,6 +1,6 @@
 """The fspac_door and fspac_stability studies and `powerassist analyze fspac`.
 
-fspac_stability's document checks are its CHECKS table (test_document_checks.py); the quick
+The studies' document checks are their CHECKS tables (test_document_checks.py); the quick
 runs are the session's (tests/conftest.py).
 """
 
@@ -16,37 +16,6 @@ from powerassist.studies import fspac_stability
 @pytest.fixture(scope="module")
 def door(quick_runs):
     return quick_runs.results("fspac_door")
-
-
-@pytest.mark.parametrize(
-    ("metric", "expected", "tol"),
-    [  # thesis Sec. 4.3.1 with ERRATA 8
-        ("crossing_low_rise", 0.0368, 5e-5),
-        ("crossing_low_fall", 0.388, 5e-4),
-        ("crossing_high_rise", 0.0390, 5e-5),
-        ("crossing_high_fall", 0.443, 5e-4),
-        ("weight_home_time_vdtg_high", 1.3, 0.1),  # thesis Sec. 4.2.2, Fig. 4.12(b): "around 1.3 s"
-    ],
-)
-@pytest.mark.slow  # the fspac_door quick run: ~15-35 s
-def test_fspac_door_document_values(door, metric, expected, tol):
-    assert door.metrics[metric] == pytest.approx(expected, abs=tol)
-
-
-@pytest.mark.slow
-def test_vdtg_torque_rises_faster(door):
-    # thesis Sec. 4.2.2, Fig. 4.12: at 0.5 s about 0 N m (constant) vs about 0.7 N m (VD-TG)
-    assert (
-        door.metrics["torque_at_0_5s_vdtg_high"] > 1.5 * door.metrics["torque_at_0_5s_const_high"]
-    )
-    assert (
-        door.metrics["weight_home_time_vdtg_high"] < door.metrics["weight_home_time_constant_high"]
-    )
-
-
-@pytest.mark.slow
-def test_fspac_door_all_checks_pass(door):
-    assert {k: v for k, v in door.verdicts().items() if v == "fail"} == {}
 
 
 @pytest.mark.slow

@@ -92,12 +92,27 @@ def test_a_failing_check_names_its_document_source():
     assert checked({"a": Check(None, "report", "s"), "b": Check(1, "equal", "s")}) == ["b"]
 
 
-def test_every_declared_study_states_its_options():
+def test_every_study_is_declared_and_states_its_options():
     # what `powerassist run` offers each study (--executor/--resume, --log, --plant)
+    offered = {}
     for name, mod in all_studies().items():
-        spec = getattr(mod, "STUDY", None)
-        if isinstance(spec, Study):
-            assert spec.name == name == mod.NAME and spec.title == mod.TITLE
-            assert study_options(mod) == spec.options
-            assert mod.run == spec.run
-    assert "nonredundant" in logging_studies() and "biwi_max_force" not in logging_studies()
+        spec = mod.STUDY
+        assert isinstance(spec, Study)
+        assert spec.name == name == mod.NAME and spec.title == mod.TITLE
+        assert mod.run == spec.run
+        offered[name] = study_options(mod)
+    assert {n for n, o in offered.items() if "executor" in o} == {"fspac_door", "nlpdc_dynamic"}
+    assert {n for n, o in offered.items() if "plant" in o} == {
+        "fspac_door",
+        "infnorm_dynamic",
+        "nlpdc_dynamic",
+    }
+    assert set(logging_studies()) == {n for n, o in offered.items() if "log" in o}
+    assert "biwi_max_force" not in logging_studies()
+
+
+def test_a_module_without_a_declaration_is_refused():
+    import types
+
+    with pytest.raises(TypeError, match="declares no STUDY"):
+        study_options(types.ModuleType("not_a_study"))
