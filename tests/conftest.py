@@ -20,6 +20,22 @@ settings.register_profile(
 settings.load_profile("ci" if os.environ.get("CI") else "default")
 
 
+#: Test modules that are long by nature (measured 2026-12-15, whole suite at load ~1), marked
+#: `slow` here for the whole module; a long test elsewhere carries @pytest.mark.slow itself.
+SLOW_MODULES = {
+    "examples/test_examples.py": "runs every example script as a subprocess (~10 s)",
+    "app/test_kill_resume.py": "a CLI run in a subprocess, killed and resumed (~9 s)",
+}
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m deselects by marker
+def pytest_collection_modifyitems(config, items):
+    root = Path(__file__).parent
+    for item in items:
+        if item.path.relative_to(root).as_posix() in SLOW_MODULES:
+            item.add_marker(pytest.mark.slow)
+
+
 class QuickRuns:
     """Every study's ``powerassist run STUDY --quick`` at most once per test session.
 

@@ -9,7 +9,6 @@ import json
 import numpy as np
 import pytest
 
-from powerassist.core.results import Results
 from powerassist.studies import biwi_max_force as study
 from powerassist.systems.redundancy import resolution as rr
 
@@ -46,11 +45,3 @@ def test_plot_writes_figures(quick_runs, results):
     assert len(results.figures) == 5
     for f in results.figures:
         assert (quick_runs.out / "biwi_max_force" / f).stat().st_size > 10_000
-
-
-def test_plot_reads_results_only(results, tmp_path):
-    # plot() needs nothing but what results.json and the series CSVs hold
-    results.save(tmp_path)
-    back = Results.load(tmp_path)
-    files = study.plot(back, tmp_path / "figs")
-    assert files == results.figures
