@@ -2,9 +2,9 @@
 
 A study is a module with ``NAME``, ``TITLE``, ``ARTEFACTS`` (the document artefacts it
 reproduces), ``run(config=None, quick=False) -> Results`` (pure: computes and returns data) and
-``plot(results, out_dir) -> list[str]`` (reads results only, writes PNGs). A declared study
-(:class:`powerassist.core.study.Study`, ``STUDY = Study(...)``; ``run = STUDY.run``) states its
-config dataclass, compute step, checks table and plots, and the CLI reads its options from the
+``plot(results, out_dir) -> list[str]`` (reads results only, writes PNGs), declared as one
+:class:`powerassist.core.study.Study` (``STUDY = Study(...)``; ``run = STUDY.run``): its config
+dataclass, compute step, checks table and plots; the CLI reads its options from the
 declaration. Register a new one in :data:`STUDY_MODULES`; the CLI and the report pick it up
 from there.
 """
