@@ -231,7 +231,12 @@ def build_parser() -> argparse.ArgumentParser:
     add_replay_parser(sub)
 
     rep = sub.add_parser(
-        "report", help="write DIR/REPORT.md and DIR/report.html from DIR/*/results.json"
+        "report",
+        help="write DIR/REPORT.md and DIR/report.html from DIR/*/results.json",
+        description="Rebuild the report from the studies' results.json files in DIR (written by "
+        "`powerassist run`): one table per study (document value, target, reproduced value, "
+        "verdict, source), the figures with captions and links to their data, and each study's "
+        "block diagram.",
     )
     rep.add_argument("--out", type=Path, default=Path("out"), help="results folder (default: out/)")
     rep.set_defaults(func=_cmd_report)

@@ -15,6 +15,11 @@ from powerassist import __version__
 from powerassist.core.results import COMPARISONS, verdict
 
 
+def _md_cell(text) -> str:
+    """A Markdown table cell: ``|`` escaped and line breaks joined, so a note cannot split the row."""
+    return " ".join(str(text).split()).replace("|", "\\|")
+
+
 def _fmt(x, digits: int = 6) -> str:
     if x is None:
         return ""
@@ -245,10 +250,9 @@ def _markdown(per_study, summary: str, problems: list[str]) -> str:
         md.append("|" + "---|" * len(COLUMNS))
         for r in rs:
             mark = {"pass": "✅ pass", "fail": "❌ fail", "n/a": "n/a"}[r["verdict"]]
-            md.append(
-                f"| `{r['metric']}` | {r['says']} | {r['target']} | {_fmt(r['reproduced'])} | "
-                f"{mark} | {r['source']} | {r['note']} |"
-            )
+            cells = [f"`{r['metric']}`", r["says"], r["target"], _fmt(r["reproduced"]), mark]
+            cells += [r["source"], r["note"]]
+            md.append("| " + " | ".join(_md_cell(c) for c in cells) + " |")
         if data.get("notes"):
             md.append("\n**Notes**\n")
             md += [f"- {n}" for n in data["notes"]]
