@@ -3,6 +3,7 @@
 import os
 import shutil
 import subprocess
+import tempfile
 
 import numpy as np
 import pytest
@@ -14,6 +15,8 @@ CHROMIUM_FLAGS = [
     "--disable-background-networking",
     "--disable-component-update",
     "--no-first-run",
+    "--disable-sync",
+    "--disable-quic",
     "--hide-scrollbars",
 ]
 
@@ -34,19 +37,28 @@ def screenshot():
     def take(page, png, width: int, height: int, *flags) -> np.ndarray:
         from PIL import Image
 
-        subprocess.run(
-            [
-                exe,
-                *CHROMIUM_FLAGS,
-                *flags,
-                f"--window-size={width},{height}",
-                f"--screenshot={png}",
-                page.as_uri(),
-            ],
-            capture_output=True,
-            timeout=120,
-            check=True,
-        )
+        profile = tempfile.mkdtemp(prefix="powerassist_chromium_")  # a fresh, unshared profile
+        try:
+            _run_chromium(exe, profile, png, width, height, page, flags)
+        finally:
+            shutil.rmtree(profile, ignore_errors=True)
         return np.asarray(Image.open(png).convert("RGB"), dtype=float)
 
     return take
+
+
+def _run_chromium(exe, profile, png, width, height, page, flags):
+    subprocess.run(
+        [
+            exe,
+            *CHROMIUM_FLAGS,
+            f"--user-data-dir={profile}",
+            *flags,
+            f"--window-size={width},{height}",
+            f"--screenshot={png}",
+            page.as_uri(),
+        ],
+        capture_output=True,
+        timeout=120,
+        check=True,
+    )
