@@ -19,6 +19,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import (
     Demultiplexer,
     DiscreteTimeDelay,
+    FirstOrderLowPassFilter,
     MatrixGain,
     Multiplexer,
 )
@@ -129,7 +130,8 @@ def make_fspac_controller(
     ref = b.AddNamedSystem("torque_reference", MatrixGain(np.array([[1.0, -c.disturbance_gain]])))
     drive = b.AddNamedSystem("drive", DoorDrive(apparatus.plant))
     hold_mux = b.AddNamedSystem("hold_mux", Multiplexer([1, 1]))
-    delay = b.AddNamedSystem("delay", DiscreteTimeDelay(Ts, 1, 2))
+    # one sample of computation delay, plus the optional unmodelled extra delay (issue #11)
+    delay = b.AddNamedSystem("delay", DiscreteTimeDelay(Ts, 1 + c.extra_delay_samples, 2))
     hold = b.AddNamedSystem("hold_demux", Demultiplexer([1, 1]))
 
     angle_in = b.ExportInput(vel.GetInputPort("measured_door_angle"), "measured_door_angle")
@@ -211,7 +213,9 @@ def make_fspac_door_diagram(
     -------
     Diagram
         Outputs :data:`SIGNALS` (plus ``hand_contact`` and ``hand_force`` with a hand).
-        Subsystems: ``plant``, ``encoder``, ``controller``, ``user``. Named
+        Subsystems: ``plant``, ``encoder``, ``controller``, ``user``, and ``drive_lag``
+        (a first-order lag on the rail force) when ``apparatus.plant.drive_time_constant > 0``.
+        Named
         ``fspac_door_APPARATUS_GAIN_USER``, GAIN the gain's name or your system's.
 
     Notes
@@ -245,7 +249,13 @@ def make_fspac_door_diagram(
     )
     b.Connect(p.GetOutputPort("slider_position"), enc.GetInputPort("slider_position"))
     b.Connect(enc.GetOutputPort("measured_door_angle"), ctl.GetInputPort("measured_door_angle"))
-    b.Connect(ctl.GetOutputPort("actuator_force"), p.GetInputPort("actuator_force"))
+    tau_c = apparatus.plant.drive_time_constant
+    if tau_c > 0:  # the amplifier's force loop as a first-order lag (issue #11; off when 0)
+        lag = b.AddNamedSystem("drive_lag", FirstOrderLowPassFilter(tau_c, 1))
+        b.Connect(ctl.GetOutputPort("actuator_force"), lag.get_input_port())
+        b.Connect(lag.get_output_port(), p.GetInputPort("actuator_force"))
+    else:
+        b.Connect(ctl.GetOutputPort("actuator_force"), p.GetInputPort("actuator_force"))
     if user == "weight":
         src = b.AddNamedSystem(
             "user",

@@ -253,6 +253,9 @@ def set_operating_point(apparatus: DoorApparatus, diagram, context, op: Operatin
     plant.set_door_state(plant.GetMyMutableContextFromRoot(context), op.angle, op.velocity)
     diagram.GetInputPort("external_torque").FixValue(context, [op.external_torque])
     set_controller_state(apparatus, diagram.GetSubsystemByName("controller"), context, op)
+    if diagram.HasSubsystemNamed("drive_lag"):  # the force loop's lag, in steady state
+        lag = diagram.GetSubsystemByName("drive_lag")
+        lag.set_initial_output_value(lag.GetMyMutableContextFromRoot(context), [op.actuator_force])
 
 
 def fspac_loop(

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from powerassist.core.validation import in_range, point
+from powerassist.core.validation import in_range, point, whole_number
 from powerassist.systems.door.door_linkage import LinkageGeometry
 from powerassist.systems.fspac.velocity_dependent_triangular_gain import VdtgParameters
 
@@ -78,8 +78,18 @@ class DoorPlantParameters:
     encoder_resolution: float  # m of slider travel per count
     door_length: float = 0.75  # m, thesis Tabs. 4.1-4.2 (wooden bar 0.75 x 0.1 x 0.027 m)
     angle_range_deg: tuple[float, float] = (25.0, 95.0)  # usable door angles, deg
+    # Unmodelled dynamic (issue #11), off by default so the documents' results stay as they
+    # were: the amplifier's force (current) loop as a first-order lag ``tau_c F' = F_cmd - F``
+    # between the controller and the rail. Physical reason: a servo amplifier's current loop
+    # has a finite bandwidth (coil inductance over resistance, the loop's own PI), typically
+    # 0.3-3 kHz, i.e. tau_c of 0.05-0.5 ms, and up to a few ms for a large linear-motor coil
+    # behind a slow amplifier. 0 = an ideal drive.
+    drive_time_constant: float = 0.0  # s
 
     def __post_init__(self):
+        in_range(
+            self.drive_time_constant, "DoorPlantParameters.drive_time_constant", 0.0, 0.1, unit="s"
+        )
         _positive_fields(
             self,
             {
@@ -137,6 +147,9 @@ class FspacControllerParameters:
     velocity_filter_time_constant: float = (
         0.005  # s, on the encoder's backward difference  # assumption
     )
+    # Unmodelled dynamic (issue #11), off by default: samples of delay beyond the one-sample
+    # computation delay (a slow bus between the PC and the amplifier, a busy real-time loop).
+    extra_delay_samples: int = 0
 
     def __post_init__(self):
         _positive_fields(
@@ -151,6 +164,9 @@ class FspacControllerParameters:
                 "velocity_filter_time_constant": "s",
             },
             "FspacControllerParameters",
+        )
+        whole_number(
+            self.extra_delay_samples, "FspacControllerParameters.extra_delay_samples", lo=0
         )
         in_range(self.disturbance_gain, "FspacControllerParameters.disturbance_gain", 0.0)
         in_range(
