@@ -2,13 +2,23 @@
 
 from __future__ import annotations
 
-import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 
-from powerassist.core.validation import values_of
 from powerassist.systems.door.door_apparatus import DoorPlantParameters
 from powerassist.systems.ports import SystemTemplate, errors_named, eval_input
+
+
+def drive_force(torque, h, limit):
+    """Rail force (N) ``sat(T1_ref / h)`` at the force limit ``limit`` (N); float or AutoDiffXd.
+
+    Saturated, the force keeps its type with zero derivatives (``+- limit + 0 F``). A kernel
+    (numba via door_jit).
+    """
+    F = torque / h
+    if abs(F) <= limit:
+        return F
+    return (limit if F > 0 else -limit) + 0.0 * F
 
 
 @SystemTemplate.define("DoorDrive_", T_list=[float, AutoDiffXd])
@@ -40,10 +50,8 @@ def DoorDrive_(T):
             tau = eval_input(self, self._torque, context)[0]
             th = eval_input(self, self._angle, context)[0]
             with errors_named(self, context, "converting torque_reference to actuator_force"):
-                F = tau / self._p.linkage.transmission_ratio(th)
-            lim = self._p.force_limit
-            fv = float(values_of(F))
-            output.SetAtIndex(0, F if abs(fv) <= lim else np.sign(fv) * lim + 0.0 * F)
+                h = self._p.linkage.transmission_ratio(th)
+            output.SetAtIndex(0, drive_force(tau, h, self._p.force_limit))
 
     return Impl
 

@@ -8,6 +8,7 @@ from pydrake.systems.framework import LeafSystem_
 
 from powerassist.core.validation import values_of
 from powerassist.systems.door.door_apparatus import DoorPlantParameters
+from powerassist.systems.door.door_linkage import quantize_entry
 from powerassist.systems.ports import SystemTemplate, errors_named, eval_input
 
 
@@ -46,8 +47,7 @@ def DoorEncoder_(T):
         def _calc(self, context, output):
             s = eval_input(self, self._slider, context)[0]
             if self._quantize:
-                q = self._p.encoder_resolution
-                s = np.round(float(values_of(s)) / q) * q
+                s = quantize_entry(float(values_of(s)), self._p.encoder_resolution)
             with errors_named(self, context, "mapping slider_position to the door angle"):
                 output.SetAtIndex(0, self._p.linkage.door_angle(s, self._ref))
 

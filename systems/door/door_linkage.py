@@ -26,10 +26,90 @@ Salvucci thesis (2011), Sec. 4.1, Figs. 4.2 and 4.4, eqs. (4.1)-(4.3).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from powerassist.core.validation import in_range, values_of, whole_number
+
+#: Step of the central difference that gives ``dh/dtheta1``, rad.
+DH_STEP = 1e-6
+
+
+# ---- kernels: plain scalar functions (float, AutoDiffXd, numpy arrays; numba via door_jit) ----
+# ``g`` is the geometry tuple of :meth:`LinkageGeometry.kernel_args`:
+# ``(l1, l2, ax, ay, p0x, p0y, branch)`` (rail direction ``a``, rail point ``p0`` at s = 0).
+def closure_entries(theta1, g):
+    """Loop-closure terms ``(ux, uy, dx, dy, da, disc)`` at ``theta1``; ``disc > 0`` if reachable."""
+    l1, l2, ax, ay, p0x, p0y, _ = g
+    ux, uy = np.cos(theta1), np.sin(theta1)
+    dx, dy = p0x - l1 * ux, p0y - l1 * uy  # d = p0 - l1 u
+    da = dx * ax + dy * ay
+    disc = da * da - (dx * dx + dy * dy) + l2**2
+    return ux, uy, dx, dy, da, disc
+
+
+def slider_position_entry(theta1, g):
+    """Slider position ``s = -d.a + branch sqrt(disc)`` (m) at door angle ``theta1`` (rad)."""
+    _, _, _, _, da, disc = closure_entries(theta1, g)
+    return -da + g[6] * np.sqrt(disc)
+
+
+def transmission_ratio_entry(theta1, g):
+    """``h = ds/dtheta1`` (m/rad), the analytic derivative of :func:`slider_position_entry`."""
+    l1, _, ax, ay = g[0], g[1], g[2], g[3]
+    ux, uy, dx, dy, da, disc = closure_entries(theta1, g)
+    ddx, ddy = l1 * uy, -l1 * ux  # d' = -l1 u'
+    dda = ddx * ax + ddy * ay
+    ddisc = 2 * da * dda - 2 * (dx * ddx + dy * ddy)
+    return -dda + g[6] * ddisc / (2 * np.sqrt(disc))
+
+
+def transmission_ratio_derivative_entry(theta1, g, step=DH_STEP):
+    """``dh/dtheta1`` (m/rad^2): central difference of :func:`transmission_ratio_entry`."""
+    return (
+        transmission_ratio_entry(theta1 + step, g) - transmission_ratio_entry(theta1 - step, g)
+    ) / (2 * step)
+
+
+def slider_cosine_entries(s, g):
+    """``(base, c)`` of the inverse kinematics: the door angle is ``base +- arccos(c)``."""
+    l1, l2, ax, ay, p0x, p0y, _ = g
+    tx, ty = p0x + s * ax, p0y + s * ay
+    r = np.sqrt(tx * tx + ty * ty)
+    c = (tx * tx + ty * ty + l1**2 - l2**2) / (2 * l1 * r)
+    return np.arctan2(ty, tx), c
+
+
+def door_angle_entry(s, g, sign):
+    """Door angle (rad) of slider position ``s`` (m) in the assembly mode ``sign`` (+1 or -1)."""
+    base, c = slider_cosine_entries(s, g)
+    return base + sign * np.arccos(c)
+
+
+def quantize_entry(s, q):
+    """``round(s / q) q``: a position quantised to the encoder resolution ``q`` (half to even)."""
+    return np.round(s / q) * q
+
+
+@lru_cache(maxsize=64)
+def _kernel_args(geometry: LinkageGeometry) -> tuple:
+    return geometry._kernel_args()
+
+
+@lru_cache(maxsize=64)
+def _assembly_sign(geometry: LinkageGeometry, reference_theta1: float) -> float:
+    """The sign of :func:`door_angle_entry` whose solution gives back ``reference_theta1``."""
+    ref = float(reference_theta1)
+    g = geometry.kernel_args()
+    s_ref = float(values_of(geometry.slider_position(ref)))
+    l1, l2, ax, ay, p0x, p0y, _ = g
+    t0x, t0y = p0x + s_ref * ax, p0y + s_ref * ay
+    r0 = np.hypot(t0x, t0y)
+    off0 = np.arccos((r0 * r0 + l1**2 - l2**2) / (2 * l1 * r0))
+    base0 = np.arctan2(t0y, t0x)
+    err = [abs(np.angle(np.exp(1j * (base0 + sg * off0 - ref)))) for sg in (1.0, -1.0)]
+    return 1.0 if err[0] <= err[1] else -1.0
 
 
 @dataclass(frozen=True)
@@ -66,24 +146,32 @@ class LinkageGeometry:
             )
         whole_number(self.branch, "LinkageGeometry.branch", allowed=(1, -1))
 
-    # ---- helpers ---------------------------------------------------------------------------
+    # ---- kernel arguments -------------------------------------------------------------------
+    def kernel_args(self) -> tuple:
+        """``(l1, l2, ax, ay, p0x, p0y, branch)``: the geometry tuple of the kernels above."""
+        return _kernel_args(self)
+
+    def _kernel_args(self) -> tuple:
+        a, p0 = self._rail()
+        return (
+            float(self.l1),
+            float(self.l2),
+            float(a[0]),
+            float(a[1]),
+            float(p0[0]),
+            float(p0[1]),
+            float(self.branch),
+        )
+
     def _rail(self):
         """Unit vector along the rail and the point of the rail at s = 0."""
         if self.rail_axis == "x":
             return np.array([1.0, 0.0]), np.array([0.0, self.rail_offset])
         return np.array([0.0, 1.0]), np.array([self.rail_offset, 0.0])
 
-    def _closure(self, theta1):
-        a, p0 = self._rail()
-        ux, uy = np.cos(theta1), np.sin(theta1)
-        dx, dy = p0[0] - self.l1 * ux, p0[1] - self.l1 * uy  # d = p0 - l1 u
-        da = dx * a[0] + dy * a[1]
-        disc = da * da - (dx * dx + dy * dy) + self.l2**2
-        return a, ux, uy, dx, dy, da, disc
-
     def check_reachable(self, theta1, where: str = "") -> None:
         """Raise ``ValueError`` if the link cannot reach the rail at ``theta1``."""
-        *_, disc = self._closure(theta1)
+        disc = closure_entries(theta1, self.kernel_args())[-1]
         bad = values_of(disc) <= 0
         if np.any(bad):
             th = np.degrees(np.atleast_1d(values_of(theta1))[np.argmax(np.atleast_1d(bad))])
@@ -96,23 +184,18 @@ class LinkageGeometry:
     def slider_position(self, theta1):
         """Slider position ``s`` (m) along the rail for door angle ``theta1`` (rad)."""
         self.check_reachable(theta1, "slider_position")
-        _, _, _, _, _, da, disc = self._closure(theta1)
-        return -da + self.branch * np.sqrt(disc)
+        return slider_position_entry(theta1, self.kernel_args())
 
     def transmission_ratio(self, theta1):
         """``h = ds/dtheta1`` in m/rad: the door torque per newton of rail force."""
         self.check_reachable(theta1, "transmission_ratio")
-        a, ux, uy, dx, dy, da, disc = self._closure(theta1)
-        ddx, ddy = self.l1 * uy, -self.l1 * ux  # d' = -l1 u'
-        dda = ddx * a[0] + ddy * a[1]
-        ddisc = 2 * da * dda - 2 * (dx * ddx + dy * ddy)
-        return -dda + self.branch * ddisc / (2 * np.sqrt(disc))
+        return transmission_ratio_entry(theta1, self.kernel_args())
 
-    def transmission_ratio_derivative(self, theta1, step: float = 1e-6):
+    def transmission_ratio_derivative(self, theta1, step: float = DH_STEP):
         """``dh/dtheta1`` in m/rad^2 (central difference of the analytic ``h``)."""
-        return (self.transmission_ratio(theta1 + step) - self.transmission_ratio(theta1 - step)) / (
-            2 * step
-        )
+        self.check_reachable(theta1 + step, "transmission_ratio")
+        self.check_reachable(theta1 - step, "transmission_ratio")
+        return transmission_ratio_derivative_entry(theta1, self.kernel_args(), step)
 
     def link_angle(self, theta1):
         """Absolute link angle ``theta12 = theta1 + theta2`` (rad)."""
@@ -122,32 +205,22 @@ class LinkageGeometry:
         ty = p0[1] + s * a[1] - self.l1 * np.sin(theta1)
         return np.arctan2(ty, tx)
 
+    def assembly_sign(self, reference_theta1: float) -> float:
+        """+1 or -1: the inverse kinematics' solution on the side of ``reference_theta1`` (rad)."""
+        return _assembly_sign(self, float(reference_theta1))
+
     def door_angle(self, s, reference_theta1: float):
         """Door angle (rad) for slider position ``s`` (m): the inverse of :meth:`slider_position`.
 
         Of the two solutions, the one on the same side as ``reference_theta1`` is returned.
         """
-        a, p0 = self._rail()
-        tx, ty = p0[0] + s * a[0], p0[1] + s * a[1]
-        r = np.sqrt(tx * tx + ty * ty)
-        c = (tx * tx + ty * ty + self.l1**2 - self.l2**2) / (2 * self.l1 * r)
-        cv = values_of(c)
-        if np.any(np.abs(cv) > 1):
+        g = self.kernel_args()
+        _, c = slider_cosine_entries(s, g)
+        if np.any(np.abs(values_of(c)) > 1):
             raise ValueError(
                 f"door_angle: slider position {values_of(s)} m is outside the drive's workspace"
             )
-        base = np.arctan2(ty, tx)
-        off = np.arccos(c)
-        # the sign whose solution gives back the reference angle (same assembly mode)
-        ref = float(reference_theta1)
-        s_ref = float(values_of(self.slider_position(ref)))
-        t0x, t0y = p0[0] + s_ref * a[0], p0[1] + s_ref * a[1]
-        r0 = np.hypot(t0x, t0y)
-        off0 = np.arccos((r0 * r0 + self.l1**2 - self.l2**2) / (2 * self.l1 * r0))
-        base0 = np.arctan2(t0y, t0x)
-        err = [abs(np.angle(np.exp(1j * (base0 + sg * off0 - ref)))) for sg in (1.0, -1.0)]
-        sign = 1.0 if err[0] <= err[1] else -1.0
-        return base + sign * off
+        return door_angle_entry(s, g, self.assembly_sign(reference_theta1))
 
     def eq_4_2_3_ratio(self, theta1):
         """The transmission written as the documents' ``J^T F`` plus the rail reaction.

@@ -8,7 +8,49 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 
 from powerassist.core.validation import values_of
 from powerassist.systems.door.door_apparatus import DoorPlantParameters, FrictionParameters
+from powerassist.systems.door.door_linkage import (
+    DH_STEP,
+    transmission_ratio_derivative_entry,
+    transmission_ratio_entry,
+)
 from powerassist.systems.ports import SystemTemplate, eval_input
+
+
+# ---- kernels: plain scalar functions (float, AutoDiffXd, numpy arrays; numba via door_jit) ----
+def friction_entry(v, fr):
+    """Friction (N) at slider velocity ``v`` (m/s); ``fr`` = :func:`friction_args`."""
+    viscous, coulomb, static, stribeck_velocity, smoothing_velocity = fr
+    stribeck = np.exp(-((v / stribeck_velocity) ** 2))
+    return viscous * v + (coulomb + (static - coulomb) * stribeck) * np.tanh(v / smoothing_velocity)
+
+
+def door_acceleration_entry(theta, omega, force, external_torque, plant, fr, g):
+    """Door angular acceleration (rad/s^2); ``plant = (J_door, m, B_h)``, ``fr``, ``g`` tuples.
+
+    ``M(theta) omega' + m h h' omega^2 = h (F - F_f(h omega)) + tau_ext - B_h omega``.
+    """
+    door_inertia, moving_mass, hinge_damping = plant
+    h = transmission_ratio_entry(theta, g)
+    dh = transmission_ratio_derivative_entry(theta, g)
+    M = door_inertia + moving_mass * h * h
+    rhs = h * (force - friction_entry(h * omega, fr)) + external_torque - hinge_damping * omega
+    return (rhs - moving_mass * h * dh * omega * omega) / M
+
+
+def friction_args(f: FrictionParameters) -> tuple:
+    """``(viscous, coulomb, static, stribeck_velocity, smoothing_velocity)`` for the kernels."""
+    return (
+        float(f.viscous),
+        float(f.coulomb),
+        float(f.static),
+        float(f.stribeck_velocity),
+        float(f.smoothing_velocity),
+    )
+
+
+def plant_args(p: DoorPlantParameters) -> tuple:
+    """``(door_inertia, moving_mass, hinge_damping)`` for :func:`door_acceleration_entry`."""
+    return (float(p.door_inertia), float(p.moving_mass), float(p.hinge_damping))
 
 
 def friction_force(slider_velocity, f: FrictionParameters):
@@ -16,13 +58,9 @@ def friction_force(slider_velocity, f: FrictionParameters):
 
     ``b v + (F_c + (F_s - F_c) exp(-(v/v_s)^2)) tanh(v / v_eps)``; float or AutoDiffXd.
     """
-    v = slider_velocity
     # exp(-x^2) -> 0 and tanh(x) -> +-1 (derivative -> 0) far from zero velocity, as meant
     with np.errstate(over="ignore", under="ignore"):
-        stribeck = np.exp(-((v / f.stribeck_velocity) ** 2))
-        return f.viscous * v + (f.coulomb + (f.static - f.coulomb) * stribeck) * np.tanh(
-            v / f.smoothing_velocity
-        )
+        return friction_entry(slider_velocity, friction_args(f))
 
 
 def door_acceleration(theta, omega, force, external_torque, p: DoorPlantParameters):
@@ -31,15 +69,19 @@ def door_acceleration(theta, omega, force, external_torque, p: DoorPlantParamete
     ``M(theta) omega' + m h h' omega^2 = h (F - F_f(h omega)) + tau_ext - B_h omega`` with
     ``M = J_door + m h^2`` and ``h = ds/dtheta`` (thesis eqs. (4.2)-(4.3), see door_linkage).
     """
-    h = p.linkage.transmission_ratio(theta)
-    dh = p.linkage.transmission_ratio_derivative(theta)
-    M = p.door_inertia + p.moving_mass * h * h
-    rhs = (
-        h * (force - friction_force(h * omega, p.friction))
-        + external_torque
-        - p.hinge_damping * omega
-    )
-    return (rhs - p.moving_mass * h * dh * omega * omega) / M
+    lk = p.linkage
+    for th in (theta, theta + DH_STEP, theta - DH_STEP):
+        lk.check_reachable(th, "transmission_ratio")
+    with np.errstate(over="ignore", under="ignore"):
+        return door_acceleration_entry(
+            theta,
+            omega,
+            force,
+            external_torque,
+            plant_args(p),
+            friction_args(p.friction),
+            lk.kernel_args(),
+        )
 
 
 @SystemTemplate.define("DoorPlant_", T_list=[float, AutoDiffXd])

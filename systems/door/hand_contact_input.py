@@ -58,10 +58,46 @@ class HandParameters:
                 raise ValueError(f"HandParameters: strokes overlap ({a} and {b})")
 
 
+def minimum_jerk_polynomial(t):
+    """``(10 t^3 - 15 t^4 + 6 t^5, 30 t^2 - 60 t^3 + 30 t^4)``: a kernel (numba via door_jit)."""
+    return 10 * t**3 - 15 * t**4 + 6 * t**5, 30 * t**2 - 60 * t**3 + 30 * t**4
+
+
 def minimum_jerk(tau):
     """Position ``10 t^3 - 15 t^4 + 6 t^5`` and velocity of the minimum-jerk profile, t in [0, 1]."""
-    t = np.clip(tau, 0.0, 1.0)
-    return 10 * t**3 - 15 * t**4 + 6 * t**5, 30 * t**2 - 60 * t**3 + 30 * t**4
+    return minimum_jerk_polynomial(np.clip(tau, 0.0, 1.0))
+
+
+# ---- kernels of the contact (numba via door_jit) ------------------------------------------
+def active_stroke(t, starts, ends):
+    """Index of the stroke with ``start <= t < end`` (s), or -1."""
+    for i in range(len(starts)):
+        if starts[i] <= t < ends[i]:
+            return i
+    return -1
+
+
+def hand_latch(active, latched, start_angle, door_angle):
+    """The latch at a sample: ``(stroke index, hand start angle)``, set when a stroke begins."""
+    if active >= 0 and latched != active:
+        return active, door_angle
+    return latched, start_angle
+
+
+def hand_contact_entry(t, start_angle, start, end, direction, stroke, th, om, lever, k, c):
+    """``(external torque N m, hand force N)`` of a latched stroke at time ``t`` (s).
+
+    ``stroke`` in rad; ``k`` (N/m), ``c`` (N s/m); the hand pushes only (see HandContactInput).
+    """
+    dur = end - start
+    p, dp = minimum_jerk_polynomial(min(max((t - start) / dur, 0.0), 1.0))
+    th_h = start_angle + direction * stroke * p
+    om_h = direction * stroke * dp / dur
+    delta = direction * (th_h - th) * lever
+    if delta <= 0:
+        return 0.0, 0.0
+    F = max(0.0, k * delta + c * direction * (om_h - om) * lever)
+    return direction * F * lever, F
 
 
 class HandContactInput(LeafSystem):
@@ -86,6 +122,8 @@ class HandContactInput(LeafSystem):
         self._velocity = self.DeclareVectorInputPort("door_velocity", 1)
         # (index of the latched stroke or -1, hand start angle)
         self._latch = self.DeclareDiscreteState(BasicVector([-1.0, 0.0]))
+        self._starts = tuple(float(st.start) for st in params.strokes)
+        self._ends = tuple(float(st.end) for st in params.strokes)
         self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._update)
         self.DeclareVectorOutputPort(
             "external_torque", 1, lambda c, o: o.SetAtIndex(0, self._contact(c)[0])
@@ -103,17 +141,15 @@ class HandContactInput(LeafSystem):
         )
 
     def _active(self, t: float) -> int:
-        for i, s in enumerate(self._p.strokes):
-            if s.start <= t < s.end:
-                return i
-        return -1
+        return active_stroke(t, self._starts, self._ends)
 
     def _update(self, context, discrete_state):
         i = self._active(context.get_time())
-        latched = int(context.get_discrete_state(self._latch).GetAtIndex(0))
-        if i >= 0 and latched != i:
-            th = eval_input(self, self._angle, context)[0]
-            discrete_state.get_mutable_vector(self._latch).SetFromVector([float(i), th])
+        latched, th0 = context.get_discrete_state(self._latch).CopyToVector()
+        th = eval_input(self, self._angle, context)[0]
+        new = hand_latch(i, int(latched), th0, th)
+        if new[0] != int(latched):
+            discrete_state.get_mutable_vector(self._latch).SetFromVector([float(new[0]), new[1]])
         return EventStatus.Succeeded()
 
     def _contact(self, context):
@@ -123,19 +159,13 @@ class HandContactInput(LeafSystem):
         if i < 0 or int(latched) != i:
             return 0.0, 0.0
         s = self._p.strokes[i]
-        dur = s.end - s.start
-        p, dp = minimum_jerk((t - s.start) / dur)
-        stroke = np.radians(s.stroke_deg)
-        th_h = th0 + s.direction * stroke * p
-        om_h = s.direction * stroke * dp / dur
         th = eval_input(self, self._angle, context)[0]
         om = eval_input(self, self._velocity, context)[0]
-        r = self._p.lever
-        delta = s.direction * (th_h - th) * r
-        if delta <= 0:
-            return 0.0, 0.0
-        F = max(0.0, self._p.stiffness * delta + self._p.damping * s.direction * (om_h - om) * r)
-        return s.direction * F * r, F
+        p = self._p
+        return hand_contact_entry(
+            t, th0, s.start, s.end, s.direction, np.radians(s.stroke_deg), th, om,
+            p.lever, p.stiffness, p.damping,
+        )  # fmt: skip
 
 
 def default_hand_schedule(apparatus: str) -> HandParameters:

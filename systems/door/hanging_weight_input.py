@@ -11,6 +11,21 @@ from powerassist.systems.ports import eval_input
 GRAVITY = 9.80665  # m/s^2
 
 
+def wire_torque(theta1, mass, door_length, pulley_x, pulley_y):
+    """Torque (N m) of the taut wire, ``r_tip x (m g u_wire)``: a kernel (numba via door_jit)."""
+    tx, ty = door_length * np.cos(theta1), door_length * np.sin(theta1)
+    wx, wy = pulley_x - tx, pulley_y - ty
+    n = np.sqrt(wx * wx + wy * wy)
+    return mass * GRAVITY * (tx * wy - ty * wx) / n
+
+
+def weight_torque_entry(theta1, mass, door_length, pulley_x, pulley_y, home_angle):
+    """:func:`weight_torque` of one float angle (a kernel): zero once the door is home."""
+    if theta1 > home_angle:
+        return wire_torque(theta1, mass, door_length, pulley_x, pulley_y)
+    return 0.0
+
+
 def weight_torque(theta1, mass: float, door_length: float, pulley, home_angle: float):
     """Torque (N m) of the weight's wire on the door: ``r_tip x (m g u_wire)``; zero at home.
 
@@ -19,10 +34,7 @@ def weight_torque(theta1, mass: float, door_length: float, pulley, home_angle: f
     door reaches ``home_angle`` (rad) the weight rests on its home limit and the wire goes slack.
     Neglects the weight's own inertia, as the thesis does.
     """
-    tx, ty = door_length * np.cos(theta1), door_length * np.sin(theta1)
-    wx, wy = pulley[0] - tx, pulley[1] - ty
-    n = np.sqrt(wx * wx + wy * wy)
-    tau = mass * GRAVITY * (tx * wy - ty * wx) / n
+    tau = wire_torque(theta1, mass, door_length, pulley[0], pulley[1])
     return np.where(np.asarray(values_of(theta1)) > home_angle, tau, 0.0 * tau)
 
 

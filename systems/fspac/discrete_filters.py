@@ -23,6 +23,41 @@ def lowpass_pole(time_constant: float, sample_period: float) -> float:
     return float(np.exp(-Ts / T))
 
 
+# ---- kernels: plain scalar functions (float, AutoDiffXd; numba via door_jit) --------------
+def velocity_estimate(theta, theta_prev, v_prev, a, sample_period):
+    """``a v[k-1] + (1 - a) (theta[k] - theta[k-1]) / Ts``: the filtered backward difference."""
+    return a * v_prev + (1 - a) * (theta - theta_prev) / sample_period
+
+
+def observer_output(z, velocity, direct):
+    """The observer's estimate ``z + (J_n / T) v_a`` (N m)."""
+    return z + direct * velocity
+
+
+def observer_update(z, velocity, torque, a, gain):
+    """``z[k+1] = a z + (1 - a) ((B_n - J_n / T) v_a - tau)``: the observer's state update."""
+    u = gain * velocity - torque
+    return a * z + (1 - a) * u
+
+
+def observer_constants(nominal_inertia, nominal_damping, time_constant, sample_period):
+    """``(a, direct, gain)`` of the observer kernels: ``exp(-Ts/T)``, ``J_n/T``, ``B_n - J_n/T``."""
+    Jn, Bn, Tc, Ts = nominal_inertia, nominal_damping, time_constant, sample_period
+    return lowpass_pole(Tc, Ts), Jn / Tc, Bn - Jn / Tc
+
+
+def impedance_update(vm, force, a, b):
+    """``v_m[k+1] = a v_m[k] + b F[k]``: the model impedance's ZOH update."""
+    return a * vm + b * force
+
+
+def impedance_constants(model_inertia, model_damping, sample_period):
+    """``(a, b)`` of :func:`impedance_update`: ``exp(-Ts B_M / J_M)`` and ``(1 - a) / B_M``."""
+    JM, BM, Ts = model_inertia, model_damping, sample_period
+    a = float(np.exp(-Ts * BM / JM))
+    return a, (1 - a) / BM
+
+
 def observer_template(name: str, output_name: str, doc: str):
     """A disturbance-observer TemplateSystem whose output port is called ``output_name``.
 
@@ -42,10 +77,8 @@ def observer_template(name: str, output_name: str, doc: str):
                     4,
                 )
                 self._args = tuple(float(v) for v in vals)
-                Jn, Bn, Tc, Ts = self._args
-                self._a = lowpass_pole(Tc, Ts)
-                self._direct = Jn / Tc
-                self._gain = Bn - Jn / Tc
+                self._a, self._direct, self._gain = observer_constants(*self._args)
+                Ts = self._args[3]
                 self._velocity = self.DeclareVectorInputPort("door_velocity", 1)
                 self._torque = self.DeclareVectorInputPort("applied_torque", 1)
                 self._z = self.DeclareDiscreteState(BasicVector_[T]([0.0]))
@@ -58,15 +91,14 @@ def observer_template(name: str, output_name: str, doc: str):
             def _calc(self, context, output):
                 v = eval_input(self, self._velocity, context)[0]
                 z = context.get_discrete_state(self._z).GetAtIndex(0)
-                output.SetAtIndex(0, z + self._direct * v)
+                output.SetAtIndex(0, observer_output(z, v, self._direct))
 
             def _update(self, context, discrete_state):
                 v = eval_input(self, self._velocity, context)[0]
                 tau = eval_input(self, self._torque, context)[0]
                 z = context.get_discrete_state(self._z).GetAtIndex(0)
-                u = self._gain * v - tau
                 discrete_state.get_mutable_vector(self._z).SetAtIndex(
-                    0, self._a * z + (1 - self._a) * u
+                    0, observer_update(z, v, tau, self._a, self._gain)
                 )
                 return EventStatus.Succeeded()
 

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
-import numpy as np
 from pydrake.systems.framework import BasicVector_, EventStatus, LeafSystem_
 
 from powerassist.core.validation import positive
-from powerassist.systems.fspac.discrete_filters import SCALARS
+from powerassist.systems.fspac.discrete_filters import (
+    SCALARS,
+    impedance_constants,
+    impedance_update,
+)
 from powerassist.systems.ports import SystemTemplate, eval_input
 
 
@@ -42,9 +45,8 @@ def ModelImpedance_(T):
                 3,
             )
             self._args = tuple(float(v) for v in vals)
-            JM, BM, Ts = self._args
-            self._a = float(np.exp(-Ts * BM / JM))
-            self._b = (1 - self._a) / BM
+            self._a, self._b = impedance_constants(*self._args)
+            Ts = self._args[2]
             self._force = self.DeclareVectorInputPort("estimated_force", 1)
             self._vm = self.DeclareDiscreteState(BasicVector_[T]([0.0]))
             self.DeclarePeriodicDiscreteUpdateEvent(Ts, 0.0, self._update)
@@ -56,7 +58,9 @@ def ModelImpedance_(T):
         def _update(self, context, discrete_state):
             F = eval_input(self, self._force, context)[0]
             vm = context.get_discrete_state(self._vm).GetAtIndex(0)
-            discrete_state.get_mutable_vector(self._vm).SetAtIndex(0, self._a * vm + self._b * F)
+            discrete_state.get_mutable_vector(self._vm).SetAtIndex(
+                0, impedance_update(vm, F, self._a, self._b)
+            )
             return EventStatus.Succeeded()
 
     return Impl

@@ -14,7 +14,7 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 
-from powerassist.core.validation import as_array, values_of
+from powerassist.core.validation import as_array
 from powerassist.systems.ports import SystemTemplate, eval_input
 
 
@@ -66,14 +66,24 @@ def vdtg_gain(velocity, params: VdtgParameters):
     ``v3``, and zero beyond. Vectorised; float or AutoDiffXd (the piece from the values).
     """
     v = as_array(velocity, "door velocity v_a [rad/s]")
-    a = np.abs(v)
-    av = values_of(a)
-    rise = params.vg_max * (a - params.v1) / (params.v2 - params.v1)
-    fall = params.vg_max * (params.v3 - a) / (params.v3 - params.v2)
-    zero = 0.0 * a
-    return np.where(
-        av < params.v1, zero, np.where(av < params.v2, rise, np.where(av < params.v3, fall, zero))
-    )
+    p = params
+    return triangle_gain(np.abs(v), p.vg_max, p.v1, p.v2, p.v3)
+
+
+def triangle_gain(a, vg_max, v1, v2, v3):
+    """The VD-TG at speed ``a = |v|`` (rad/s), branch-free: a kernel (numba via door_jit).
+
+    ``max(0, min(vg (a - v1)/(v2 - v1), vg (v3 - a)/(v3 - v2)))``: zero below ``v1`` and above
+    ``v3``. Scalars or arrays, float or AutoDiffXd (the zero keeps the type: ``0 a``).
+    """
+    rise = vg_max * (a - v1) / (v2 - v1)
+    fall = vg_max * (v3 - a) / (v3 - v2)
+    return np.maximum(0.0 * a, np.minimum(rise, fall))
+
+
+def constant_gain_value(velocity, gain):
+    """The constant gain ``K`` (N m s/rad) at any velocity, of the velocity's type (a kernel)."""
+    return 0.0 * velocity + gain
 
 
 def vdtg_crossings(params: VdtgParameters, constant_gain: float) -> tuple[float, float]:
@@ -158,7 +168,7 @@ ConstantFeedbackGain_ = _gain_template(
     params : float
         The gain K, N m s/rad (>= 0).
     """,
-    lambda v, k: 0.0 * v + k,
+    constant_gain_value,
 )
 
 #: Float instantiations.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydrake.systems.framework import BasicVector_, EventStatus, LeafSystem_
 
-from powerassist.systems.fspac.discrete_filters import SCALARS, lowpass_pole
+from powerassist.systems.fspac.discrete_filters import SCALARS, lowpass_pole, velocity_estimate
 from powerassist.systems.ports import SystemTemplate, eval_input
 
 
@@ -50,7 +50,7 @@ def VelocityEstimator_(T):
         def _estimate(self, context):
             th = eval_input(self, self._angle, context)[0]
             x = context.get_discrete_state(self._x).CopyToVector()
-            return th, self._a * x[1] + (1 - self._a) * (th - x[0]) / self._Ts
+            return th, velocity_estimate(th, x[0], x[1], self._a, self._Ts)
 
         def _calc(self, context, output):
             output.SetAtIndex(0, self._estimate(context)[1])
