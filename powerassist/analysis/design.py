@@ -1,0 +1,891 @@
+"""Robust stability over an uncertainty set, and a systematic VD-TG design (issue #11).
+
+The thesis designs the VD-TG by rules of thumb (Sec. 3.2): ``v1`` where friction becomes linear
+in velocity, ``v2`` "about 8 to 10 times v1", VD-TGmax "1.4 to 2.4 times" the constant P gain
+and "not too large to avoid system instability", ``v3`` the largest safe velocity. Its strongest
+claim (Sec. 4.3.2) is robustness to the model mismatch that humidity and temperature drift
+caused. This module turns both into computations on the Drake diagrams:
+
+- :class:`UncertaintySet`: the plants the controller must work with (the observers' nominal
+  model ``J_n, B_n`` against a real inertia and friction that differ from it, and two
+  unmodelled dynamics: the amplifier's force loop and extra delay), each axis an assumption
+  with its physical reason and default range, each switchable off;
+- :func:`robust_gain_limit`: for *any* loop (a function returning an ``L`` per point of a set,
+  e.g. the generic :func:`powerassist.open_loop` on your own diagram) the largest constant gain
+  and the largest circle-criterion sector that hold over the whole set, with a margin;
+- :func:`certify`: the FSPAC certificate of a gain law (constant ``K`` or
+  :class:`VdtgParameters`) over a grid of plants, built on it (K_max(v), gain/phase margins at
+  ``v2``, the circle criterion for ``v >= v1``, a verdict per plant);
+- :func:`certified_vg_max`: the largest VD-TGmax certified over the grid;
+- :func:`design_vdtg`: ``(v1, v2, v3, VGmax)`` from the friction model, a safety limit, the
+  certificate and an assist objective, and :func:`compare_with_thesis`.
+
+Which mechanism binds
+---------------------
+:meth:`Certificate.binding` reports, from the computation, the plant and velocity where the
+certified sector is smallest, the frequency at which ``Re L`` reaches its minimum there, and the
+smallest sector with each axis of the set held at each of its grid values (which axis moves the
+bound). On the default set the observers' mismatch binds (a low-frequency minimum of ``Re L``,
+at the plants with the lowest inertia ratio or friction scale); the unmodelled force lag and
+delay bind only where there is no mismatch (a minimum near the Nyquist frequency). The numbers
+are in the report of :func:`certify` (``Certificate.summary()``).
+
+Assumptions (stated with every verdict): the loop is linearised at each operating velocity
+(frozen parameters, door angle frozen at the middle of its range); for ``|v| >= v1`` the
+friction is viscous plus a Coulomb term that is constant there (the Stribeck term has decayed
+by the definition of ``v1``), so the circle criterion applies there, where the VD-TG acts; the
+VD-TG is treated as any time-varying gain in ``[0, VGmax]`` (absolute stability, Khalil Thm.
+7.1); quantisation, the force limit and the friction below ``v1`` are outside the linear part.
+
+References
+----------
+Salvucci thesis (2011), Secs. 3.2-3.3, 4.2 (Tabs. 4.3-4.6), 4.3.1-4.3.2, 7.2. H. K. Khalil,
+*Nonlinear Systems*, 3rd ed., Thm. 7.1. ANSI/BHMA A156.19-1997 (low-energy power-operated
+swinging doors), Sec. 4.5: "The kinetic energy of a door in motion shall not exceed 1.25 lbf-ft
+(1.69 Nm)".
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from powerassist.analysis import stability as st
+from powerassist.core.validation import in_range, whole_number
+from powerassist.systems.door.door_apparatus import DoorApparatus
+from powerassist.systems.fspac.velocity_dependent_triangular_gain import VdtgParameters
+
+AXES = ("inertia_ratio", "friction_scale", "drive_time_constant", "extra_delay_samples")
+_UNITS = {
+    "inertia_ratio": "",
+    "friction_scale": "",
+    "drive_time_constant": "s",
+    "extra_delay_samples": "samples",
+}
+_LIMITS = {  # allowed values of each axis (physically meaningful, and what the model accepts)
+    "inertia_ratio": (0.05, 20.0),
+    "friction_scale": (0.0, 20.0),
+    "drive_time_constant": (0.0, 0.1),
+}
+
+
+# --------------------------------------------------------------------------------------------
+# The uncertainty set
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class UncertaintyPoint:
+    """One plant of an :class:`UncertaintySet`; ``None`` on an axis that is off (the apparatus'
+    own value). Units: ratios (1), seconds, samples."""
+
+    inertia_ratio: float | None = None
+    friction_scale: float | None = None
+    drive_time_constant: float | None = None
+    extra_delay_samples: int | None = None
+
+    def as_dict(self) -> dict:
+        return {a: getattr(self, a) for a in AXES}
+
+    def label(self) -> str:
+        parts = []
+        for a, short, fmt in (
+            ("inertia_ratio", "rJ", "{:.3g}"),
+            ("friction_scale", "sf", "{:.3g}"),
+            ("drive_time_constant", "tau_ms", None),
+            ("extra_delay_samples", "delay", "{}"),
+        ):
+            v = getattr(self, a)
+            if v is None:
+                continue
+            parts.append(f"{short}={v * 1e3:.3g}" if fmt is None else f"{short}={fmt.format(v)}")
+        return ", ".join(parts) or "nominal"
+
+
+def _axis(value, name: str, integer: bool = False):
+    """Normalise one axis: ``None`` (off), a single value, or a range / set (a sorted tuple)."""
+    owner = f"UncertaintySet.{name}"
+    if value is None:
+        return None
+    if integer:
+        vals = (
+            (value,)
+            if isinstance(value, int | np.integer) and not isinstance(value, bool)
+            else value
+        )
+        try:
+            vals = tuple(vals)
+        except TypeError:
+            raise ValueError(
+                f"{owner} must be None (off), a whole number >= 0 or a set of them; got {value!r}"
+            ) from None
+        if not vals:
+            raise ValueError(f"{owner} must not be empty (use None to switch the axis off)")
+        ints = sorted({whole_number(v, f"{owner}[{i}]", lo=0) for i, v in enumerate(vals)})
+        if ints[-1] > 10:
+            raise ValueError(f"{owner} must be <= 10 samples (10 ms at 1 kHz); got {ints[-1]}")
+        return tuple(ints)
+    lo, hi = _LIMITS[name]
+    unit = _UNITS[name]
+    if isinstance(value, int | float | np.number) and not isinstance(value, bool):
+        x = in_range(value, owner, lo, hi, unit=unit, lo_open=name == "inertia_ratio")
+        return (x, x)
+    try:
+        vals = tuple(value)
+    except TypeError:
+        raise ValueError(
+            f"{owner} must be None (off), a number or a range (lo, hi); got {value!r}"
+        ) from None
+    if len(vals) != 2:
+        raise ValueError(f"{owner} must be a range (lo, hi) of two numbers; got {value!r}")
+    a, b = (
+        in_range(v, f"{owner}[{i}]", lo, hi, unit=unit, lo_open=name == "inertia_ratio")
+        for i, v in enumerate(vals)
+    )
+    if a > b:
+        raise ValueError(f"{owner} must be increasing (lo <= hi); got {value!r}")
+    return (a, b)
+
+
+@dataclass(frozen=True)
+class UncertaintySet:
+    """The plants a controller must be stable with: four axes, each a stated assumption.
+
+    Each axis is ``None`` (off: the apparatus' own value, so today's results are reproduced
+    exactly), a single value (fixed) or a range ``(lo, hi)`` (``extra_delay_samples``: a whole
+    number or a small set of them).
+
+    Attributes
+    ----------
+    inertia_ratio : (float, float) or float or None
+        ``r_J = J_total / J_n``, the real inertia about the hinge (door plus the drive's moving
+        mass reflected, ``J_door + m h(theta_mid)^2`` at the middle of the angle range) over the
+        observers' nominal ``J_n`` (thesis Tabs. 4.3, 4.5). Physical reason: ``J_n`` is
+        identified once (the thesis does not say how) and the load changes (bricks moved,
+        another door leaf); an identification of a geared drive with friction is rarely better
+        than 10-20 %. Default ``(0.8, 1.2)``, an assumption. The model's own plants sit at
+        0.995 (low) and 1.063 (high).
+    friction_scale : (float, float) or float or None
+        A factor on every friction term (hinge damping, the drive's viscous, Coulomb and static
+        friction; the Stribeck and smoothing velocities are kept), against the nominal
+        ``B_n`` that stays as identified. Physical reason: thesis Sec. 4.3.2, "slightly
+        different humidity and room temperature conditions" changed the plant enough for the
+        constant gain to need a new nominal model; grease and guide friction drift with
+        temperature (a lithium grease's viscosity roughly halves for +10-15 K) and humidity.
+        Default ``(0.5, 1.5)``, an assumption (a room between ~15 and ~30 C around the day of
+        identification).
+    drive_time_constant : (float, float) or float or None
+        s, the amplifier's force (current) loop as a first-order lag between the controller and
+        the rail (``DoorPlantParameters.drive_time_constant``). Physical reason: a servo
+        amplifier's current loop has a finite bandwidth (coil inductance over resistance and its
+        own PI): 0.3-3 kHz typically, 0.05-0.5 ms, up to a few ms for a large linear-motor coil.
+        Default ``(0, 1e-3)`` s, an assumption.
+    extra_delay_samples : int or tuple of int or None
+        Samples of delay beyond the controller's one-sample computation delay
+        (``FspacControllerParameters.extra_delay_samples``): a slow bus between the PC and the
+        amplifier, a busy real-time loop. Default ``(0, 1)``, an assumption.
+    """
+
+    inertia_ratio: tuple[float, float] | float | None = (0.8, 1.2)
+    friction_scale: tuple[float, float] | float | None = (0.5, 1.5)
+    drive_time_constant: tuple[float, float] | float | None = (0.0, 1e-3)
+    extra_delay_samples: tuple[int, ...] | int | None = (0, 1)
+
+    def __post_init__(self):
+        for a in AXES:
+            object.__setattr__(self, a, _axis(getattr(self, a), a, a == "extra_delay_samples"))
+
+    @classmethod
+    def off(cls) -> UncertaintySet:
+        """Every axis off: the one plant of the apparatus as it is."""
+        return cls(None, None, None, None)
+
+    @property
+    def active_axes(self) -> tuple[str, ...]:
+        """The axes that hold more than one value."""
+        out = []
+        for a in AXES:
+            v = getattr(self, a)
+            if v is not None and (len(v) > 1 if a == "extra_delay_samples" else v[0] < v[1]):
+                out.append(a)
+        return tuple(out)
+
+    def axis_values(self, n: int | Mapping[str, int] = 5, step: Mapping[str, float] | None = None):
+        """The grid values of every axis: ``{axis: tuple}`` (``(None,)`` on an axis that is off).
+
+        ``n``: points per continuous axis (an int, or per axis); ``step``: the largest spacing
+        per axis instead (the grid then has ``ceil((hi - lo) / step) + 1`` evenly spaced points,
+        ends included). The delay axis always takes every value of its set.
+        """
+        out = {}
+        for a in AXES:
+            v = getattr(self, a)
+            if v is None:
+                out[a] = (None,)
+            elif a == "extra_delay_samples":
+                out[a] = v
+            elif v[0] == v[1]:
+                out[a] = (v[0],)
+            else:
+                if step is not None and a in step:
+                    s = in_range(step[a], f"UncertaintySet.grid: step[{a!r}]", 0.0, lo_open=True)
+                    k = math.ceil((v[1] - v[0]) / s - 1e-9) + 1
+                else:
+                    k = n.get(a, 5) if isinstance(n, Mapping) else n
+                    k = whole_number(k, f"UncertaintySet.grid: n[{a!r}]", lo=2)
+                out[a] = tuple(float(x) for x in np.linspace(v[0], v[1], k))
+        return out
+
+    def grid(
+        self, n: int | Mapping[str, int] = 5, step: Mapping[str, float] | None = None
+    ) -> list[UncertaintyPoint]:
+        """Every combination of :meth:`axis_values` (the corners included)."""
+        vals = self.axis_values(n, step)
+        return [UncertaintyPoint(*combo) for combo in itertools.product(*(vals[a] for a in AXES))]
+
+    def sample(self, n: int, seed: int = 0) -> list[UncertaintyPoint]:
+        """``n`` points drawn uniformly from the set (delays uniformly from their set), for a
+        Monte Carlo; the same ``seed`` gives the same points."""
+        n = whole_number(n, "UncertaintySet.sample: n", lo=1)
+        rng = np.random.default_rng(seed)
+        cols = {}
+        for a in AXES:
+            v = getattr(self, a)
+            if v is None:
+                cols[a] = [None] * n
+            elif a == "extra_delay_samples":
+                cols[a] = [int(x) for x in rng.choice(v, size=n)]
+            else:
+                cols[a] = [float(x) for x in rng.uniform(v[0], v[1], size=n)]
+        return [UncertaintyPoint(*(cols[a][i] for a in AXES)) for i in range(n)]
+
+    def nominal_point(self) -> UncertaintyPoint:
+        """The apparatus as it is on every axis (``None`` everywhere)."""
+        return UncertaintyPoint()
+
+    def contains(self, point: UncertaintyPoint) -> bool:
+        """Whether ``point`` lies in the set (an off axis only holds ``None``)."""
+        for a in AXES:
+            v, x = getattr(self, a), getattr(point, a)
+            if v is None or x is None:
+                if v is None and x is not None:
+                    return False
+                continue
+            if a == "extra_delay_samples":
+                if x not in v:
+                    return False
+            elif not v[0] - 1e-12 <= x <= v[1] + 1e-12:
+                return False
+        return True
+
+    def apply(self, apparatus: DoorApparatus, point: UncertaintyPoint) -> DoorApparatus:
+        """The apparatus with the plant of ``point`` (the one place mapping a point to a plant).
+
+        - ``inertia_ratio`` ``r``: ``door_inertia = r J_n - m h(theta_mid)^2`` (``theta_mid``
+          the middle of the plant's angle range, where :func:`fspac_loop` linearises), so that
+          ``J_total(theta_mid) / J_n = r``;
+        - ``friction_scale`` ``s``: hinge damping, viscous, Coulomb and static friction times
+          ``s`` (Stribeck and smoothing velocities kept; the friction model's own validation
+          runs on the result);
+        - ``drive_time_constant`` and ``extra_delay_samples`` set as they are.
+
+        The controller (its nominal model, gains) is unchanged. An axis that is ``None`` leaves
+        the apparatus' value as it is: ``apply(app, UncertaintyPoint())`` equals ``app``.
+        """
+        if not isinstance(apparatus, DoorApparatus):
+            raise TypeError(
+                f"UncertaintySet.apply: apparatus must be a DoorApparatus; got {apparatus!r}"
+            )
+        if not isinstance(point, UncertaintyPoint):
+            raise TypeError(
+                f"UncertaintySet.apply: point must be an UncertaintyPoint; got {point!r}"
+            )
+        p, c = apparatus.plant, apparatus.controller
+        changes, cchanges = {}, {}
+        if point.inertia_ratio is not None:
+            r = in_range(point.inertia_ratio, "UncertaintyPoint.inertia_ratio", 0.0, lo_open=True)
+            th = np.radians(np.mean(p.angle_range_deg))
+            h = float(p.linkage.transmission_ratio(th))
+            J_door = r * c.nominal_inertia - p.moving_mass * h * h
+            if not J_door > 0:
+                raise ValueError(
+                    f"UncertaintyPoint.inertia_ratio {r:g} gives a door inertia {J_door:.4g} kg m^2 "
+                    f"<= 0 (the drive alone reflects {p.moving_mass * h * h:.4g} kg m^2 against "
+                    f"J_n = {c.nominal_inertia:g} kg m^2); need inertia_ratio > "
+                    f"{p.moving_mass * h * h / c.nominal_inertia:.4g}"
+                )
+            changes["door_inertia"] = J_door
+        if point.friction_scale is not None:
+            s = in_range(point.friction_scale, "UncertaintyPoint.friction_scale", 0.0, lo_open=True)
+            f = p.friction
+            changes["friction"] = dataclasses.replace(
+                f, viscous=s * f.viscous, coulomb=s * f.coulomb, static=s * f.static
+            )
+            changes["hinge_damping"] = s * p.hinge_damping
+        if point.drive_time_constant is not None:
+            changes["drive_time_constant"] = float(point.drive_time_constant)
+        if point.extra_delay_samples is not None:
+            cchanges["extra_delay_samples"] = int(point.extra_delay_samples)
+        if not changes and not cchanges:
+            return apparatus
+        return dataclasses.replace(
+            apparatus,
+            plant=dataclasses.replace(p, **changes) if changes else p,
+            controller=dataclasses.replace(c, **cchanges) if cchanges else c,
+        )
+
+
+def inertia_ratio(apparatus: DoorApparatus) -> float:
+    """``J_total(theta_mid) / J_n`` of an apparatus (the :class:`UncertaintySet` axis)."""
+    p = apparatus.plant
+    th = np.radians(np.mean(p.angle_range_deg))
+    return float(p.inertia(th) / apparatus.controller.nominal_inertia)
+
+
+# --------------------------------------------------------------------------------------------
+# Robust gain limit of any loop
+# --------------------------------------------------------------------------------------------
+
+
+def _loop_L(got):
+    """A ``control.StateSpace`` from what a ``loop_of`` returned (``L``, OpenLoop, FspacLoop)."""
+    L = getattr(got, "L", got)
+    import control
+
+    if not isinstance(L, control.StateSpace):
+        raise TypeError(
+            "robust_gain_limit: loop_of(point) must return a control.StateSpace L (u = -K y) or "
+            f"an object with .L (OpenLoop); got {type(got).__name__}"
+        )
+    return L
+
+
+@dataclass(frozen=True)
+class LoopLimits:
+    """The gain limits of one loop ``L`` (negative feedback ``u = -K y``).
+
+    Attributes
+    ----------
+    k_max : float
+        The loop is stable for every constant gain in ``[0, k_max)`` (0 if ``L`` is unstable).
+    open_loop_stable : bool
+        ``L`` itself (gain 0) stable, its fixed modes left out.
+    circle_sector : float
+        The largest ``k`` the circle criterion certifies for any time-varying gain in
+        ``[0, k]`` (``-1 / min Re L``; 0 if ``L`` is unstable).
+    circle_frequency : float
+        rad/s where ``Re L`` is smallest (what binds the sector: a low frequency for a slow
+        mechanism, near Nyquist for a delay or lag).
+    """
+
+    k_max: float
+    open_loop_stable: bool
+    circle_sector: float
+    circle_frequency: float
+
+
+def loop_limits(L, n_frequencies: int = 4000) -> LoopLimits:
+    """:class:`LoopLimits` of one SISO loop: :func:`stability.stable_gain_limit` and the circle
+    criterion's largest sector (:func:`stability.circle_criterion`, the frequency of its bound)."""
+    k, ok = st.stable_gain_limit(L)
+    w = st.loop_frequencies(L, n_frequencies)
+    H = st.frequency_response(L, w)
+    i = int(np.argmin(H.real))
+    mn = float(H.real[i])
+    sector = (float("inf") if mn >= 0 else -1.0 / mn) if ok else 0.0
+    return LoopLimits(float(k), bool(ok), float(sector), float(w[i]))
+
+
+@dataclass
+class RobustGainLimit:
+    """:func:`robust_gain_limit` over a set of points (one loop each).
+
+    Attributes
+    ----------
+    points : list
+        The points, as given.
+    limits : list of LoopLimits
+        Per point.
+    margin : float
+        The gain factor ``m`` asked for: a gain ``K`` is certified when ``m K`` is below the
+        limit.
+    k_max : float
+        ``min k_max / m``: every constant gain in ``[0, k_max)`` is stable at every point, with
+        the margin (N m s/rad for the FSPAC loop; the cut's units in general).
+    sector : float
+        ``min circle_sector / m``: any time-varying gain in ``[0, sector)`` is absolutely stable
+        at every point, with the margin (0 if some ``L`` is unstable).
+    worst_k_max, worst_sector : int
+        Index of the point that binds each.
+    seconds : float
+        Wall time of the computation.
+    """
+
+    points: list
+    limits: list
+    margin: float
+    k_max: float
+    sector: float
+    worst_k_max: int
+    worst_sector: int
+    seconds: float = 0.0
+
+    def column(self, name: str) -> np.ndarray:
+        """One field of :class:`LoopLimits` for every point, as an array."""
+        return np.asarray([getattr(lim, name) for lim in self.limits])
+
+
+def robust_gain_limit(
+    loop_of: Callable,
+    points: Sequence,
+    margin: float = 1.0,
+    *,
+    n_frequencies: int = 4000,
+    cache: dict | None = None,
+) -> RobustGainLimit:
+    """The largest gain stable over a set of loops, with a margin: for any loop, any diagram.
+
+    Parameters
+    ----------
+    loop_of : callable
+        ``loop_of(point)`` returns the loop at ``point``: a SISO ``control.StateSpace`` ``L``
+        in the convention ``y = L u, u = -K y`` (e.g. ``powerassist.open_loop(...).L``), or an
+        object with ``.L`` (:class:`~powerassist.analysis.loops.OpenLoop`). Build your diagram
+        once per distinct plant and reuse it: pydrake never frees Python systems.
+    points : sequence
+        The set, as any objects ``loop_of`` understands (plants, operating points, pairs).
+    margin : float
+        Gain factor ``m >= 1``: the limits returned are divided by it.
+    n_frequencies : int
+        Frequencies of the circle criterion's grid (:func:`stability.loop_frequencies`).
+    cache : dict, optional
+        ``{point: LoopLimits}`` already computed (hashable points); filled with the new ones.
+
+    Returns
+    -------
+    RobustGainLimit
+        ``k_max`` (constant gains) and ``sector`` (time-varying gains, circle criterion), both
+        over every point and divided by ``margin``, and the points that bind them.
+    """
+    m = in_range(margin, "robust_gain_limit: margin", 1.0)
+    pts = list(points)
+    if not pts:
+        raise ValueError("robust_gain_limit: points is empty")
+    t0 = time.perf_counter()
+    limits = []
+    for p in pts:
+        lim = None if cache is None else cache.get(p)
+        if lim is None:
+            lim = loop_limits(_loop_L(loop_of(p)), n_frequencies)
+            if cache is not None:
+                cache[p] = lim
+        limits.append(lim)
+    k = np.asarray([lim.k_max for lim in limits])
+    s = np.asarray([lim.circle_sector for lim in limits])
+    ik, isec = int(np.argmin(k)), int(np.argmin(s))
+    return RobustGainLimit(
+        pts, limits, m, float(k[ik] / m), float(s[isec] / m), ik, isec, time.perf_counter() - t0
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# The FSPAC certificate over a grid of plants
+# --------------------------------------------------------------------------------------------
+
+#: Points per continuous axis of the default grid, and of the ``--quick`` grid.
+FULL_GRID = {"inertia_ratio": 5, "friction_scale": 5, "drive_time_constant": 2}
+QUICK_GRID = {"inertia_ratio": 3, "friction_scale": 3, "drive_time_constant": 2}
+#: Velocities per plant in [v1, v3] (log-spaced, both ends) for the full and quick grids.
+FULL_VELOCITIES = 6
+QUICK_VELOCITIES = 3
+
+
+class PlantLoops:
+    """The FSPAC loops of the plants of a grid, built once and reused (``L`` per velocity).
+
+    ``loop(point, v)`` linearises the apparatus of ``point`` at door velocity ``v`` (rad/s) with
+    :func:`powerassist.diagrams.fspac_linearization.fspac_loop` (the generic ``open_loop`` cut
+    at the feedback gain) and keeps the result: a certificate, the VGmax search and the design
+    share the diagrams (one per plant; pydrake never frees them) and the linearisations.
+    """
+
+    def __init__(self, apparatus: DoorApparatus, uncertainty: UncertaintySet):
+        self.apparatus = apparatus
+        self.uncertainty = uncertainty
+        self._apps: dict = {}
+        self._loops: dict = {}
+        self._limits: dict = {}
+
+    def plant(self, point: UncertaintyPoint) -> DoorApparatus:
+        app = self._apps.get(point)
+        if app is None:
+            app = self._apps[point] = self.uncertainty.apply(self.apparatus, point)
+        return app
+
+    def loop(self, point: UncertaintyPoint, velocity: float):
+        key = (point, float(velocity))
+        got = self._loops.get(key)
+        if got is None:
+            from powerassist.diagrams.fspac_linearization import fspac_loop
+
+            got = self._loops[key] = fspac_loop(self.plant(point), float(velocity), with_vdtg=False)
+        return got.L
+
+    def limits(self, point: UncertaintyPoint, velocity: float) -> LoopLimits:
+        key = (point, float(velocity))
+        got = self._limits.get(key)
+        if got is None:
+            got = self._limits[key] = loop_limits(self.loop(point, velocity))
+        return got
+
+
+def velocity_grid(v1: float, v3: float, n: int) -> np.ndarray:
+    """``n`` log-spaced velocities over ``[v1, v3]`` (rad/s), both ends included."""
+    n = whole_number(n, "velocity_grid: n", lo=2)
+    return np.geomspace(v1, v3, n)
+
+
+def _law(gain_law, apparatus: DoorApparatus):
+    if gain_law is None:
+        return apparatus.controller.vdtg
+    if isinstance(gain_law, VdtgParameters):
+        return gain_law
+    return in_range(
+        gain_law, "certify: gain_law (a constant gain)", 0.0, lo_open=True, unit="N m s/rad"
+    )
+
+
+@dataclass
+class PlantCertificate:
+    """The certificate of a gain law on one plant of the grid (gains N m s/rad, rad/s).
+
+    Attributes
+    ----------
+    point : UncertaintyPoint
+    velocities : ndarray
+        The operating velocities checked in ``[v1, v3]``, rad/s.
+    k_max : ndarray
+        ``K_max(v)``, the largest stable constant gain at each velocity.
+    open_loop_stable : ndarray of bool
+        ``L`` (gain 0) stable at each velocity.
+    circle_sector : ndarray
+        The circle criterion's largest sector at each velocity (0 where ``L`` is unstable).
+    circle_frequency : ndarray
+        rad/s where ``Re L`` is smallest, per velocity.
+    below_v1 : dict
+        ``{velocity: L stable}`` at the velocities below ``v1`` (gain 0 there for the VD-TG:
+        stick-slip of the Stribeck friction shows as an unstable ``L``; neither caused nor
+        cured by the gain, reported, not part of the verdict).
+    limit : float
+        What the law is checked against: ``min circle_sector`` (VD-TG) or ``min k_max``
+        (constant gain) over ``velocities``.
+    certified : bool
+        ``margin * gain <= limit`` and ``L`` stable at every velocity in ``[v1, v3]``.
+    gain, v2 : float
+        The law's largest gain (VGmax or the constant K) and the velocity of :meth:`margins`.
+    """
+
+    point: UncertaintyPoint
+    velocities: np.ndarray
+    k_max: np.ndarray
+    open_loop_stable: np.ndarray
+    circle_sector: np.ndarray
+    circle_frequency: np.ndarray
+    below_v1: dict
+    limit: float
+    certified: bool
+    gain: float = 0.0
+    v2: float = 0.0
+    _loops: object = field(default=None, repr=False)
+    _margins: dict | None = field(default=None, repr=False)
+
+    def margins(self) -> dict:
+        """Gain margin (factor) and phase margin (deg) of ``gain * L`` at ``v2`` (computed on
+        first use: python-control's margins on the response data cost ~0.1 s a plant)."""
+        if self._margins is None:
+            L2 = self._loops.loop(self.point, self.v2)
+            w = st.loop_frequencies(L2, 3000)
+            gm, pm, wpc, wgc = st.margins_from_response(self.gain * st.frequency_response(L2, w), w)
+            self._margins = {
+                "velocity_rad_s": self.v2,
+                "gain": self.gain,
+                "gain_margin": float(gm),
+                "phase_margin_deg": float(pm),
+                "phase_crossover_rad_s": float(wpc),
+                "gain_crossover_rad_s": float(wgc),
+            }
+        return self._margins
+
+    @property
+    def binding_velocity(self) -> float:
+        """rad/s where the limit is reached."""
+        col = self.circle_sector if np.isfinite(self.circle_sector).any() else self.k_max
+        return float(self.velocities[int(np.argmin(col))])
+
+    def as_dict(self) -> dict:
+        return {
+            "point": self.point.as_dict(),
+            "label": self.point.label(),
+            "velocities_rad_s": self.velocities.tolist(),
+            "k_max": self.k_max.tolist(),
+            "open_loop_stable": self.open_loop_stable.tolist(),
+            "circle_sector": self.circle_sector.tolist(),
+            "circle_frequency_rad_s": self.circle_frequency.tolist(),
+            "below_v1_open_loop_stable": {f"{v:.6g}": ok for v, ok in self.below_v1.items()},
+            "limit": self.limit,
+            "certified": self.certified,
+        }
+
+
+@dataclass
+class Certificate:
+    """:func:`certify` over a grid of plants.
+
+    Attributes
+    ----------
+    apparatus : str
+    law : float or VdtgParameters
+        The gain law certified.
+    gain : float
+        Its largest gain: VGmax, or the constant ``K`` (N m s/rad).
+    margin : float
+        The gain factor ``m``: a plant is certified when ``m * gain <= limit``.
+    v1, v2, v3 : float
+        rad/s: ``[v1, v3]`` the velocities checked, ``v2`` where the margins are taken.
+    plants : list of PlantCertificate
+    robust : RobustGainLimit
+        :func:`robust_gain_limit` over every (plant, velocity) of the grid.
+    certified_gain : float
+        The largest gain certified on every plant with the margin: ``min limit / m``.
+    seconds : float
+    assumptions : str
+    """
+
+    apparatus: str
+    law: object
+    gain: float
+    margin: float
+    v1: float
+    v2: float
+    v3: float
+    plants: list
+    robust: RobustGainLimit
+    certified_gain: float
+    seconds: float
+    uncertainty: UncertaintySet
+    axis_values: dict
+    loops: PlantLoops | None = field(default=None, repr=False)
+    assumptions: str = (
+        "frozen-velocity linearisations at the middle of the angle range; for |v| >= v1 the "
+        "friction is viscous plus a constant Coulomb term; the VD-TG as any time-varying gain in "
+        "[0, VGmax] (circle criterion); quantisation, the force limit and the friction below v1 "
+        "outside the linear part"
+    )
+
+    @property
+    def certified(self) -> bool:
+        """Every plant of the grid certified."""
+        return all(p.certified for p in self.plants)
+
+    @property
+    def fraction_certified(self) -> float:
+        return float(np.mean([p.certified for p in self.plants]))
+
+    @property
+    def is_vdtg(self) -> bool:
+        return isinstance(self.law, VdtgParameters)
+
+    def worst(self) -> PlantCertificate:
+        """The plant with the smallest limit."""
+        return min(self.plants, key=lambda p: p.limit)
+
+    def binding(self) -> dict:
+        """Which mechanism binds, and where, from the computation.
+
+        ``worst``: the plant, velocity (rad/s) and frequency (rad/s, where ``Re L`` is smallest)
+        of the smallest limit; ``per_axis``: for each axis of the set, the smallest limit over
+        the grid with the axis held at each of its values (an axis whose values move it binds);
+        ``nominal_plant``: the limit on the apparatus itself and its frequency, where only the
+        unmodelled dynamics (if on) and the apparatus' own mismatch act.
+        """
+        w = self.worst()
+        i = int(np.argmin(w.circle_sector if self.is_vdtg else w.k_max))
+        per_axis = {}
+        for a in AXES:
+            vals = self.axis_values[a]
+            if len(vals) < 2:
+                continue
+            per_axis[a] = {
+                f"{v:g}": float(min(p.limit for p in self.plants if getattr(p.point, a) == v))
+                for v in vals
+            }
+        return {
+            "worst": {
+                "point": w.point.as_dict(),
+                "label": w.point.label(),
+                "limit": w.limit,
+                "velocity_rad_s": float(w.velocities[i]),
+                "frequency_rad_s": float(w.circle_frequency[i]),
+                "nyquist_rad_s": float(np.pi / 1e-3),
+            },
+            "per_axis": per_axis,
+        }
+
+    def summary(self) -> dict:
+        """A JSON-able summary (gains N m s/rad, velocities rad/s, frequencies rad/s)."""
+        law = dataclasses.asdict(self.law) if self.is_vdtg else {"constant_gain": float(self.law)}
+        return {
+            "apparatus": self.apparatus,
+            "law": law,
+            "gain": self.gain,
+            "margin": self.margin,
+            "v1": self.v1,
+            "v2": self.v2,
+            "v3": self.v3,
+            "n_plants": len(self.plants),
+            "n_velocities": len(self.plants[0].velocities),
+            "certified": self.certified,
+            "fraction_certified": self.fraction_certified,
+            "certified_gain": self.certified_gain,
+            "robust_k_max": self.robust.k_max,
+            "robust_sector": self.robust.sector,
+            "binding": self.binding(),
+            "margins_at_v2_worst_plant": self.worst().margins(),
+            "uncertainty": {a: getattr(self.uncertainty, a) for a in AXES},
+            "seconds": self.seconds,
+            "assumptions": self.assumptions,
+            "units": {"gain": "N m s/rad", "velocity": "rad/s", "frequency": "rad/s"},
+        }
+
+
+def certify(
+    apparatus: DoorApparatus,
+    gain_law=None,
+    uncertainty: UncertaintySet | None = None,
+    margin: float = 2.0,
+    *,
+    grid: int | Mapping[str, int] | None = None,
+    step: Mapping[str, float] | None = None,
+    velocities: int | Sequence[float] = FULL_VELOCITIES,
+    v1: float | None = None,
+    v3: float | None = None,
+    below_v1: Sequence[float] = (0.5, 0.9),
+    loops: PlantLoops | None = None,
+) -> Certificate:
+    """Certify a gain law on every plant of a grid over ``uncertainty``.
+
+    Parameters
+    ----------
+    apparatus : DoorApparatus
+        The nominal apparatus (its controller is kept on every plant).
+    gain_law : float or VdtgParameters, optional
+        A constant gain ``K`` (N m s/rad) or a VD-TG; default the apparatus' VD-TG.
+    uncertainty : UncertaintySet, optional
+        Default :class:`UncertaintySet` ``()`` (its stated default ranges).
+    margin : float
+        Gain factor ``m >= 1`` (default 2, 6 dB): a plant is certified when ``m VGmax`` is below
+        the circle criterion's sector at every velocity in ``[v1, v3]`` (a constant gain:
+        ``m K < K_max(v)``) and ``L`` is stable there.
+    grid, step
+        Points per continuous axis (:data:`FULL_GRID` by default) or the largest spacing per
+        axis (:meth:`UncertaintySet.axis_values`).
+    velocities : int or sequence
+        The velocities (rad/s) in ``[v1, v3]`` checked per plant, or how many (log-spaced).
+    v1, v3 : float, optional
+        rad/s; default the VD-TG's (for a constant gain: the apparatus' VD-TG's).
+    below_v1 : sequence of float
+        Fractions of ``v1`` where the open loop's stability at gain 0 is reported.
+    loops : PlantLoops, optional
+        Linearisations to reuse (from an earlier call on the same apparatus and set).
+    """
+    t0 = time.perf_counter()
+    unc = UncertaintySet() if uncertainty is None else uncertainty
+    m = in_range(margin, "certify: margin", 1.0)
+    law = _law(gain_law, apparatus)
+    vd = law if isinstance(law, VdtgParameters) else apparatus.controller.vdtg
+    v1 = vd.v1 if v1 is None else in_range(v1, "certify: v1", 0.0, lo_open=True, unit="rad/s")
+    v3 = vd.v3 if v3 is None else in_range(v3, "certify: v3", v1, lo_open=True, unit="rad/s")
+    v2 = vd.v2 if v1 < vd.v2 < v3 else math.sqrt(v1 * v3)
+    vs = (
+        velocity_grid(v1, v3, velocities)
+        if isinstance(velocities, int | np.integer)
+        else np.asarray(sorted(float(v) for v in velocities))
+    )
+    if not (vs.size and np.all(vs >= v1 * (1 - 1e-12)) and np.all(vs <= v3 * (1 + 1e-12))):
+        raise ValueError(f"certify: velocities must lie in [v1, v3] = [{v1:g}, {v3:g}] rad/s")
+    if loops is None or loops.apparatus is not apparatus or loops.uncertainty != unc:
+        loops = PlantLoops(apparatus, unc)
+    vals = unc.axis_values(FULL_GRID if grid is None else grid, step)
+    points = unc.grid(FULL_GRID if grid is None else grid, step)
+    pairs = [(p, float(v)) for p in points for v in vs]
+    robust = robust_gain_limit(lambda pv: loops.loop(*pv), pairs, m, cache=loops._limits)
+    lim_of = dict(zip(pairs, robust.limits, strict=True))
+    gain = law.vg_max if isinstance(law, VdtgParameters) else float(law)
+    plants = []
+    for p in points:
+        rows = [lim_of[(p, float(v))] for v in vs]
+        k = np.asarray([r.k_max for r in rows])
+        ol = np.asarray([r.open_loop_stable for r in rows])
+        cs = np.asarray([r.circle_sector for r in rows])
+        cf = np.asarray([r.circle_frequency for r in rows])
+        below = {}
+        for frac in below_v1:
+            v = float(frac) * v1
+            below[v] = bool(st.is_stable(loops.loop(p, v)))
+        limit = float(np.min(cs) if isinstance(law, VdtgParameters) else np.min(k))
+        plants.append(
+            PlantCertificate(
+                p, vs, k, ol, cs, cf, below, limit, bool(ol.all() and m * gain <= limit),
+                float(gain), float(v2), loops,
+            )
+        )  # fmt: skip
+    cert_gain = float(min(pl.limit for pl in plants) / m)
+    return Certificate(
+        apparatus.name, law, float(gain), m, float(v1), float(v2), float(v3), plants, robust,
+        cert_gain, time.perf_counter() - t0, unc, vals, loops,
+    )  # fmt: skip
+
+
+def certified_vg_max(
+    apparatus: DoorApparatus,
+    velocities: tuple[float, float, float],
+    uncertainty: UncertaintySet | None = None,
+    margin: float = 2.0,
+    grid: int | Mapping[str, int] | None = None,
+    *,
+    step: Mapping[str, float] | None = None,
+    n_velocities: int = FULL_VELOCITIES,
+    loops: PlantLoops | None = None,
+) -> tuple[float, Certificate]:
+    """The largest VD-TGmax certified over the grid for ``(v1, v2, v3)`` (rad/s) and ``margin``.
+
+    ``VGmax = min over plants and v in [v1, v3] of circle_sector / margin``: with it every plant
+    of the grid is certified (the sector certificate does not depend on ``v2``; ``v2`` sets only
+    where the margins are reported). Returns ``(VGmax in N m s/rad, the Certificate at it)``.
+    """
+    v1, v2, v3 = (float(v) for v in velocities)
+    probe = VdtgParameters(vg_max=1.0, v1=v1, v2=v2, v3=v3)
+    c0 = certify(
+        apparatus, probe, uncertainty, margin, grid=grid, step=step, velocities=n_velocities,
+        loops=loops,
+    )  # fmt: skip
+    vg = c0.certified_gain
+    if not (np.isfinite(vg) and vg > 0):
+        raise ValueError(
+            f"certified_vg_max: no VD-TG is certified on {apparatus.name!r} over the set (the "
+            f"smallest sector is {vg * c0.margin:g}; some open loop is unstable in [v1, v3])"
+        )
+    # the same grid again at VGmax (linearisations and limits reused): margins at v2 with it
+    vg *= 1 - 1e-9  # just inside the bound, so that the worst plant is certified
+    law = VdtgParameters(vg_max=vg, v1=v1, v2=v2, v3=v3)
+    cert = certify(
+        apparatus, law, uncertainty, margin, grid=grid, step=step, velocities=n_velocities,
+        loops=c0.loops,
+    )  # fmt: skip
+    return vg, cert
