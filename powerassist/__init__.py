@@ -19,6 +19,9 @@ linearize(system, context, inputs=..., outputs=..., period=None)
 open_loop(diagram_or_factory, at="path/to/system.port", ...)
     The loop transfer where a connection is cut, with margins, disk margins, the circle
     criterion and describing functions (:mod:`powerassist.analysis.loops`).
+certify, certified_vg_max, design_vdtg, robust_gain_limit, UncertaintySet, SafetyLimit
+    Robust stability over an uncertainty set of plants and the systematic VD-TG design
+    (:mod:`powerassist.analysis.design`).
 """
 
 from importlib.metadata import PackageNotFoundError, version
@@ -28,7 +31,19 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0+unknown"
 
-__all__ = ["__version__", "linearize", "open_loop"]
+#: Lazy exports of powerassist.analysis.design (issue #11).
+_DESIGN = (
+    "certify",
+    "certified_vg_max",
+    "design_vdtg",
+    "robust_gain_limit",
+    "UncertaintySet",
+    "UncertaintyPoint",
+    "SafetyLimit",
+    "compare_with_thesis",
+)
+
+__all__ = ["__version__", "linearize", "open_loop", *_DESIGN]
 
 
 def __getattr__(name):  # lazy: importing powerassist does not import pydrake
@@ -40,4 +55,8 @@ def __getattr__(name):  # lazy: importing powerassist does not import pydrake
         from powerassist.analysis.loops import open_loop
 
         return open_loop
+    if name in _DESIGN:
+        from powerassist.analysis import design
+
+        return getattr(design, name)
     raise AttributeError(f"module 'powerassist' has no attribute {name!r}")

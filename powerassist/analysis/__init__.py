@@ -10,5 +10,8 @@
   criterion and describing functions on any ``L``;
 - :mod:`~powerassist.analysis.fmu_cosimulation`: a Co-Simulation FMU's step, linearised;
 - :mod:`~powerassist.analysis.fspac_analysis`: the FSPAC stability analysis and its figures
-  (``powerassist analyze fspac``, the ``fspac_stability`` study).
+  (``powerassist analyze fspac``, the ``fspac_stability`` study);
+- :mod:`~powerassist.analysis.design`: robust stability over an uncertainty set of plants
+  (``robust_gain_limit`` for any loop, ``certify``, ``certified_vg_max``) and the systematic
+  VD-TG design (``design_vdtg``, ``compare_with_thesis``).
 """

@@ -681,6 +681,7 @@ class Certificate:
     uncertainty: UncertaintySet
     axis_values: dict
     loops: PlantLoops | None = field(default=None, repr=False)
+    nominal_inertia_ratio: float = 1.0
     assumptions: str = (
         "frozen-velocity linearisations at the middle of the angle range; for |v| >= v1 the "
         "friction is viscous plus a constant Coulomb term; the VD-TG as any time-varying gain in "
@@ -711,8 +712,9 @@ class Certificate:
         ``worst``: the plant, velocity (rad/s) and frequency (rad/s, where ``Re L`` is smallest)
         of the smallest limit; ``per_axis``: for each axis of the set, the smallest limit over
         the grid with the axis held at each of its values (an axis whose values move it binds);
-        ``nominal_plant``: the limit on the apparatus itself and its frequency, where only the
-        unmodelled dynamics (if on) and the apparatus' own mismatch act.
+        ``mismatch_free_plants``: the limit, velocity and frequency on the plants of the grid
+        nearest the apparatus' own inertia ratio and friction scale 1 (one per value of the
+        unmodelled dynamics), where only those act.
         """
         w = self.worst()
         i = int(np.argmin(w.circle_sector if self.is_vdtg else w.k_max))
@@ -725,7 +727,27 @@ class Certificate:
                 f"{v:g}": float(min(p.limit for p in self.plants if getattr(p.point, a) == v))
                 for v in vals
             }
+        # the plants without mismatch (the grid values nearest the apparatus' own inertia
+        # ratio and friction scale 1): where only the unmodelled dynamics act
+        own = {}
+        for a, target in (("inertia_ratio", self.nominal_inertia_ratio), ("friction_scale", 1.0)):
+            vals = [v for v in self.axis_values[a] if v is not None]
+            if vals:
+                own[a] = min(vals, key=lambda v, t=target: abs(v - t))
+        free = [p for p in self.plants if all(getattr(p.point, a) == v for a, v in own.items())]
+        mismatch_free = []
+        for p in free:
+            j = int(np.argmin(p.circle_sector if self.is_vdtg else p.k_max))
+            mismatch_free.append(
+                {
+                    "label": p.point.label(),
+                    "limit": p.limit,
+                    "velocity_rad_s": float(p.velocities[j]),
+                    "frequency_rad_s": float(p.circle_frequency[j]),
+                }
+            )
         return {
+            "mismatch_free_plants": mismatch_free,
             "worst": {
                 "point": w.point.as_dict(),
                 "label": w.point.label(),
@@ -848,7 +870,7 @@ def certify(
     cert_gain = float(min(pl.limit for pl in plants) / m)
     return Certificate(
         apparatus.name, law, float(gain), m, float(v1), float(v2), float(v3), plants, robust,
-        cert_gain, time.perf_counter() - t0, unc, vals, loops,
+        cert_gain, time.perf_counter() - t0, unc, vals, loops, inertia_ratio(apparatus),
     )  # fmt: skip
 
 
@@ -889,3 +911,436 @@ def certified_vg_max(
         loops=c0.loops,
     )  # fmt: skip
     return vg, cert
+
+
+# --------------------------------------------------------------------------------------------
+# The systematic design: v1 from friction, v3 from a safety limit, VGmax certified, v2 optimal
+# --------------------------------------------------------------------------------------------
+
+
+def _friction_points(uncertainty: UncertaintySet | None) -> list[UncertaintyPoint]:
+    """The friction scales of the set (its two ends and 1, or the fixed value; None if off)."""
+    fs = None if uncertainty is None else uncertainty.friction_scale
+    scales = [None] if fs is None else sorted({fs[0], fs[1]})
+    return [UncertaintyPoint(friction_scale=s) for s in scales]
+
+
+def friction_nonlinearity(
+    apparatus: DoorApparatus,
+    velocity,
+    uncertainty: UncertaintySet | None = None,
+    n_angles: int = 61,
+) -> np.ndarray:
+    """How far the drive friction is from linear-plus-Coulomb at door velocity ``velocity``.
+
+    ``max over h, s of |F_f(h v) - (b h v + F_c sign(h v))| / F_c`` (dimensionless), with
+    ``F_f`` :func:`powerassist.systems.door.door_plant.friction_force` (viscous + Coulomb +
+    Stribeck, tanh-regularised) of the plant scaled by each friction scale ``s`` of
+    ``uncertainty`` (:meth:`UncertaintySet.apply`), and ``h = ds/dtheta`` over ``n_angles``
+    angles of the plant's whole usable range ``angle_range_deg`` (the door can be anywhere in
+    it; the smallest ``|h|`` gives the slowest slider). Vectorised over ``velocity`` (rad/s).
+    """
+    from powerassist.systems.door.door_plant import friction_force
+
+    v = np.abs(np.atleast_1d(np.asarray(velocity, dtype=float)))
+    unc = UncertaintySet.off() if uncertainty is None else uncertainty
+    dev = np.zeros_like(v)
+    for pt in _friction_points(uncertainty):
+        app = unc.apply(apparatus, pt) if pt.friction_scale is not None else apparatus
+        p, f = app.plant, app.plant.friction
+        th = np.radians(np.linspace(*p.angle_range_deg, n_angles))
+        h = np.abs(np.asarray(p.linkage.transmission_ratio(th), dtype=float))
+        u = h[:, None] * v[None, :]  # slider velocity, m/s (>= 0)
+        lin = f.viscous * u + f.coulomb * np.sign(u)
+        dev = np.maximum(dev, np.max(np.abs(friction_force(u, f) - lin), axis=0) / f.coulomb)
+    return dev
+
+
+def linear_friction_velocity(
+    apparatus: DoorApparatus,
+    tolerance: float = 0.05,
+    uncertainty: UncertaintySet | None = None,
+    v_max: float = 10.0,
+) -> float:
+    """``v1``: the smallest door velocity (rad/s) above which friction is linear within ``tolerance``.
+
+    Thesis Sec. 3.2: "The velocity at which the friction function in respect to the velocity
+    becomes linear is v1". Here: the smallest ``v1`` with :func:`friction_nonlinearity`
+    ``<= tolerance`` at every ``|v|`` in ``[v1, v_max]`` (the Stribeck term and the tanh
+    regularisation decayed to ``tolerance * F_c``), over the friction scales of
+    ``uncertainty`` and the whole angle range. Default tolerance 5 % of the Coulomb force
+    (an assumption: below the friction's own run-to-run spread on a real guide).
+    """
+    tol = in_range(tolerance, "linear_friction_velocity: tolerance", 0.0, 1.0, lo_open=True)
+    vs = np.geomspace(1e-7, v_max, 4001)
+    bad = friction_nonlinearity(apparatus, vs, uncertainty) > tol
+    if not bad.any():
+        return float(vs[0])
+    i = int(np.nonzero(bad)[0][-1])
+    if i == len(vs) - 1:
+        raise ValueError(
+            f"linear_friction_velocity: friction of {apparatus.name!r} is not linear within "
+            f"{tol:g} F_c below {v_max:g} rad/s"
+        )
+    lo, hi = float(vs[i]), float(vs[i + 1])
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if friction_nonlinearity(apparatus, mid, uncertainty)[0] > tol:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+#: ANSI/BHMA A156.19-1997 Sec. 4.5 (low-energy power-operated swinging doors): 1.25 lbf ft.
+DOOR_KINETIC_ENERGY_LIMIT = 1.25 * 4.4482216152605 * 0.3048  # J (= 1.695 J)
+
+
+@dataclass(frozen=True)
+class SafetyLimit:
+    """The largest safe door speed, ``v3`` (thesis Sec. 3.2: "a dangerous velocity, at which the
+    device does not have to operate").
+
+    Attributes
+    ----------
+    kinetic_energy : float or None
+        J: the door's kinetic energy ``J_total omega^2 / 2`` may not exceed it. Default
+        :data:`DOOR_KINETIC_ENERGY_LIMIT`, 1.69 J (ANSI/BHMA A156.19-1997 Sec. 4.5, low-energy
+        power-operated swinging doors; an assumption that a power-assist door should meet what
+        a low-energy automatic door must), with the largest inertia of the uncertainty set.
+    tip_speed : float or None
+        m/s at the door's tip (``door_length`` from the hinge), if given.
+
+    ``v3`` is the smallest of the limits given.
+    """
+
+    kinetic_energy: float | None = DOOR_KINETIC_ENERGY_LIMIT
+    tip_speed: float | None = None
+
+    def __post_init__(self):
+        if self.kinetic_energy is None and self.tip_speed is None:
+            raise ValueError("SafetyLimit: give kinetic_energy (J) or tip_speed (m/s), or both")
+        if self.kinetic_energy is not None:
+            in_range(self.kinetic_energy, "SafetyLimit.kinetic_energy", 0.0, lo_open=True, unit="J")
+        if self.tip_speed is not None:
+            in_range(self.tip_speed, "SafetyLimit.tip_speed", 0.0, lo_open=True, unit="m/s")
+
+    def max_velocity(
+        self, apparatus: DoorApparatus, uncertainty: UncertaintySet | None = None
+    ) -> float:
+        """``v3`` (rad/s) for ``apparatus`` over ``uncertainty``'s largest inertia ratio."""
+        out = []
+        if self.kinetic_energy is not None:
+            ir = None if uncertainty is None else uncertainty.inertia_ratio
+            app = apparatus
+            if ir is not None:
+                app = UncertaintySet.off().apply(apparatus, UncertaintyPoint(inertia_ratio=ir[1]))
+            p = app.plant
+            th = np.radians(np.linspace(*p.angle_range_deg, 61))
+            J = float(np.max(p.inertia(th)))
+            out.append(math.sqrt(2.0 * self.kinetic_energy / J))
+        if self.tip_speed is not None:
+            out.append(self.tip_speed / apparatus.plant.door_length)
+        return float(min(out))
+
+
+def with_vdtg(apparatus: DoorApparatus, vdtg: VdtgParameters) -> DoorApparatus:
+    """The apparatus with another VD-TG (everything else as it is)."""
+    return dataclasses.replace(
+        apparatus, controller=dataclasses.replace(apparatus.controller, vdtg=vdtg)
+    )
+
+
+def hand_runs(apparatus_list: Sequence[DoorApparatus], duration: float, strokes: int) -> list:
+    """Simulate each apparatus (VD-TG) under the first ``strokes`` strokes of its default hand
+    schedule with the Drake diagram (``make_fspac_door_diagram(app, "vdtg", "hand")`` and
+    ``simulate_fspac``); returns one signal dict per apparatus (``time`` s, ``hand_force`` N,
+    ``hand_contact``, ``hand_stroke_active``, ``door_velocity`` rad/s, ...)."""
+    from powerassist.diagrams.fspac_door import make_fspac_door_diagram, simulate_fspac
+    from powerassist.systems.door.hand_contact_input import default_hand_schedule
+
+    out = []
+    for app in apparatus_list:
+        full = default_hand_schedule(app.name)
+        hand = dataclasses.replace(full, strokes=full.strokes[:strokes])
+        out.append(
+            simulate_fspac(make_fspac_door_diagram(app, "vdtg", "hand", hand=hand), duration)
+        )
+    return out
+
+
+@dataclass(frozen=True)
+class HandEffort:
+    """The default assist objective: the user's effort to swing the door through a hand stroke.
+
+    ``cost = integral of F_hand(t)^2 dt`` (N^2 s) over ``duration`` s of the first ``strokes``
+    strokes of :func:`~powerassist.systems.door.hand_contact_input.default_hand_schedule` (a
+    push and a pull by default: 0.3-2.0 s and 2.7-4.0 s, thesis Sec. 4.2.1), ``F_hand`` the
+    contact force of the hand (a relaxed arm following a minimum-jerk stroke). Smaller is less
+    effort. ``simulate(apparatus_list, duration, strokes) -> list of signal dicts`` runs the
+    plants (default :func:`hand_runs`, the Drake diagram, ~3 s a run on this machine); another
+    runner (an ensemble) plugs in there, or pass your own objective to :func:`design_vdtg`.
+    """
+
+    duration: float = 4.0  # s
+    strokes: int = 2
+    simulate: Callable | None = None
+    name: str = "hand_effort_N2s"
+
+    def __call__(self, apparatus_list: Sequence[DoorApparatus]) -> np.ndarray:
+        run = hand_runs if self.simulate is None else self.simulate
+        logs = run(list(apparatus_list), self.duration, self.strokes)
+        return np.asarray([hand_effort(log) for log in logs])
+
+
+@dataclass(frozen=True)
+class ReferenceAssist:
+    """A simulation-free objective: minus the VD-TG's mean over the angle of a reference stroke.
+
+    ``cost = -integral VDTG(v_ref) v_ref dt / integral v_ref dt`` (N m s/rad) along a
+    minimum-jerk stroke of ``stroke_deg`` in ``duration`` s (default the low-friction door's
+    push, thesis Sec. 4.2.1 timing, 15 deg in 1.7 s). The assist torque is
+    ``VDTG(v) (v_m - v)``, so for a given velocity error the assist's work over the stroke is
+    ``(v_m - v) integral VDTG(v) dtheta``: the more of it, the less the user's own work (a
+    linear reading; :class:`HandEffort` simulates it). Cheap (no simulation), for quick designs
+    and tests.
+    """
+
+    stroke_deg: float = 15.0
+    duration: float = 1.7  # s
+    n: int = 400
+    name: str = "reference_assist_neg_angle_mean_gain"
+
+    def __call__(self, apparatus_list: Sequence[DoorApparatus]) -> np.ndarray:
+        from powerassist.systems.door.hand_contact_input import minimum_jerk
+        from powerassist.systems.fspac.velocity_dependent_triangular_gain import vdtg_gain
+
+        tau = (np.arange(self.n) + 0.5) / self.n
+        v = np.radians(self.stroke_deg) * minimum_jerk(tau)[1] / self.duration  # rad/s
+        return np.asarray(
+            [
+                -float(np.sum(vdtg_gain(v, a.controller.vdtg) * v) / np.sum(v))
+                for a in apparatus_list
+            ]
+        )
+
+
+def hand_effort(signals: Mapping[str, np.ndarray]) -> float:
+    """``integral of hand_force^2 dt`` (N^2 s) of one run (trapezoidal)."""
+    t = np.asarray(signals["time"], dtype=float)
+    F = np.asarray(signals["hand_force"], dtype=float)
+    return float(np.sum(0.5 * (F[1:] ** 2 + F[:-1] ** 2) * np.diff(t)))
+
+
+@dataclass
+class VdtgDesign:
+    """:func:`design_vdtg`'s result (rad/s and N m s/rad).
+
+    Attributes
+    ----------
+    v1, v2, v3, vg_max : float
+        The designed VD-TG.
+    params : VdtgParameters
+    certificate : Certificate
+        Of the designed VD-TG over the uncertainty set's grid (every plant certified).
+    v2_candidates, v2_costs : ndarray
+        Every ``v2`` tried in ``(v1, v3)`` (the grid and the refinement, sorted) and the
+        objective's costs there.
+    v2_at_edge : bool
+        The best grid candidate lay at an end of the grid (the objective did not bracket a
+        minimum; the refinement then searched towards that end).
+    friction_tolerance : float
+        ``v1``'s tolerance (fraction of the Coulomb force).
+    safety : SafetyLimit
+    objective : str
+    seconds : dict
+        Wall time of each step, s.
+    """
+
+    v1: float
+    v2: float
+    v3: float
+    vg_max: float
+    params: VdtgParameters
+    certificate: Certificate
+    v2_candidates: np.ndarray
+    v2_costs: np.ndarray
+    v2_at_edge: bool
+    friction_tolerance: float
+    safety: SafetyLimit
+    objective: str
+    margin: float
+    seconds: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return {
+            "v1": self.v1,
+            "v2": self.v2,
+            "v3": self.v3,
+            "vg_max": self.vg_max,
+            "margin": self.margin,
+            "friction_tolerance": self.friction_tolerance,
+            "safety": dataclasses.asdict(self.safety),
+            "objective": self.objective,
+            "v2_candidates": self.v2_candidates.tolist(),
+            "v2_costs": self.v2_costs.tolist(),
+            "v2_at_edge": self.v2_at_edge,
+            "certificate": self.certificate.summary(),
+            "seconds": self.seconds,
+            "units": {"velocity": "rad/s", "gain": "N m s/rad"},
+        }
+
+
+def _refine_min(objective, make, xs, ys, rounds: int, points: int):
+    """Shrink a bracket around the best point, ``points`` new evaluations (one batch) a round.
+
+    Each round evaluates ``points`` log-spaced values between the best point's neighbours (or
+    the end and its neighbour) and keeps every value; returns all ``(xs, ys)``, unsorted.
+    """
+    xs, ys = list(map(float, xs)), list(map(float, ys))
+    for _ in range(rounds):
+        order = np.argsort(xs)
+        sx, sy = np.asarray(xs)[order], np.asarray(ys)[order]
+        b = int(np.argmin(sy))
+        lo, hi = sx[max(b - 1, 0)], sx[min(b + 1, len(sx) - 1)]
+        new = np.geomspace(lo, hi, points + 2)[1:-1]
+        got = np.asarray(objective([make(x) for x in new]), dtype=float)
+        if got.shape != new.shape or not np.all(np.isfinite(got)):
+            raise ValueError(
+                f"design_vdtg: the objective must return {len(new)} finite costs; got {got!r}"
+            )
+        xs += new.tolist()
+        ys += got.tolist()
+    return np.asarray(xs), np.asarray(ys)
+
+
+def design_vdtg(
+    apparatus: DoorApparatus,
+    uncertainty: UncertaintySet | None = None,
+    margin: float = 2.0,
+    objective: Callable | None = None,
+    *,
+    friction_tolerance: float = 0.05,
+    safety: SafetyLimit | None = None,
+    n_v2: int = 6,
+    refine_rounds: int = 2,
+    refine_points: int = 3,
+    grid: int | Mapping[str, int] | None = None,
+    step: Mapping[str, float] | None = None,
+    n_velocities: int = FULL_VELOCITIES,
+    loops: PlantLoops | None = None,
+) -> VdtgDesign:
+    """A systematic VD-TG: ``(v1, v2, v3, VGmax)`` and its certificate.
+
+    1. ``v1`` = :func:`linear_friction_velocity` (friction linear within ``friction_tolerance``
+       of the Coulomb force over the set's friction scales and the angle range);
+    2. ``v3`` = ``safety.max_velocity`` (:class:`SafetyLimit`: the door's kinetic energy limit
+       of ANSI/BHMA A156.19 at the set's largest inertia, by default);
+    3. ``VGmax`` = :func:`certified_vg_max` for ``[v1, v3]`` and ``margin`` over the set's grid
+       (independent of ``v2``);
+    4. ``v2`` minimises ``objective(list of apparatus) -> costs`` over ``n_v2`` log-spaced
+       candidates in ``(v1, v3)``, each the apparatus with the VD-TG ``(v1, v2, v3, VGmax)``,
+       then ``refine_rounds`` rounds of ``refine_points`` candidates (one batch each) between
+       the best one's neighbours; ``v2`` is the best evaluated (its resolution: the grid's log
+       step times ``(2 / (refine_points + 1))^refine_rounds``). Default objective
+       :class:`HandEffort` (the user's effort, N^2 s).
+
+    The designed VD-TG is certified on every plant of the grid (``certificate``).
+    """
+    times = {}
+    t0 = time.perf_counter()
+    unc = UncertaintySet() if uncertainty is None else uncertainty
+    safety = SafetyLimit() if safety is None else safety
+    objective = HandEffort() if objective is None else objective
+    n_v2 = whole_number(n_v2, "design_vdtg: n_v2", lo=3)
+    v1 = linear_friction_velocity(apparatus, friction_tolerance, unc)
+    v3 = safety.max_velocity(apparatus, unc)
+    if not v3 > 2 * v1:
+        raise ValueError(
+            f"design_vdtg: v3 = {v3:g} rad/s from the safety limit is not above 2 v1 = {2 * v1:g}"
+        )
+    times["v1_v3"] = time.perf_counter() - t0
+    t = time.perf_counter()
+    vg, cert0 = certified_vg_max(
+        apparatus, (v1, math.sqrt(v1 * v3), v3), unc, margin, grid, step=step,
+        n_velocities=n_velocities, loops=loops,
+    )  # fmt: skip
+    times["vg_max"] = time.perf_counter() - t
+    t = time.perf_counter()
+    cands = np.geomspace(v1, v3, n_v2 + 2)[1:-1]
+
+    def make(v2):
+        return with_vdtg(apparatus, VdtgParameters(vg, v1, float(v2), v3))
+
+    costs = np.asarray(objective([make(v2) for v2 in cands]), dtype=float)
+    if costs.shape != cands.shape or not np.all(np.isfinite(costs)):
+        raise ValueError(
+            f"design_vdtg: the objective must return {len(cands)} finite costs; got {costs!r}"
+        )
+    edge = int(np.argmin(costs)) in (0, len(cands) - 1)
+    xs, ys = _refine_min(
+        objective, make, cands, costs,
+        whole_number(refine_rounds, "design_vdtg: refine_rounds", lo=0),
+        whole_number(refine_points, "design_vdtg: refine_points", lo=1),
+    )  # fmt: skip
+    order = np.argsort(xs)
+    xs, ys = xs[order], ys[order]
+    v2 = float(xs[int(np.argmin(ys))])
+    times["v2"] = time.perf_counter() - t
+    t = time.perf_counter()
+    params = VdtgParameters(vg, v1, v2, v3)
+    cert = certify(
+        apparatus, params, unc, margin, grid=grid, step=step, velocities=n_velocities,
+        loops=cert0.loops,
+    )  # fmt: skip
+    times["certificate"] = time.perf_counter() - t
+    times["total"] = time.perf_counter() - t0
+    name = getattr(objective, "name", getattr(objective, "__name__", type(objective).__name__))
+    return VdtgDesign(
+        v1, v2, v3, vg, params, cert, xs, ys, edge, float(friction_tolerance), safety,
+        str(name), float(margin), times,
+    )  # fmt: skip
+
+
+#: The thesis' rules of thumb (Sec. 3.2): v2 / v1 and VD-TGmax / P.
+RULE_V2_OVER_V1 = (8.0, 10.0)
+RULE_VGMAX_OVER_P = (1.4, 2.4)
+
+
+def compare_with_thesis(
+    design: VdtgDesign, apparatus: DoorApparatus, rel_tol: float = 0.25
+) -> dict:
+    """The designed VD-TG against the thesis' hand-tuned one and its rules of thumb.
+
+    The hand-tuned values are the apparatus' (thesis Tabs. 4.4, 4.6; the constant P gain of
+    Secs. 4.2.1-4.2.2). A parameter is "recovered" when the designed value is within
+    ``rel_tol`` (default 25 %) of the thesis'; a rule when the designed ratio lies in the
+    thesis' range (``v2/v1`` in 8-10, ``VGmax/P`` in 1.4-2.4).
+    """
+    tol = in_range(rel_tol, "compare_with_thesis: rel_tol", 0.0, lo_open=True)
+    th = apparatus.controller.vdtg
+    P = apparatus.controller.constant_gain
+    out = {"rel_tol": tol, "units": {"velocity": "rad/s", "gain": "N m s/rad"}}
+    for name, d, t in (
+        ("v1", design.v1, th.v1),
+        ("v2", design.v2, th.v2),
+        ("v3", design.v3, th.v3),
+        ("vg_max", design.vg_max, th.vg_max),
+    ):
+        out[name] = {
+            "designed": d,
+            "thesis": t,
+            "ratio": d / t,
+            "recovered": bool(abs(d / t - 1) <= tol),
+        }
+    for name, d, t, rng in (
+        ("v2_over_v1", design.v2 / design.v1, th.v2 / th.v1, RULE_V2_OVER_V1),
+        ("vg_max_over_p", design.vg_max / P, th.vg_max / P, RULE_VGMAX_OVER_P),
+    ):
+        out[name] = {
+            "designed": d,
+            "thesis_values": t,
+            "rule": list(rng),
+            "recovered": bool(rng[0] <= d <= rng[1]),
+        }
+    return out

@@ -1,0 +1,367 @@
+"""Robust certificate and systematic VD-TG design (powerassist.analysis.design, issue #11).
+
+Small grids (a few plants, two or three velocities) keep the module at a few seconds; the
+default grids' figures are measured by the lead's study, not here.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from powerassist.analysis import design as D
+from powerassist.analysis import stability as st
+from powerassist.systems.door.door_apparatus import HIGH_FRICTION, LOW_FRICTION
+from powerassist.systems.door.door_plant import friction_force
+from powerassist.systems.fspac.velocity_dependent_triangular_gain import VdtgParameters
+
+DT = 1e-3
+
+# ---------------------------------------------------------------------------------------------
+# (a) a toy loop whose robust gain limit is known in closed form, cut by the generic open_loop
+# ---------------------------------------------------------------------------------------------
+
+A_POLE = 0.5
+GAINS = (0.5, 0.875, 1.25, 1.625, 2.0)  # plant gains g of g / (z - a), a grid over [0.5, 2]
+
+
+def _toy_diagram(g: float):
+    """``y = g / (z - a) u`` closed by ``u = -y`` (a Gain of -1 named ``controller``)."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import Gain, LinearSystem
+
+    b = DiagramBuilder()
+    plant = b.AddNamedSystem(
+        "plant", LinearSystem([[A_POLE]], [[g]], [[1.0]], [[0.0]], time_period=DT)
+    )
+    ctl = b.AddNamedSystem("controller", Gain(-1.0, 1))
+    b.Connect(plant.get_output_port(), ctl.get_input_port())
+    b.Connect(ctl.get_output_port(), plant.get_input_port())
+    d = b.Build()
+    d.set_name(f"toy_g{g:g}")
+    return d
+
+
+@pytest.fixture(scope="module")
+def toy_loops():
+    from powerassist.analysis.loops import open_loop
+
+    return {g: open_loop(_toy_diagram(g), "controller.u0") for g in GAINS}
+
+
+def test_toy_loop_is_g_over_z_minus_a(toy_loops):
+    L = toy_loops[2.0].L
+    w = np.array([0.1, 100.0, np.pi / DT])
+    z = np.exp(1j * w * DT)
+    np.testing.assert_allclose(st.frequency_response(L, w), 2.0 / (z - A_POLE), rtol=1e-12)
+
+
+@pytest.mark.parametrize("margin", [1.0, 2.0])
+def test_robust_gain_limit_toy_closed_form(toy_loops, margin):
+    # closed loop pole a - K g: stable for K < (1 + a) / g; Re g/(e^jw - a) >= -g/(1 + a) (at
+    # z = -1): the circle criterion's sector is the same bound; over the set, g = g_hi binds
+    res = D.robust_gain_limit(lambda g: toy_loops[g], GAINS, margin)
+    exact = (1 + A_POLE) / max(GAINS) / margin
+    assert res.k_max == pytest.approx(exact, abs=1e-6)
+    assert res.sector == pytest.approx(exact, abs=1e-6)
+    assert res.points[res.worst_k_max] == max(GAINS) == res.points[res.worst_sector]
+    # the binding frequency is Nyquist, where the toy's Re L is smallest
+    assert res.limits[res.worst_sector].circle_frequency == pytest.approx(np.pi / DT)
+
+
+def test_robust_gain_limit_accepts_state_space_and_refuses_others(toy_loops):
+    res = D.robust_gain_limit(lambda g: toy_loops[g].L, [1.25], 1.0)
+    assert res.k_max == pytest.approx(1.5 / 1.25, abs=1e-6)
+    with pytest.raises(TypeError, match=r"control\.StateSpace"):
+        D.robust_gain_limit(lambda g: "not a loop", [1.25])
+    with pytest.raises(ValueError, match="margin"):
+        D.robust_gain_limit(lambda g: toy_loops[g], [1.25], 0.5)
+    with pytest.raises(ValueError, match="empty"):
+        D.robust_gain_limit(lambda g: toy_loops[g], [])
+
+
+# ---------------------------------------------------------------------------------------------
+# (c) the uncertainty set: validation, apply(), off axes
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"inertia_ratio": (1.2, 0.8)}, "inertia_ratio must be increasing"),
+        ({"inertia_ratio": (0.8, 1.0, 1.2)}, "range \\(lo, hi\\) of two numbers"),
+        ({"inertia_ratio": -1.0}, "inertia_ratio must be a finite number"),
+        ({"friction_scale": float("nan")}, "friction_scale must be a finite number"),
+        ({"friction_scale": "big"}, "friction_scale"),
+        ({"drive_time_constant": (0.0, 0.5)}, "drive_time_constant\\[1\\] must be .* s"),
+        ({"extra_delay_samples": -1}, "extra_delay_samples\\[0\\] must be >= 0"),
+        ({"extra_delay_samples": 1.5}, "extra_delay_samples"),
+        ({"extra_delay_samples": ()}, "must not be empty"),
+        ({"extra_delay_samples": (0, 20)}, "<= 10 samples"),
+    ],
+)
+def test_uncertainty_set_refuses_bad_axes(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        D.UncertaintySet(**kwargs)
+
+
+def test_grid_and_sample():
+    u = D.UncertaintySet(
+        inertia_ratio=(0.8, 1.2), friction_scale=1.0, drive_time_constant=None,
+        extra_delay_samples=(0, 2),
+    )  # fmt: skip
+    pts = u.grid(3)
+    assert len(pts) == 3 * 1 * 1 * 2
+    assert {p.inertia_ratio for p in pts} == {0.8, 1.0, 1.2}
+    assert all(p.drive_time_constant is None and p.friction_scale == 1.0 for p in pts)
+    assert u.active_axes == ("inertia_ratio", "extra_delay_samples")
+    # a step gives ceil(range / step) + 1 points, ends included
+    assert u.axis_values(step={"inertia_ratio": 0.15})["inertia_ratio"] == pytest.approx(
+        (0.8, 0.9333333, 1.0666667, 1.2)
+    )
+    s1, s2 = u.sample(50, seed=3), u.sample(50, seed=3)
+    assert s1 == s2 and all(u.contains(p) for p in s1)
+    assert {p.extra_delay_samples for p in s1} == {0, 2}
+    assert not u.contains(D.UncertaintyPoint(inertia_ratio=1.5, friction_scale=1.0))
+
+
+@pytest.mark.parametrize("app", [LOW_FRICTION, HIGH_FRICTION], ids=["low", "high"])
+def test_apply_maps_a_point_to_the_plant(app):
+    u = D.UncertaintySet()
+    pt = D.UncertaintyPoint(0.9, 0.7, 5e-4, 1)
+    a = u.apply(app, pt)
+    assert D.inertia_ratio(a) == pytest.approx(0.9, rel=1e-12)
+    f0, f = app.plant.friction, a.plant.friction
+    for name in ("viscous", "coulomb", "static"):
+        assert getattr(f, name) == pytest.approx(0.7 * getattr(f0, name), rel=1e-12)
+    assert (f.stribeck_velocity, f.smoothing_velocity) == (
+        f0.stribeck_velocity,
+        f0.smoothing_velocity,
+    )
+    assert a.plant.hinge_damping == pytest.approx(0.7 * app.plant.hinge_damping)
+    assert a.plant.drive_time_constant == 5e-4
+    assert a.controller.extra_delay_samples == 1
+    # the controller's nominal model is untouched (the mismatch is the point)
+    assert dataclasses.replace(a.controller, extra_delay_samples=0) == app.controller
+    assert a.plant.moving_mass == app.plant.moving_mass and a.plant.linkage == app.plant.linkage
+
+
+def test_off_axes_reproduce_the_apparatus_exactly():
+    off = D.UncertaintySet.off()
+    assert off.grid() == [D.UncertaintyPoint()]
+    assert off.apply(LOW_FRICTION, D.UncertaintyPoint()) is LOW_FRICTION
+    # a set with every axis off certifies the apparatus itself: K_max at v2 as fspac_loop's
+    from powerassist.diagrams.fspac_linearization import fspac_loop
+
+    v = LOW_FRICTION.controller.vdtg
+    cert = D.certify(LOW_FRICTION, None, off, 2.0, velocities=[v.v1, v.v2], below_v1=())
+    k_ref, _ = st.stable_gain_limit(fspac_loop(LOW_FRICTION, v.v2, with_vdtg=False).L)
+    assert cert.plants[0].k_max[1] == k_ref
+
+
+def test_apply_refuses_an_impossible_inertia():
+    # the drive alone reflects m h^2: a ratio below it would need a negative door inertia
+    with pytest.raises(ValueError, match=r"inertia_ratio .* door inertia"):
+        D.UncertaintySet().apply(HIGH_FRICTION, D.UncertaintyPoint(inertia_ratio=0.1))
+    with pytest.raises(TypeError, match="UncertaintyPoint"):
+        D.UncertaintySet().apply(LOW_FRICTION, (1.0, 1.0))
+
+
+# ---------------------------------------------------------------------------------------------
+# The FSPAC certificate on a small grid (module fixture: 4 plants x 2 velocities)
+# ---------------------------------------------------------------------------------------------
+
+SMALL = D.UncertaintySet(
+    inertia_ratio=(0.8, 1.2), friction_scale=(0.6, 1.4), drive_time_constant=None,
+    extra_delay_samples=None,
+)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def low_cert():
+    v = LOW_FRICTION.controller.vdtg
+    return D.certified_vg_max(LOW_FRICTION, (v.v1, v.v2, v.v3), SMALL, 2.0, grid=2, n_velocities=2)
+
+
+def test_certified_vg_max_is_the_smallest_sector_over_the_margin(low_cert):
+    vg, cert = low_cert
+    sectors = np.concatenate([p.circle_sector for p in cert.plants])
+    assert vg == pytest.approx(np.min(sectors) / 2.0, rel=1e-8)
+    assert cert.certified and cert.fraction_certified == 1.0
+    assert len(cert.plants) == 4 and cert.plants[0].velocities.size == 2
+    # the circle sector never exceeds K_max (a constant gain is one of the time-varying ones)
+    kmax = np.concatenate([p.k_max for p in cert.plants])
+    assert np.all(sectors <= kmax * (1 + 1e-6))
+    # a VD-TG above it is not certified on the worst plant
+    worst = cert.worst()
+    law = VdtgParameters(vg * 1.01, cert.v1, cert.v2, cert.v3)
+    over = D.certify(LOW_FRICTION, law, SMALL, 2.0, grid=2, velocities=2, loops=cert.loops)
+    assert not over.certified
+    assert not next(p for p in over.plants if p.point == worst.point).certified
+
+
+def test_mismatch_binds_at_low_frequency(low_cert):
+    # the worst plant is a mismatched one (lowest inertia ratio), its Re L minimum far below
+    # the Nyquist frequency (3142 rad/s): the observers' model error, not a delay
+    _, cert = low_cert
+    b = cert.binding()
+    assert b["worst"]["point"]["inertia_ratio"] == 0.8
+    assert b["worst"]["frequency_rad_s"] < 50.0
+    assert b["per_axis"]["inertia_ratio"]["0.8"] < b["per_axis"]["inertia_ratio"]["1.2"]
+
+
+def test_margins_at_v2_use_the_law_gain(low_cert):
+    vg, cert = low_cert
+    m = cert.worst().margins()
+    assert m["gain"] == pytest.approx(vg) and m["velocity_rad_s"] == cert.v2
+    # a gain margin of VGmax L can not exceed K_max(v2) / VGmax
+    L2 = cert.loops.loop(cert.worst().point, cert.v2)
+    assert m["gain_margin"] * vg <= st.stable_gain_limit(L2)[0] * (1 + 1e-3)
+
+
+def test_constant_gain_certificate_uses_k_max(low_cert):
+    _, cert = low_cert
+    K = LOW_FRICTION.controller.constant_gain
+    c = D.certify(LOW_FRICTION, K, SMALL, 2.0, grid=2, velocities=2, loops=cert.loops)
+    assert c.certified_gain == pytest.approx(min(p.k_max.min() for p in c.plants) / 2.0)
+    assert c.certified == (2.0 * K <= min(p.k_max.min() for p in c.plants))
+
+
+# (e) certified plants' closed loops at VGmax: every eigenvalue inside the unit circle
+def test_certified_plants_closed_loops_stable_at_vg_max(low_cert):
+    vg, cert = low_cert
+    n = 0
+    for p in cert.plants:
+        assert p.certified
+        for v in p.velocities:
+            L = cert.loops.loop(p.point, v)
+            for K in (vg, cert.margin * vg * (1 - 1e-6)):
+                assert np.max(np.abs(np.linalg.eigvals(st.closed_loop_matrix(L, K)))) < 1.0
+                n += 1
+    assert n == 2 * 4 * 2
+
+
+# (b) grid density: halving the step of the inertia axis changes the certified VGmax by less
+# than 1 % (measured: 0 on this set, the bound sits at a corner of the grid; stated tolerance)
+GRID_DENSITY_RTOL = 0.01
+
+
+def test_certified_vg_max_stable_to_grid_density():
+    u = D.UncertaintySet(inertia_ratio=(0.8, 1.2), friction_scale=None,
+                         drive_time_constant=None, extra_delay_samples=None)  # fmt: skip
+    v = LOW_FRICTION.controller.vdtg
+    loops = D.PlantLoops(LOW_FRICTION, u)
+    coarse, _ = D.certified_vg_max(
+        LOW_FRICTION, (v.v1, v.v2, v.v3), u, 2.0, step={"inertia_ratio": 0.2},
+        n_velocities=2, loops=loops,
+    )  # fmt: skip
+    fine, _ = D.certified_vg_max(
+        LOW_FRICTION, (v.v1, v.v2, v.v3), u, 2.0, step={"inertia_ratio": 0.1},
+        n_velocities=2, loops=loops,
+    )  # fmt: skip
+    assert fine <= coarse * (1 + 1e-12)  # a finer grid only adds plants
+    assert abs(fine - coarse) <= GRID_DENSITY_RTOL * coarse
+
+
+# ---------------------------------------------------------------------------------------------
+# (d) v1 from the friction model; v3 from the safety limit; the design
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("app", [LOW_FRICTION, HIGH_FRICTION], ids=["low", "high"])
+def test_v1_is_where_friction_becomes_linear(app):
+    tol = 0.05
+    u = D.UncertaintySet(friction_scale=(0.5, 1.5))
+    v1 = D.linear_friction_velocity(app, tol, u)
+    # the friction function itself, at the slowest slider (smallest |h| of the angle range)
+    p = app.plant
+    th = np.radians(np.linspace(*p.angle_range_deg, 61))
+    h = np.min(np.abs(p.linkage.transmission_ratio(th)))
+    f = p.friction
+
+    def dev(v):
+        x = h * v
+        return abs(float(friction_force(x, f)) - (f.viscous * x + f.coulomb)) / f.coulomb
+
+    assert dev(0.99 * v1) > tol >= dev(1.01 * v1)
+    assert dev(1.01 * v1) > 0.8 * tol  # just above: close to the tolerance, not far past it
+    # the friction scale multiplies F_c, F_s and b alike: v1 does not move with it
+    assert D.linear_friction_velocity(app, tol, None) == pytest.approx(v1, rel=1e-9)
+
+
+def test_v1_refuses_a_bad_tolerance():
+    with pytest.raises(ValueError, match="tolerance"):
+        D.linear_friction_velocity(LOW_FRICTION, 0.0)
+
+
+def test_v3_from_the_kinetic_energy_limit():
+    u = D.UncertaintySet(inertia_ratio=(0.8, 1.2))
+    v3 = D.SafetyLimit().max_velocity(LOW_FRICTION, u)
+    big = u.apply(LOW_FRICTION, D.UncertaintyPoint(inertia_ratio=1.2)).plant
+    th = np.radians(np.linspace(*big.angle_range_deg, 61))
+    J = float(np.max(big.inertia(th)))
+    assert 0.5 * J * v3**2 == pytest.approx(D.DOOR_KINETIC_ENERGY_LIMIT, rel=1e-12)
+    assert D.DOOR_KINETIC_ENERGY_LIMIT == pytest.approx(1.69, abs=0.01)  # A156.19 Sec. 4.5
+    tip = D.SafetyLimit(kinetic_energy=None, tip_speed=0.25).max_velocity(LOW_FRICTION)
+    assert tip == pytest.approx(0.25 / LOW_FRICTION.plant.door_length)
+    with pytest.raises(ValueError, match="kinetic_energy"):
+        D.SafetyLimit(kinetic_energy=None, tip_speed=None)
+
+
+@pytest.fixture(scope="module")
+def designs():
+    """The design on the small set with the simulation-free objective, at two v2 densities."""
+    out = {}
+    loops = D.PlantLoops(LOW_FRICTION, SMALL)
+    for n in (6, 11):
+        out[n] = D.design_vdtg(
+            LOW_FRICTION, SMALL, 2.0, D.ReferenceAssist(), n_v2=n, refine_rounds=6,
+            refine_points=3, grid=2, n_velocities=2, loops=loops,
+        )  # fmt: skip
+    return out
+
+
+def test_design_vdtg(designs, low_cert):
+    d = designs[6]
+    assert d.certificate.certified
+    assert d.v1 == pytest.approx(D.linear_friction_velocity(LOW_FRICTION, 0.05, SMALL))
+    assert d.v3 == pytest.approx(D.SafetyLimit().max_velocity(LOW_FRICTION, SMALL))
+    assert d.v1 < d.v2 < d.v3
+    assert not d.v2_at_edge
+    # VGmax is the certified one for the designed [v1, v3]
+    vg, _ = D.certified_vg_max(
+        LOW_FRICTION, (d.v1, d.v2, d.v3), SMALL, 2.0, grid=2, n_velocities=2,
+        loops=d.certificate.loops,
+    )  # fmt: skip
+    assert d.vg_max == pytest.approx(vg, rel=1e-9)
+    # the chosen v2 is the best evaluated, and no point of a dense scan is much better
+    cost = D.ReferenceAssist()([D.with_vdtg(LOW_FRICTION, d.params)])[0]
+    assert cost == np.min(d.v2_costs)
+    dense = np.geomspace(d.v1, d.v3, 402)[1:-1]
+    scan = D.ReferenceAssist()(
+        [D.with_vdtg(LOW_FRICTION, VdtgParameters(d.vg_max, d.v1, v, d.v3)) for v in dense]
+    )
+    assert cost <= np.min(scan) + 1e-3 * abs(np.min(scan))
+
+
+# (b) the designed v2 with the v2 grid step halved (log-spaced: 6 -> 11 candidates, then 6
+# refinement rounds of 3) moves by less than 2 % (the refinement's resolution: the grid's log
+# step 0.70 x 0.5^6 = 1.1 %; measured: 2e-16, both find the kink of the objective at 0.2085 rad/s)
+DESIGN_V2_RTOL = 0.02
+
+
+def test_design_stable_to_grid_density(designs):
+    a, b = designs[6], designs[11]
+    assert (a.v1, a.v3, a.vg_max) == (b.v1, b.v3, b.vg_max)
+    assert b.v2 == pytest.approx(a.v2, rel=DESIGN_V2_RTOL)
+
+
+def test_compare_with_thesis(designs):
+    d = designs[6]
+    cmp = D.compare_with_thesis(d, LOW_FRICTION)
+    assert cmp["v1"]["thesis"] == 0.005 and cmp["vg_max"]["thesis"] == 0.85  # thesis Tab. 4.4
+    assert cmp["v1"]["recovered"] == (abs(d.v1 / 0.005 - 1) <= 0.25)
+    assert cmp["v2_over_v1"]["designed"] == pytest.approx(d.v2 / d.v1)
+    assert cmp["v2_over_v1"]["thesis_values"] == pytest.approx(10.0)  # 0.05 / 0.005
+    assert cmp["vg_max_over_p"]["thesis_values"] == pytest.approx(0.85 / 0.6)
+    assert cmp["vg_max_over_p"]["recovered"] == (1.4 <= d.vg_max / 0.6 <= 2.4)
