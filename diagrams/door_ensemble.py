@@ -490,6 +490,26 @@ def _ensemble_serial(P, S, n_samples, rtol, atol, max_steps, quantize, trace_row
               F_log)  # fmt: skip
 
 
+@njit(cache=True)
+def _accelerations(theta, omega, force, tau, plant, fr, g, out):
+    for i in range(theta.shape[0]):
+        out[i] = door_acceleration_entry(theta[i], omega[i], force[i], tau[i], plant, fr, g)
+
+
+def compiled_door_acceleration(theta, omega, force, external_torque, params) -> np.ndarray:
+    """The compiled :func:`~powerassist.systems.door.door_plant.door_acceleration` (rad/s^2).
+
+    Float arrays of one shape (rad, rad/s, N, N m) and DoorPlantParameters; the kernel the
+    lanes integrate, exposed so that tests pin it to the Python function.
+    """
+    th, om, F, tau = (np.ascontiguousarray(x, dtype=float).ravel() for x in np.broadcast_arrays(
+        theta, omega, force, external_torque))  # fmt: skip
+    out = np.empty_like(th)
+    args = (plant_args(params), friction_args(params.friction), params.linkage.kernel_args())
+    _accelerations(th, om, F, tau, *args, out)
+    return out.reshape(np.shape(np.broadcast_arrays(theta, omega)[0]))
+
+
 # ---- Python side: packing, validation, results ------------------------------------------------
 def _pack_lane(app: DoorApparatus, gain: str, user: str, hand: HandParameters | None, theta0):
     pl, c = app.plant, app.controller
@@ -826,6 +846,7 @@ def warm_up() -> None:
     from powerassist.systems.door.door_apparatus import HIGH_FRICTION, LOW_FRICTION
 
     apps = [LOW_FRICTION, HIGH_FRICTION]
+    compiled_door_acceleration([1.0], [0.0], [1.0], [0.0], HIGH_FRICTION.plant)
     simulate_door_ensemble(apps, ["constant", "vdtg"], ["weight", "hand"], 0.01, traces=[0])
     simulate_door_ensemble(apps, ["vdtg", "constant"], ["hand", "weight"], 0.01, threads=1)
 
