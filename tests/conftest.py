@@ -1,7 +1,9 @@
 """Test configuration: Agg backend for matplotlib, hypothesis profiles, the shared study runs."""
 
 import contextlib
+import fcntl
 import io
+import json
 import os
 from pathlib import Path
 
@@ -34,6 +36,26 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.path.relative_to(root).as_posix() in SLOW_MODULES:
             item.add_marker(pytest.mark.slow)
+    if getattr(config.option, "loadgroup", False):  # a worker of make test's -n 2 --dist loadgroup
+        _group_for_workers(items)
+
+
+def _group_for_workers(items) -> None:
+    """Mark each test with the pytest-xdist group that sends it to one worker.
+
+    A test module is one group (its module-scoped fixtures are built once, as in a serial run),
+    and every module with a test that uses ``quick_runs`` joins the group ``quick_runs``: the
+    session's quick runs then happen on one worker, whose other tests need them too, while the
+    other worker runs the rest of the suite. A new study's tests join by using the fixture.
+    """
+    by_module = {}
+    for item in items:
+        by_module.setdefault(item.path, []).append(item)
+    for path, module_items in by_module.items():
+        shared = any("quick_runs" in item.fixturenames for item in module_items)
+        name = "quick_runs" if shared else path.as_posix()
+        for item in module_items:
+            item.add_marker(pytest.mark.xdist_group(name))
 
 
 class QuickRuns:
@@ -44,27 +66,43 @@ class QuickRuns:
     then the report) into one folder and every study test reads its results from there;
     otherwise each study a test asks for is run alone through the CLI's ``run_study`` (results
     and figures). Either way the study tests see what the command line wrote.
+
+    Under pytest-xdist (``make test``: ``-n 2``) the folder is shared by the session's workers
+    and each run happens under a file lock (in ``state``, beside the folder): the first worker
+    to need a run does it and records it done, the others wait and read what it wrote.
+    ``--dist loadgroup`` sends the tests that use the runs to one worker anyway.
     """
 
-    def __init__(self, out: Path, run_all: bool):
+    def __init__(self, out: Path, run_all: bool, state: Path):
         self.out = out
         self.want_all = run_all
-        self._all = None
-        self._done = set()
+        self._state = state
+        out.mkdir(parents=True, exist_ok=True)
+        state.mkdir(parents=True, exist_ok=True)
+
+    @contextlib.contextmanager
+    def _locked(self):
+        with open(self._state / "lock", "w") as fh:
+            fcntl.flock(fh, fcntl.LOCK_EX)  # one run at a time; released when the file closes
+            yield
 
     def run_all(self) -> tuple[int, str]:
         """``powerassist run all --quick --strict --out OUT``: its exit status and stdout."""
-        if self._all is None:
-            from powerassist.app.cli import main
+        record = self._state / "run_all.json"
+        with self._locked():
+            if not record.exists():
+                from powerassist.app.cli import main
+                from powerassist.studies import STUDY_MODULES
 
-            buf = io.StringIO()
-            with contextlib.redirect_stdout(buf):
-                code = main(["run", "all", "--quick", "--out", str(self.out), "--strict"])
-            self._all = (code, buf.getvalue())
-            from powerassist.studies import STUDY_MODULES
-
-            self._done |= {n for n in STUDY_MODULES if (self.out / n / "results.json").exists()}
-        return self._all
+                buf = io.StringIO()
+                with contextlib.redirect_stdout(buf):
+                    code = main(["run", "all", "--quick", "--out", str(self.out), "--strict"])
+                for name in STUDY_MODULES:
+                    if (self.out / name / "results.json").exists():
+                        (self._state / f"{name}.done").touch()
+                record.write_text(json.dumps([code, buf.getvalue()]))
+        code, stdout = json.loads(record.read_text())
+        return code, stdout
 
     def results(self, name: str):
         """The :class:`~powerassist.core.results.Results` of ``run NAME --quick`` (run once)."""
@@ -72,12 +110,13 @@ class QuickRuns:
 
         if self.want_all:
             self.run_all()
-        if name not in self._done:
-            from powerassist.app.cli import run_study
+        with self._locked():
+            if not (self._state / f"{name}.done").exists():
+                from powerassist.app.cli import run_study
 
-            with contextlib.redirect_stdout(io.StringIO()):
-                run_study(name, self.out, quick=True)
-            self._done.add(name)
+                with contextlib.redirect_stdout(io.StringIO()):
+                    run_study(name, self.out, quick=True)
+                (self._state / f"{name}.done").touch()
         return Results.load(self.out / name)
 
 
@@ -85,7 +124,11 @@ class QuickRuns:
 def quick_runs(request, tmp_path_factory) -> QuickRuns:
     """The session's :class:`QuickRuns` (one quick run per study, shared by every test)."""
     run_all = any("quick_run_all" in item.fixturenames for item in request.session.items)
-    return QuickRuns(tmp_path_factory.mktemp("quick_runs"), run_all)
+    if os.environ.get("PYTEST_XDIST_WORKER"):  # the session's folder holds each worker's own
+        base = tmp_path_factory.getbasetemp().parent
+        return QuickRuns(base / "quick_runs", run_all, base / "quick_runs.state")
+    out = tmp_path_factory.mktemp("quick_runs")
+    return QuickRuns(out, run_all, out.with_name(out.name + ".state"))
 
 
 @pytest.fixture(scope="session")

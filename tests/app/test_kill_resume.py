@@ -23,10 +23,10 @@ STUDY = "nlpdc_dynamic"
 
 
 @pytest.fixture(scope="module")
-def fresh(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fresh")
-    assert main(["run", STUDY, "--quick", "--out", str(out)]) == 0
-    return json.loads((out / STUDY / "results.json").read_text())
+def fresh(quick_runs):
+    """A fresh run's results.json: the session's ``run STUDY --quick`` (tests/conftest.py)."""
+    quick_runs.results(STUDY)
+    return json.loads((quick_runs.out / STUDY / "results.json").read_text())
 
 
 def test_sigterm_keeps_the_store_finishes_the_log_and_resume_matches(tmp_path, fresh, capsys):
