@@ -624,8 +624,8 @@ class PlantCertificate:
 
     @property
     def binding_velocity(self) -> float:
-        """rad/s where the limit is reached."""
-        col = self.circle_sector if np.isfinite(self.circle_sector).any() else self.k_max
+        """rad/s where the limit is reached (the circle sector's for a VD-TG, else K_max's)."""
+        col = self.circle_sector if np.any(self.circle_sector == self.limit) else self.k_max
         return float(self.velocities[int(np.argmin(col))])
 
     def as_dict(self) -> dict:
@@ -754,7 +754,7 @@ class Certificate:
                 "limit": w.limit,
                 "velocity_rad_s": float(w.velocities[i]),
                 "frequency_rad_s": float(w.circle_frequency[i]),
-                "nyquist_rad_s": float(np.pi / 1e-3),
+                "nyquist_rad_s": float(np.pi / self.loops.apparatus.controller.sample_period),
             },
             "per_axis": per_axis,
         }
@@ -874,6 +874,49 @@ def certify(
     )  # fmt: skip
 
 
+def mechanism_limits(
+    apparatus: DoorApparatus,
+    uncertainty: UncertaintySet | None = None,
+    margin: float = 2.0,
+    *,
+    grid: int | Mapping[str, int] | None = None,
+    velocities: int | Sequence[float] = FULL_VELOCITIES,
+    v1: float | None = None,
+    v3: float | None = None,
+) -> dict:
+    """Which mechanism binds: the VD-TG sector certificate with one axis of the set on at a time.
+
+    For each active axis of ``uncertainty`` (the others off: the apparatus' own values), and for
+    the apparatus alone: the smallest circle-criterion sector over ``[v1, v3]`` divided by
+    ``margin`` (N m s/rad), the plant and velocity (rad/s) where it is reached and the frequency
+    (rad/s) of the minimum of ``Re L`` there (low: the observers' model mismatch; near the
+    Nyquist frequency ``pi / T``: a delay or lag). The grid of each axis is that of
+    :func:`certify`.
+    """
+    unc = UncertaintySet() if uncertainty is None else uncertainty
+    off = {a: None for a in AXES}
+    sets = {"apparatus_alone": UncertaintySet(**off)}
+    for a in unc.active_axes:
+        sets[a] = UncertaintySet(**{**off, a: getattr(unc, a)})
+    out = {}
+    for name, u in sets.items():
+        c = certify(
+            apparatus, None, u, margin, grid=grid, velocities=velocities, v1=v1, v3=v3,
+            below_v1=(),
+        )  # fmt: skip
+        b = c.binding()["worst"]
+        out[name] = {
+            "certified_gain": c.certified_gain,
+            "worst": b["label"],
+            "velocity_rad_s": b["velocity_rad_s"],
+            "frequency_rad_s": b["frequency_rad_s"],
+            "axis_values": list(c.axis_values[name]) if name in AXES else None,
+        }
+    out["nyquist_rad_s"] = float(np.pi / apparatus.controller.sample_period)
+    out["units"] = {"certified_gain": "N m s/rad", "velocity": "rad/s", "frequency": "rad/s"}
+    return out
+
+
 def certified_vg_max(
     apparatus: DoorApparatus,
     velocities: tuple[float, float, float],
@@ -930,21 +973,28 @@ def friction_nonlinearity(
     velocity,
     uncertainty: UncertaintySet | None = None,
     n_angles: int = 61,
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray]:
     """How far the drive friction is from linear-plus-Coulomb at door velocity ``velocity``.
 
-    ``max over h, s of |F_f(h v) - (b h v + F_c sign(h v))| / F_c`` (dimensionless), with
-    ``F_f`` :func:`powerassist.systems.door.door_plant.friction_force` (viscous + Coulomb +
-    Stribeck, tanh-regularised) of the plant scaled by each friction scale ``s`` of
-    ``uncertainty`` (:meth:`UncertaintySet.apply`), and ``h = ds/dtheta`` over ``n_angles``
-    angles of the plant's whole usable range ``angle_range_deg`` (the door can be anywhere in
-    it; the smallest ``|h|`` gives the slowest slider). Vectorised over ``velocity`` (rad/s).
+    Returns ``(force, slope)``, dimensionless, vectorised over ``velocity`` (rad/s):
+
+    - ``force = max |F_f(u) - (b u + F_c sign u)| / F_c``,
+    - ``slope = max |dF_f/du (u) - b| / b`` (the incremental damping a linearisation sees),
+
+    at slider velocity ``u = h v``, with ``F_f``
+    :func:`powerassist.systems.door.door_plant.friction_force` (viscous + Coulomb + Stribeck,
+    tanh-regularised; the slope by central differences, relative step 1e-6) of the plant scaled
+    by each friction scale of ``uncertainty`` (:meth:`UncertaintySet.apply`), and
+    ``h = ds/dtheta`` over ``n_angles`` angles of the plant's whole usable range
+    ``angle_range_deg`` (the door can be anywhere in it; the smallest ``|h|`` is the slowest
+    slider).
     """
     from powerassist.systems.door.door_plant import friction_force
 
     v = np.abs(np.atleast_1d(np.asarray(velocity, dtype=float)))
     unc = UncertaintySet.off() if uncertainty is None else uncertainty
     dev = np.zeros_like(v)
+    sdev = np.zeros_like(v)
     for pt in _friction_points(uncertainty):
         app = unc.apply(apparatus, pt) if pt.friction_scale is not None else apparatus
         p, f = app.plant, app.plant.friction
@@ -953,7 +1003,10 @@ def friction_nonlinearity(
         u = h[:, None] * v[None, :]  # slider velocity, m/s (>= 0)
         lin = f.viscous * u + f.coulomb * np.sign(u)
         dev = np.maximum(dev, np.max(np.abs(friction_force(u, f) - lin), axis=0) / f.coulomb)
-    return dev
+        du = 1e-6 * np.maximum(u, 1e-9)
+        slope = (friction_force(u + du, f) - friction_force(u - du, f)) / (2 * du)
+        sdev = np.maximum(sdev, np.max(np.abs(slope - f.viscous), axis=0) / f.viscous)
+    return dev, sdev
 
 
 def linear_friction_velocity(
@@ -961,31 +1014,43 @@ def linear_friction_velocity(
     tolerance: float = 0.05,
     uncertainty: UncertaintySet | None = None,
     v_max: float = 10.0,
+    slope_tolerance: float | None = None,
 ) -> float:
-    """``v1``: the smallest door velocity (rad/s) above which friction is linear within ``tolerance``.
+    """``v1``: the smallest door velocity (rad/s) above which friction is linear within tolerance.
 
     Thesis Sec. 3.2: "The velocity at which the friction function in respect to the velocity
-    becomes linear is v1". Here: the smallest ``v1`` with :func:`friction_nonlinearity`
-    ``<= tolerance`` at every ``|v|`` in ``[v1, v_max]`` (the Stribeck term and the tanh
-    regularisation decayed to ``tolerance * F_c``), over the friction scales of
-    ``uncertainty`` and the whole angle range. Default tolerance 5 % of the Coulomb force
-    (an assumption: below the friction's own run-to-run spread on a real guide).
+    becomes linear is v1". Here: the smallest ``v1`` such that at every ``|v|`` in
+    ``[v1, v_max]`` :func:`friction_nonlinearity` gives a force within ``tolerance * F_c`` of
+    ``b u + F_c`` and a slope within ``slope_tolerance * b`` of the viscous ``b`` (default
+    ``slope_tolerance = tolerance``), over the friction scales of ``uncertainty`` and the whole
+    angle range. Both matter: the slope is what the linear certificate sees (a force already
+    within 5 % of ``F_c`` can still have a Stribeck slope several times ``-b``: a negative
+    damping, an unstable loop). Default 5 % each (an assumption: below the run-to-run spread
+    of a real guide's friction).
     """
     tol = in_range(tolerance, "linear_friction_velocity: tolerance", 0.0, 1.0, lo_open=True)
+    stol = tol if slope_tolerance is None else in_range(
+        slope_tolerance, "linear_friction_velocity: slope_tolerance", 0.0, 1.0, lo_open=True
+    )  # fmt: skip
+
+    def nonlinear(v):
+        dev, sdev = friction_nonlinearity(apparatus, v, uncertainty)
+        return (dev > tol) | (sdev > stol)
+
     vs = np.geomspace(1e-7, v_max, 4001)
-    bad = friction_nonlinearity(apparatus, vs, uncertainty) > tol
+    bad = nonlinear(vs)
     if not bad.any():
         return float(vs[0])
     i = int(np.nonzero(bad)[0][-1])
     if i == len(vs) - 1:
         raise ValueError(
             f"linear_friction_velocity: friction of {apparatus.name!r} is not linear within "
-            f"{tol:g} F_c below {v_max:g} rad/s"
+            f"{tol:g} F_c and {stol:g} b below {v_max:g} rad/s"
         )
     lo, hi = float(vs[i]), float(vs[i + 1])
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if friction_nonlinearity(apparatus, mid, uncertainty)[0] > tol:
+        if nonlinear(mid)[0]:
             lo = mid
         else:
             hi = mid
@@ -1150,7 +1215,7 @@ class VdtgDesign:
         The best grid candidate lay at an end of the grid (the objective did not bracket a
         minimum; the refinement then searched towards that end).
     friction_tolerance : float
-        ``v1``'s tolerance (fraction of the Coulomb force).
+        ``v1``'s tolerance (fraction of the Coulomb force, and of the viscous slope).
     safety : SafetyLimit
     objective : str
     seconds : dict
@@ -1191,27 +1256,31 @@ class VdtgDesign:
         }
 
 
-def _refine_min(objective, make, xs, ys, rounds: int, points: int):
-    """Shrink a bracket around the best point, ``points`` new evaluations (one batch) a round.
+def _refine_min(objective, make, xs, ys, rounds: int, per_side: int):
+    """Shrink a bracket around the best point, evaluating one batch of new points a round.
 
-    Each round evaluates ``points`` log-spaced values between the best point's neighbours (or
-    the end and its neighbour) and keeps every value; returns all ``(xs, ys)``, unsorted.
+    Each round puts ``per_side`` log-spaced points between the best point and each of its
+    neighbours (one side only at an end) and keeps every value: the bracket shrinks by
+    ``1 / (per_side + 1)`` a round. Returns all ``(xs, ys)``, sorted by ``xs``.
     """
-    xs, ys = list(map(float, xs)), list(map(float, ys))
+    xs, ys = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
     for _ in range(rounds):
         order = np.argsort(xs)
-        sx, sy = np.asarray(xs)[order], np.asarray(ys)[order]
-        b = int(np.argmin(sy))
-        lo, hi = sx[max(b - 1, 0)], sx[min(b + 1, len(sx) - 1)]
-        new = np.geomspace(lo, hi, points + 2)[1:-1]
+        xs, ys = xs[order], ys[order]
+        b = int(np.argmin(ys))
+        new = []
+        for j in (b - 1, b + 1):
+            if 0 <= j < len(xs):
+                new += np.geomspace(xs[b], xs[j], per_side + 2)[1:-1].tolist()
+        new = np.asarray(new)
         got = np.asarray(objective([make(x) for x in new]), dtype=float)
         if got.shape != new.shape or not np.all(np.isfinite(got)):
             raise ValueError(
                 f"design_vdtg: the objective must return {len(new)} finite costs; got {got!r}"
             )
-        xs += new.tolist()
-        ys += got.tolist()
-    return np.asarray(xs), np.asarray(ys)
+        xs, ys = np.concatenate([xs, new]), np.concatenate([ys, got])
+    order = np.argsort(xs)
+    return xs[order], ys[order]
 
 
 def design_vdtg(
@@ -1223,8 +1292,8 @@ def design_vdtg(
     friction_tolerance: float = 0.05,
     safety: SafetyLimit | None = None,
     n_v2: int = 6,
-    refine_rounds: int = 2,
-    refine_points: int = 3,
+    refine_rounds: int = 3,
+    refine_points: int = 1,
     grid: int | Mapping[str, int] | None = None,
     step: Mapping[str, float] | None = None,
     n_velocities: int = FULL_VELOCITIES,
@@ -1232,18 +1301,19 @@ def design_vdtg(
 ) -> VdtgDesign:
     """A systematic VD-TG: ``(v1, v2, v3, VGmax)`` and its certificate.
 
-    1. ``v1`` = :func:`linear_friction_velocity` (friction linear within ``friction_tolerance``
-       of the Coulomb force over the set's friction scales and the angle range);
+    1. ``v1`` = :func:`linear_friction_velocity` (friction linear within ``friction_tolerance``:
+       its force within that fraction of the Coulomb force, its slope within that fraction of
+       the viscous coefficient, over the set's friction scales and the angle range);
     2. ``v3`` = ``safety.max_velocity`` (:class:`SafetyLimit`: the door's kinetic energy limit
        of ANSI/BHMA A156.19 at the set's largest inertia, by default);
     3. ``VGmax`` = :func:`certified_vg_max` for ``[v1, v3]`` and ``margin`` over the set's grid
        (independent of ``v2``);
     4. ``v2`` minimises ``objective(list of apparatus) -> costs`` over ``n_v2`` log-spaced
        candidates in ``(v1, v3)``, each the apparatus with the VD-TG ``(v1, v2, v3, VGmax)``,
-       then ``refine_rounds`` rounds of ``refine_points`` candidates (one batch each) between
-       the best one's neighbours; ``v2`` is the best evaluated (its resolution: the grid's log
-       step times ``(2 / (refine_points + 1))^refine_rounds``). Default objective
-       :class:`HandEffort` (the user's effort, N^2 s).
+       then ``refine_rounds`` rounds (one batch each) of ``refine_points`` candidates on each
+       side of the best one, between it and its neighbours; ``v2`` is the best evaluated (its
+       resolution: the grid's log step times ``(refine_points + 1)^-refine_rounds``). Default
+       objective :class:`HandEffort` (the user's effort, N^2 s).
 
     The designed VD-TG is certified on every plant of the grid (``certificate``).
     """
@@ -1283,8 +1353,6 @@ def design_vdtg(
         whole_number(refine_rounds, "design_vdtg: refine_rounds", lo=0),
         whole_number(refine_points, "design_vdtg: refine_points", lo=1),
     )  # fmt: skip
-    order = np.argsort(xs)
-    xs, ys = xs[order], ys[order]
     v2 = float(xs[int(np.argmin(ys))])
     times["v2"] = time.perf_counter() - t
     t = time.perf_counter()

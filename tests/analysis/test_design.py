@@ -279,14 +279,23 @@ def test_v1_is_where_friction_becomes_linear(app):
     h = np.min(np.abs(p.linkage.transmission_ratio(th)))
     f = p.friction
 
-    def dev(v):
+    def force_dev(v):
         x = h * v
         return abs(float(friction_force(x, f)) - (f.viscous * x + f.coulomb)) / f.coulomb
 
-    assert dev(0.99 * v1) > tol >= dev(1.01 * v1)
-    assert dev(1.01 * v1) > 0.8 * tol  # just above: close to the tolerance, not far past it
+    def slope_dev(v):
+        x, dx = h * v, h * v * 1e-5
+        slope = (float(friction_force(x + dx, f)) - float(friction_force(x - dx, f))) / (2 * dx)
+        return abs(slope - f.viscous) / f.viscous
+
+    # the Stribeck slope binds (the force is within 5 % of F_c well below v1)
+    assert slope_dev(0.99 * v1) > tol >= slope_dev(1.01 * v1)
+    assert slope_dev(1.01 * v1) > 0.8 * tol  # just above: close to the tolerance
+    assert force_dev(0.99 * v1) < tol and force_dev(1.01 * v1) < tol
+    # past v1 it stays linear
+    assert all(slope_dev(v) <= tol for v in np.geomspace(1.01 * v1, 10.0, 50))
     # the friction scale multiplies F_c, F_s and b alike: v1 does not move with it
-    assert D.linear_friction_velocity(app, tol, None) == pytest.approx(v1, rel=1e-9)
+    assert D.linear_friction_velocity(app, tol, None) == pytest.approx(v1, rel=1e-6)
 
 
 def test_v1_refuses_a_bad_tolerance():
@@ -315,8 +324,8 @@ def designs():
     loops = D.PlantLoops(LOW_FRICTION, SMALL)
     for n in (6, 11):
         out[n] = D.design_vdtg(
-            LOW_FRICTION, SMALL, 2.0, D.ReferenceAssist(), n_v2=n, refine_rounds=6,
-            refine_points=3, grid=2, n_velocities=2, loops=loops,
+            LOW_FRICTION, SMALL, 2.0, D.ReferenceAssist(), n_v2=n, refine_rounds=7,
+            refine_points=1, grid=2, n_velocities=2, loops=loops,
         )  # fmt: skip
     return out
 
@@ -344,9 +353,9 @@ def test_design_vdtg(designs, low_cert):
     assert cost <= np.min(scan) + 1e-3 * abs(np.min(scan))
 
 
-# (b) the designed v2 with the v2 grid step halved (log-spaced: 6 -> 11 candidates, then 6
-# refinement rounds of 3) moves by less than 2 % (the refinement's resolution: the grid's log
-# step 0.70 x 0.5^6 = 1.1 %; measured: 2e-16, both find the kink of the objective at 0.2085 rad/s)
+# (b) the designed v2 with the v2 grid step halved (log-spaced: 6 -> 11 candidates, then 7
+# refinement rounds of one point a side) moves by less than 2 % (the refinement's resolution:
+# the grid's log step 0.70 x 0.5^7 = 0.55 %; measured: 0.32 %, 0.2167 -> 0.2160 rad/s)
 DESIGN_V2_RTOL = 0.02
 
 
@@ -365,3 +374,16 @@ def test_compare_with_thesis(designs):
     assert cmp["v2_over_v1"]["thesis_values"] == pytest.approx(10.0)  # 0.05 / 0.005
     assert cmp["vg_max_over_p"]["thesis_values"] == pytest.approx(0.85 / 0.6)
     assert cmp["vg_max_over_p"]["recovered"] == (1.4 <= d.vg_max / 0.6 <= 2.4)
+
+
+def test_mechanism_limits_show_what_binds_and_where():
+    # low friction: the inertia mismatch alone binds at a low frequency (the observers'
+    # bandwidth 1/T = 6.7 rad/s); a 3 ms force lag alone lowers the nominal bound much less and
+    # binds at tens of rad/s (measured: 16.6 at 2.5 rad/s; 265 at 64 rad/s; alone 402)
+    u = D.UncertaintySet(inertia_ratio=(0.8, 1.0), friction_scale=None,
+                         drive_time_constant=(0.0, 3e-3), extra_delay_samples=None)  # fmt: skip
+    r = D.mechanism_limits(LOW_FRICTION, u, 2.0, grid=2, velocities=2)
+    mis, lag, alone = r["inertia_ratio"], r["drive_time_constant"], r["apparatus_alone"]
+    assert mis["certified_gain"] < lag["certified_gain"] < alone["certified_gain"]
+    assert mis["worst"] == "rJ=0.8" and lag["worst"] == "tau_ms=3"
+    assert mis["frequency_rad_s"] < 10.0 < 30.0 < lag["frequency_rad_s"]
