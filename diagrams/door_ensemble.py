@@ -18,8 +18,12 @@ estimator, the disturbance observer's output, the gain law (VD-TG or constant), 
 reference ``Ref = K (v_m - v_a) - DistG d``, the drive ``F = sat(Ref / h)``; then the discrete
 updates (estimator, observer with the delayed applied torque, model impedance, the delay line
 of ``1 + extra_delay_samples`` samples, the hand's latch), in Drake's order; then the plant
-(door, friction, drive lag ``tau_c F' = F_cmd - F`` when ``drive_time_constant > 0``, and the
-weight or the hand) integrated to ``t_{k+1}`` with the held force.
+(door, friction, and the weight or the hand) integrated to ``t_{k+1}`` with the held force.
+With ``drive_time_constant > 0`` the rail force is the drive lag's ``tau_c F' = F_cmd - F``
+(Drake's FirstOrderLowPassFilter ``drive_lag``) in its exact response to the held command
+(:func:`~powerassist.systems.door.door_drive.drive_lag_force`), not integrated: a lag of
+0.05 ms would otherwise hold the explicit steps below 0.1 ms (measured: 3x the evaluations
+of a lane without lag at 0.05-0.5 ms); the test pins it to the Drake block.
 
 Integration: Bogacki-Shampine 3(2) with its own error-controlled step per lane (FSAL inside a
 sample interval; the held force restarts it at each sample). Friction's tanh with a small
@@ -48,7 +52,7 @@ from numba import njit, prange
 
 from powerassist.systems.door import door_jit
 from powerassist.systems.door.door_apparatus import DoorApparatus
-from powerassist.systems.door.door_drive import drive_force
+from powerassist.systems.door.door_drive import drive_force, drive_lag_force
 from powerassist.systems.door.door_linkage import (
     door_angle_entry,
     quantize_entry,
@@ -219,18 +223,18 @@ def _external_torque(t, th, om, p, strokes, latched, th0):
 
 
 @njit(cache=True)
-def _rhs(t, th, om, fr_state, f_held, p, plant, fr, g, strokes, latched, th0):
-    """``(status, dtheta, domega, dF)`` of the plant with the held force ``f_held``."""
+def _rhs(t, th, om, t0, f0, f_held, p, plant, fr, g, strokes, latched, th0):
+    """``(status, dtheta, domega)`` of the plant; the force is held (``f_held``) or, with the
+    drive lag, its exact response from ``f0`` at the interval's start ``t0``."""
     if not (p[P_LO] - WORKSPACE_MARGIN <= th <= p[P_HI] + WORKSPACE_MARGIN):
-        return LEFT_WORKSPACE, 0.0, 0.0, 0.0
+        return LEFT_WORKSPACE, 0.0, 0.0
     tau_c = p[P_TAUC]
-    force = fr_state if tau_c > 0.0 else f_held
+    force = drive_lag_force(f0, f_held, t - t0, tau_c) if tau_c > 0.0 else f_held
     tau, _ = _external_torque(t, th, om, p, strokes, latched, th0)
     acc = door_acceleration_entry(th, om, force, tau, plant, fr, g)
-    dF = (f_held - fr_state) / tau_c if tau_c > 0.0 else 0.0
-    if not (np.isfinite(acc) and np.isfinite(dF)):
-        return NONFINITE, 0.0, 0.0, 0.0
-    return OK, om, acc, dF
+    if not np.isfinite(acc):
+        return NONFINITE, 0.0, 0.0
+    return OK, om, acc
 
 
 @njit(cache=True)
@@ -351,8 +355,8 @@ def _lane(p, strokes, n_samples, rtol, atol, max_steps, quantize, trace, feat, F
         # ---- the plant over [t_k, t_k+1] with the held force ----
         t_end = (k + 1) * Ts
         tt = t
-        code, k1a, k1b, k1c = _rhs(tt, th, om, f_lag, f_held, p, plant, fr, g, strokes,
-                                   latched, th0_hand)  # fmt: skip
+        code, k1a, k1b = _rhs(tt, th, om, t, f_lag, f_held, p, plant, fr, g, strokes, latched,
+                              th0_hand)  # fmt: skip
         evals += 1
         n_int = 0
         while code == OK and tt < t_end:
@@ -364,23 +368,22 @@ def _lane(p, strokes, n_samples, rtol, atol, max_steps, quantize, trace, feat, F
                 break
             last = tt + h >= t_end - 1e-15
             hh = t_end - tt if last else h
-            code, k2a, k2b, k2c = _rhs(
+            code, k2a, k2b = _rhs(
                 tt + _B21 * hh, th + _B21 * hh * k1a, om + _B21 * hh * k1b,
-                f_lag + _B21 * hh * k1c, f_held, p, plant, fr, g, strokes, latched, th0_hand,
+                t, f_lag, f_held, p, plant, fr, g, strokes, latched, th0_hand,
             )  # fmt: skip
             if code != OK:
                 break
-            code, k3a, k3b, k3c = _rhs(
+            code, k3a, k3b = _rhs(
                 tt + _B32 * hh, th + _B32 * hh * k2a, om + _B32 * hh * k2b,
-                f_lag + _B32 * hh * k2c, f_held, p, plant, fr, g, strokes, latched, th0_hand,
+                t, f_lag, f_held, p, plant, fr, g, strokes, latched, th0_hand,
             )  # fmt: skip
             if code != OK:
                 break
             y1 = th + hh * (_B41 * k1a + _B42 * k2a + _B43 * k3a)
             y2 = om + hh * (_B41 * k1b + _B42 * k2b + _B43 * k3b)
-            y3 = f_lag + hh * (_B41 * k1c + _B42 * k2c + _B43 * k3c)
-            code, k4a, k4b, k4c = _rhs(tt + hh, y1, y2, y3, f_held, p, plant, fr, g, strokes,
-                                       latched, th0_hand)  # fmt: skip
+            code, k4a, k4b = _rhs(tt + hh, y1, y2, t, f_lag, f_held, p, plant, fr, g, strokes,
+                                  latched, th0_hand)  # fmt: skip
             evals += 3
             n_int += 1
             if code != OK:
@@ -396,20 +399,19 @@ def _lane(p, strokes, n_samples, rtol, atol, max_steps, quantize, trace, feat, F
             sc1 = atol + rtol * max(abs(th), abs(y1))
             sc2 = atol + rtol * max(abs(om), abs(y2))
             err = max(abs(e1) / sc1, abs(e2) / sc2)
-            if lag:
-                e3 = hh * (_E1 * k1c + _E2 * k2c + _E3 * k3c + _E4 * k4c)
-                err = max(err, abs(e3) / (1e3 * atol + rtol * max(abs(f_lag), abs(y3))))
             if err <= 1.0:
                 steps += 1
                 tt = t_end if last else tt + hh
-                th, om, f_lag = y1, y2, y3
-                k1a, k1b, k1c = k4a, k4b, k4c
+                th, om = y1, y2
+                k1a, k1b = k4a, k4b
                 fac = 0.9 * err ** (-1.0 / 3.0) if err > 0.0 else 5.0
                 hn = hh * min(5.0, max(0.2, fac))
                 h = min(hn, Ts) if not last else min(max(hn, h), Ts)
             else:
                 rejected += 1
                 h = hh * max(0.2, 0.9 * err ** (-1.0 / 3.0))
+        if lag:
+            f_lag = drive_lag_force(f_lag, f_held, tt - t, tau_c)
         if code != OK:
             status = code
             t_stop = tt
@@ -710,8 +712,7 @@ def simulate_door_ensemble(
         numba threads for the lanes (default numba's, the cores); 1 runs serially (e.g. inside
         a sweep's worker process).
     rtol, atol : float
-        Error tolerances of the per-lane integrator (relative; absolute in rad and rad/s, and
-        ``1e3 atol`` N for the drive lag's force).
+        Error tolerances of the per-lane integrator (relative; absolute in rad and rad/s).
     max_steps : int
         Integrator steps allowed in one sample interval.
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 
@@ -19,6 +20,16 @@ def drive_force(torque, h, limit):
     if abs(F) <= limit:
         return F
     return (limit if F > 0 else -limit) + 0.0 * F
+
+
+def drive_lag_force(force0, force_command, elapsed, time_constant):
+    """The rail force (N) of the drive lag ``tau_c F' = F_cmd - F`` after ``elapsed`` s.
+
+    The exact response of the first-order lag (``FirstOrderLowPassFilter`` in the Drake
+    diagram) from ``force0`` with the command held: ``F_cmd + (F0 - F_cmd) exp(-t / tau_c)``.
+    A kernel (numba via door_jit).
+    """
+    return force_command + (force0 - force_command) * np.exp(-elapsed / time_constant)
 
 
 @SystemTemplate.define("DoorDrive_", T_list=[float, AutoDiffXd])

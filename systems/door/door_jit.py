@@ -55,6 +55,7 @@ KERNELS = (
     door_plant.friction_entry,
     door_plant.door_acceleration_entry,
     door_drive.drive_force,
+    door_drive.drive_lag_force,
     hanging_weight_input.wire_torque,
     hanging_weight_input.weight_torque_entry,
     hand_contact_input.minimum_jerk_polynomial,
