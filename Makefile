@@ -41,6 +41,7 @@ $(STAMP): pyproject.toml | system-deps
 	$(PY) -m pip install --quiet -e '.[test,cluster]'
 	$(PY) -m powerassist.fmus.build > $(VENV)/fmu-build.log 2>&1 || (cat $(VENV)/fmu-build.log; exit 1)
 	$(PY) -m powerassist.diagrams.arm_batch  # compile the sweep kernels into numba's cache
+	$(PY) -m powerassist.diagrams.door_ensemble  # and the door ensemble's (issue #11)
 	@touch $@
 
 reproduce: $(STAMP)
