@@ -471,25 +471,26 @@ def _oscillation(F, n, Ts, n_samples):
     return out[0], out[1]
 
 
+@njit(cache=True)
+def _one_lane(lane, P, S, n_samples, rtol, atol, max_steps, quantize, trace_row, traces, feats):
+    F_log = np.zeros(n_samples + 1)  # the lane's rail force, for the oscillation windows
+    r = trace_row[lane]
+    tr = traces[r] if r >= 0 else traces[0, :0]
+    _lane(P[lane], S[lane], n_samples, rtol, atol, max_steps, quantize, tr, feats[lane], F_log)
+
+
 @njit(cache=True, parallel=True)
-def _ensemble(P, S, n_samples, rtol, atol, max_steps, quantize, trace_row, traces, feats):
-    n = P.shape[0]
-    for lane in prange(n):
-        F_log = np.zeros(n_samples + 1)
-        r = trace_row[lane]
-        tr = traces[r] if r >= 0 else traces[0, :0]
-        _lane(P[lane], S[lane], n_samples, rtol, atol, max_steps, quantize, tr, feats[lane],
-              F_log)  # fmt: skip
+def _ensemble(*args):
+    """All lanes, in parallel (numba threads)."""
+    for lane in prange(args[0].shape[0]):
+        _one_lane(lane, *args)
 
 
 @njit(cache=True)
-def _ensemble_serial(P, S, n_samples, rtol, atol, max_steps, quantize, trace_row, traces, feats):
-    for lane in range(P.shape[0]):
-        F_log = np.zeros(n_samples + 1)
-        r = trace_row[lane]
-        tr = traces[r] if r >= 0 else traces[0, :0]
-        _lane(P[lane], S[lane], n_samples, rtol, atol, max_steps, quantize, tr, feats[lane],
-              F_log)  # fmt: skip
+def _ensemble_serial(*args):
+    """All lanes in this thread."""
+    for lane in range(args[0].shape[0]):
+        _one_lane(lane, *args)
 
 
 @njit(cache=True)
