@@ -23,12 +23,23 @@ caused. This module turns both into computations on the Drake diagrams:
 Which mechanism binds
 ---------------------
 :meth:`Certificate.binding` reports, from the computation, the plant and velocity where the
-certified sector is smallest, the frequency at which ``Re L`` reaches its minimum there, and the
-smallest sector with each axis of the set held at each of its grid values (which axis moves the
-bound). On the default set the observers' mismatch binds (a low-frequency minimum of ``Re L``,
-at the plants with the lowest inertia ratio or friction scale); the unmodelled force lag and
-delay bind only where there is no mismatch (a minimum near the Nyquist frequency). The numbers
-are in the report of :func:`certify` (``Certificate.summary()``).
+certified sector is smallest, the frequency at which ``Re L`` reaches its minimum there, the
+smallest sector with each axis held at each of its grid values (an axis whose values move it
+binds) and the mismatch-free plants; :func:`mechanism_limits` certifies with one axis on at a
+time. Measured on the default set (5 x 5 x 2 x 2 plants, 6 velocities in ``[v1, v3]``, the
+designed ``v1``, ``v3``; 2026-12-15):
+
+- low friction: the inertia mismatch binds. The worst plant is ``r_J = 0.8`` (friction scale
+  1.5) at ``v1``, sector 23.2 N m s/rad with ``Re L`` smallest at 3.1 rad/s (the observers'
+  bandwidth ``1/T`` is 6.7 rad/s); per inertia ratio 0.8 / 0.9 / 1.0 / 1.1 / 1.2 the smallest
+  sector is 23 / 52 / 268 / 345 / 162; the 1 ms lag and the extra sample move it by ~1 %.
+- high friction: the friction mismatch binds: scale 0.5 gives 10.37 at ``v1`` at DC (a real
+  closed-loop pole through ``z = 1``: the assist feeds the observers' damping error
+  ``(B_n - B) v`` back as if it were the user's force), 0.75 gives 44.8, >= 1 gives 650-690;
+  the inertia ratio, the lag and the delay move it by < 1e-6.
+- the unmodelled dynamics bind only where there is no mismatch: on the plants at the
+  apparatus' own inertia ratio and friction scale 1 the sector falls from 801 (low) / 977
+  (high) without them to 604 / 736 with the 1 ms lag and one extra sample, at 61-69 rad/s.
 
 Assumptions (stated with every verdict): the loop is linearised at each operating velocity
 (frozen parameters, door angle frozen at the middle of its range); for ``|v| >= v1`` the
@@ -607,14 +618,19 @@ class PlantCertificate:
 
     def margins(self) -> dict:
         """Gain margin (factor) and phase margin (deg) of ``gain * L`` at ``v2`` (computed on
-        first use: python-control's margins on the response data cost ~0.1 s a plant)."""
+        first use: python-control's margins on the response data cost ~0.1 s a plant), and
+        ``k_max_over_gain``, the exact factor ``K_max(v2) / gain``: python-control's gain margin
+        misses a crossing at DC (a real pole through ``z = 1``, the high-friction door's
+        low-friction plants), which ``K_max`` catches."""
         if self._margins is None:
             L2 = self._loops.loop(self.point, self.v2)
             w = st.loop_frequencies(L2, 3000)
             gm, pm, wpc, wgc = st.margins_from_response(self.gain * st.frequency_response(L2, w), w)
+            k2, _ = st.stable_gain_limit(L2)
             self._margins = {
                 "velocity_rad_s": self.v2,
                 "gain": self.gain,
+                "k_max_over_gain": float(k2 / self.gain) if self.gain > 0 else float("inf"),
                 "gain_margin": float(gm),
                 "phase_margin_deg": float(pm),
                 "phase_crossover_rad_s": float(wpc),

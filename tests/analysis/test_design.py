@@ -216,7 +216,9 @@ def test_margins_at_v2_use_the_law_gain(low_cert):
     assert m["gain"] == pytest.approx(vg) and m["velocity_rad_s"] == cert.v2
     # a gain margin of VGmax L can not exceed K_max(v2) / VGmax
     L2 = cert.loops.loop(cert.worst().point, cert.v2)
-    assert m["gain_margin"] * vg <= st.stable_gain_limit(L2)[0] * (1 + 1e-3)
+    k2 = st.stable_gain_limit(L2)[0]
+    assert m["k_max_over_gain"] * vg == pytest.approx(k2, rel=1e-12)
+    assert m["gain_margin"] * vg <= k2 * (1 + 1e-3)
 
 
 def test_constant_gain_certificate_uses_k_max(low_cert):
