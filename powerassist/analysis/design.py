@@ -41,6 +41,14 @@ designed ``v1``, ``v3``; 2026-12-15):
   apparatus' own inertia ratio and friction scale 1 the sector falls from 801 (low) / 977
   (high) without them to 604 / 736 with the 1 ms lag and one extra sample, at 61-69 rad/s.
 
+Grid density and cost (measured 2026-12-15 on this 2-core machine, shared, load 4-6): halving
+the step of each axis in turn (9 inertia ratios, 9 friction scales, 3 lags, 11 velocities)
+changed the certified VGmax by 0 (low) and at most 9e-7 relative (high). The default grid
+(:data:`FULL_GRID`, 100 plants x 6 velocities) takes 33-59 s a certificate, the quick one
+(:data:`QUICK_GRID`, 36 plants x 2 velocities) 5.8 s; each plant is one diagram (pydrake never
+frees them: ~1-2 MB each), reused by :class:`PlantLoops` across calls. A process pool
+(``executor="local"``) took 6.9 s for the quick grid: no gain on these two shared cores.
+
 Assumptions (stated with every verdict): the loop is linearised at each operating velocity
 (frozen parameters, door angle frozen at the middle of its range); for ``|v| >= v1`` the
 friction is viscous plus a Coulomb term that is constant there (the Stribeck term has decayed
@@ -514,7 +522,7 @@ FULL_GRID = {"inertia_ratio": 5, "friction_scale": 5, "drive_time_constant": 2}
 QUICK_GRID = {"inertia_ratio": 3, "friction_scale": 3, "drive_time_constant": 2}
 #: Velocities per plant in [v1, v3] (log-spaced, both ends) for the full and quick grids.
 FULL_VELOCITIES = 6
-QUICK_VELOCITIES = 3
+QUICK_VELOCITIES = 2
 
 
 class PlantLoops:
@@ -532,6 +540,7 @@ class PlantLoops:
         self._apps: dict = {}
         self._loops: dict = {}
         self._limits: dict = {}
+        self._stable: dict = {}  # (point, v) -> L stable, from a pool (_limits_on_pool)
 
     def plant(self, point: UncertaintyPoint) -> DoorApparatus:
         app = self._apps.get(point)
@@ -554,6 +563,36 @@ class PlantLoops:
         if got is None:
             got = self._limits[key] = loop_limits(self.loop(point, velocity))
         return got
+
+
+def _plant_case(args) -> dict:
+    """One plant's loop limits at ``velocities`` and ``L``'s stability at ``below`` (a worker)."""
+    apparatus, unc, point, velocities, below = args
+    loops = PlantLoops(apparatus, unc)
+    return {
+        "limits": [dataclasses.astuple(loops.limits(point, v)) for v in velocities],
+        "below": [bool(st.is_stable(loops.loop(point, v))) for v in below],
+    }
+
+
+def _limits_on_pool(apparatus, unc, points, velocities, below, loops, executor) -> None:
+    """Fill ``loops``' caches by :func:`powerassist.core.sweep.run_sweep` (one case per plant)."""
+    from powerassist.core.sweep import run_sweep
+
+    vs = [float(v) for v in velocities]
+    bs = [float(v) for v in below]
+    todo = {
+        f"plant{i}": (apparatus, unc, p, vs, bs)
+        for i, p in enumerate(points)
+        if any((p, v) not in loops._limits for v in vs)
+    }
+    got = run_sweep(_plant_case, todo, executor=executor, desc="certify", report=lambda _: None)
+    for key, res in got.items():
+        p = todo[key][2]
+        for v, row in zip(vs, res["limits"], strict=True):
+            loops._limits[(p, v)] = LoopLimits(*row)
+        for v, ok in zip(bs, res["below"], strict=True):
+            loops._stable[(p, v)] = ok
 
 
 def velocity_grid(v1: float, v3: float, n: int) -> np.ndarray:
@@ -815,6 +854,7 @@ def certify(
     v3: float | None = None,
     below_v1: Sequence[float] = (0.5, 0.9),
     loops: PlantLoops | None = None,
+    executor=None,
 ) -> Certificate:
     """Certify a gain law on every plant of a grid over ``uncertainty``.
 
@@ -841,6 +881,11 @@ def certify(
         Fractions of ``v1`` where the open loop's stability at gain 0 is reported.
     loops : PlantLoops, optional
         Linearisations to reuse (from an earlier call on the same apparatus and set).
+    executor : Executor or str, optional
+        Linearise the plants on a process pool or Dask (:func:`powerassist.core.sweep.run_sweep`,
+        one case per plant; e.g. ``"local"``) instead of in this process. Measured on this
+        2-core machine (shared, load ~4): no faster than serial (each worker imports pydrake
+        and builds its own diagrams), so the default is serial.
     """
     t0 = time.perf_counter()
     unc = UncertaintySet() if uncertainty is None else uncertainty
@@ -862,6 +907,10 @@ def certify(
     vals = unc.axis_values(FULL_GRID if grid is None else grid, step)
     points = unc.grid(FULL_GRID if grid is None else grid, step)
     pairs = [(p, float(v)) for p in points for v in vs]
+    below_cache = {}
+    if executor is not None:
+        _limits_on_pool(apparatus, unc, points, vs, [f * v1 for f in below_v1], loops, executor)
+        below_cache = loops._stable
     robust = robust_gain_limit(lambda pv: loops.loop(*pv), pairs, m, cache=loops._limits)
     lim_of = dict(zip(pairs, robust.limits, strict=True))
     gain = law.vg_max if isinstance(law, VdtgParameters) else float(law)
@@ -875,7 +924,8 @@ def certify(
         below = {}
         for frac in below_v1:
             v = float(frac) * v1
-            below[v] = bool(st.is_stable(loops.loop(p, v)))
+            got = below_cache.get((p, v))
+            below[v] = bool(st.is_stable(loops.loop(p, v))) if got is None else got
         limit = float(np.min(cs) if isinstance(law, VdtgParameters) else np.min(k))
         plants.append(
             PlantCertificate(

@@ -243,8 +243,11 @@ def test_certified_plants_closed_loops_stable_at_vg_max(low_cert):
     assert n == 2 * 4 * 2
 
 
-# (b) grid density: halving the step of the inertia axis changes the certified VGmax by less
-# than 1 % (measured: 0 on this set, the bound sits at a corner of the grid; stated tolerance)
+# (b) grid density: halving the grid step changes the certified VGmax by less than 1 % (stated
+# tolerance). Measured on the default set (5 x 5 x 2 x 2 plants, 6 velocities) with each axis'
+# step halved in turn (9 inertia ratios, 9 friction scales, 3 lags, 11 velocities): 0 change
+# for low, at most 9e-7 relative for high (the bound sits at a corner of the grid and at v1);
+# this test halves the inertia step of a small set (0 measured)
 GRID_DENSITY_RTOL = 0.01
 
 
@@ -389,3 +392,19 @@ def test_mechanism_limits_show_what_binds_and_where():
     assert mis["certified_gain"] < lag["certified_gain"] < alone["certified_gain"]
     assert mis["worst"] == "rJ=0.8" and lag["worst"] == "tau_ms=3"
     assert mis["frequency_rad_s"] < 10.0 < 30.0 < lag["frequency_rad_s"]
+
+
+def test_certify_on_an_executor_matches_serial():
+    # the pool path (run_sweep, one case per plant) through an in-process executor
+    from concurrent.futures import ThreadPoolExecutor
+
+    u = D.UncertaintySet(inertia_ratio=(0.8, 1.2), friction_scale=None,
+                         drive_time_constant=None, extra_delay_samples=None)  # fmt: skip
+    with ThreadPoolExecutor(1) as ex:
+        pooled = D.certify(LOW_FRICTION, None, u, 2.0, grid=2, velocities=2, executor=ex)
+    serial = D.certify(LOW_FRICTION, None, u, 2.0, grid=2, velocities=2)
+    assert pooled.certified_gain == serial.certified_gain
+    for a, b in zip(pooled.plants, serial.plants, strict=True):
+        np.testing.assert_array_equal(a.k_max, b.k_max)
+        np.testing.assert_array_equal(a.circle_sector, b.circle_sector)
+        assert a.below_v1 == b.below_v1
