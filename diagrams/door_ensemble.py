@@ -154,7 +154,7 @@ FEATURES = (
     "status", "t_stop", "final_angle", "final_velocity", "max_abs_velocity",
     "min_angle", "max_angle", "saturated_fraction", "saturated_fraction_last_second",
     "force_oscillation_early", "force_oscillation_late", "stick_transitions",
-    "hand_force_squared_integral", "hand_power_abs_integral", "peak_hand_force",
+    "hand_force_squared_integral", "user_work_abs", "peak_hand_force",
     "time_to_home", "steps", "rejected_steps", "evaluations",
 )  # fmt: skip
 FEATURE_UNITS = {
@@ -171,18 +171,40 @@ FEATURE_UNITS = {
     "force_oscillation_late": "N peak-to-peak",
     "stick_transitions": "count",
     "hand_force_squared_integral": "N^2 s",
-    "hand_power_abs_integral": "J",
+    "user_work_abs": "J",
     "peak_hand_force": "N",
     "time_to_home": "s",
     "steps": "count",
     "rejected_steps": "count",
     "evaluations": "count",
 }
+#: What each feature is. Sums over the samples ``t_k < duration`` (rectangle rule, 1 ms).
+FEATURE_DOC = {
+    "status": "OK (0) or why the lane stopped (STATUS)",
+    "t_stop": "last sample time reached (the duration for a lane that finished)",
+    "final_angle": "door angle at t_stop",
+    "final_velocity": "door velocity at t_stop",
+    "max_abs_velocity": "largest |door velocity| at the samples",
+    "min_angle": "smallest door angle at the samples",
+    "max_angle": "largest door angle at the samples",
+    "saturated_fraction": "fraction of samples with the commanded force at the force limit",
+    "saturated_fraction_last_second": "the same over the last second",
+    "force_oscillation_early": "ptp of F - moving_average_21(F) in EARLY_WINDOW (F held force)",
+    "force_oscillation_late": "the same in LATE_WINDOW (from the end of the run)",
+    "stick_transitions": "slider speed |h omega| in and out of the stuck band (STICK_HYSTERESIS)",
+    "hand_force_squared_integral": "sum of hand force^2 Ts (NaN for a weight lane)",
+    "user_work_abs": "sum of |external torque x door velocity| Ts: the hand's or the weight's work",
+    "peak_hand_force": "largest hand force (NaN for a weight lane)",
+    "time_to_home": "first sample with the door at or below the home angle (NaN if never)",
+    "steps": "accepted integrator steps",
+    "rejected_steps": "rejected integrator steps",
+    "evaluations": "plant right-hand-side evaluations",
+}
 (
     F_STATUS, F_T_STOP, F_FINAL_ANGLE, F_FINAL_VELOCITY, F_MAX_ABS_VELOCITY,
     F_MIN_ANGLE, F_MAX_ANGLE, F_SATURATED_FRACTION, F_SATURATED_FRACTION_LAST_SECOND,
     F_FORCE_OSCILLATION_EARLY, F_FORCE_OSCILLATION_LATE, F_STICK_TRANSITIONS,
-    F_HAND_FORCE_SQUARED_INTEGRAL, F_HAND_POWER_ABS_INTEGRAL, F_PEAK_HAND_FORCE,
+    F_HAND_FORCE_SQUARED_INTEGRAL, F_USER_WORK_ABS, F_PEAK_HAND_FORCE,
     F_TIME_TO_HOME, F_STEPS, F_REJECTED_STEPS, F_EVALUATIONS,
 ) = range(len(FEATURES))  # fmt: skip
 
@@ -431,7 +453,7 @@ def _lane(p, strokes, n_samples, rtol, atol, max_steps, quantize, trace, feat, F
     feat[F_STICK_TRANSITIONS] = transitions
     hand = p[P_USER] == 1.0
     feat[F_HAND_FORCE_SQUARED_INTEGRAL] = f2 if hand else np.nan
-    feat[F_HAND_POWER_ABS_INTEGRAL] = pw
+    feat[F_USER_WORK_ABS] = pw
     feat[F_PEAK_HAND_FORCE] = peak_f if hand else np.nan
     feat[F_TIME_TO_HOME] = t_home
     feat[F_STEPS] = steps

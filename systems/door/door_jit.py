@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import inspect
 
-from numba.extending import register_jitable
+from numba.extending import overload, register_jitable
 
 from powerassist.systems.arm import arm_jit
 from powerassist.systems.door import (
@@ -49,6 +49,7 @@ KERNELS = (
     door_linkage.slider_position_entry,
     door_linkage.transmission_ratio_entry,
     door_linkage.transmission_ratio_derivative_entry,
+    door_linkage.transmission_ratio_and_derivative_entry,
     door_linkage.slider_cosine_entries,
     door_linkage.door_angle_entry,
     door_linkage.quantize_entry,
@@ -71,6 +72,12 @@ KERNELS = (
 )
 for _k in KERNELS:
     register_jitable(_k)
+
+
+@overload(door_plant.transmission_and_derivative)
+def _transmission_and_derivative(theta, g):
+    """Compiled: ``h`` and its analytic derivative (see door_plant.transmission_and_derivative)."""
+    return lambda theta, g: door_linkage.transmission_ratio_and_derivative_entry(theta, g)
 
 
 def drop_stale_cache(modules) -> None:

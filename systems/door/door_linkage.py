@@ -65,6 +65,28 @@ def transmission_ratio_entry(theta1, g):
     return -dda + g[6] * ddisc / (2 * np.sqrt(disc))
 
 
+def transmission_ratio_and_derivative_entry(theta1, g):
+    """``(h, dh/dtheta1)`` (m/rad, m/rad^2) from one loop closure; ``dh`` analytic.
+
+    ``h`` is :func:`transmission_ratio_entry`'s expression, term for term. With ``d'' = l1 u``:
+    ``dh = -d''.a + b (disc'' / (2 sqrt(disc)) - disc'^2 / (4 disc^(3/2)))``,
+    ``disc'' = 2 (d'.a)^2 + 2 (d.a)(d''.a) - 2 (d'.d' + d.d'')``. Equal to the central
+    difference :func:`transmission_ratio_derivative_entry` within 1e-9 relative (tested).
+    """
+    l1, _, ax, ay = g[0], g[1], g[2], g[3]
+    ux, uy, dx, dy, da, disc = closure_entries(theta1, g)
+    ddx, ddy = l1 * uy, -l1 * ux  # d' = -l1 u'
+    dda = ddx * ax + ddy * ay
+    ddisc = 2 * da * dda - 2 * (dx * ddx + dy * ddy)
+    root = np.sqrt(disc)
+    h = -dda + g[6] * ddisc / (2 * root)
+    d2x, d2y = l1 * ux, l1 * uy  # d'' = l1 u
+    d2a = d2x * ax + d2y * ay
+    d2disc = 2 * dda * dda + 2 * da * d2a - 2 * (ddx * ddx + ddy * ddy + dx * d2x + dy * d2y)
+    dh = -d2a + g[6] * (d2disc / (2 * root) - ddisc * ddisc / (4 * disc * root))
+    return h, dh
+
+
 def transmission_ratio_derivative_entry(theta1, g, step=DH_STEP):
     """``dh/dtheta1`` (m/rad^2): central difference of :func:`transmission_ratio_entry`."""
     return (

@@ -27,6 +27,11 @@ from powerassist.diagrams import door_ensemble as de
 from powerassist.diagrams.fspac_door import make_fspac_door_diagram, simulate_fspac
 from powerassist.systems.door.door_apparatus import HIGH_FRICTION as HIGH
 from powerassist.systems.door.door_apparatus import LOW_FRICTION as LOW
+from powerassist.systems.door.door_linkage import (
+    transmission_ratio_and_derivative_entry,
+    transmission_ratio_derivative_entry,
+    transmission_ratio_entry,
+)
 from powerassist.systems.door.door_plant import door_acceleration
 
 LAGGED = dc.replace(
@@ -131,17 +136,35 @@ def test_features_match_the_reference_signals(lane, ensemble, references):
 
 
 def test_compiled_kernels_equal_the_python_functions():
-    """The numba copy of the door's dynamics equals the Python function at random points."""
+    """The numba door dynamics equal the Python function at random points.
+
+    Compiled, ``dh/dtheta`` is analytic (door_plant.transmission_and_derivative); measured
+    differences: 4.9e-10 relative, 3.9e-10 rad/s^2 (2,000 points per apparatus).
+    """
     rng = np.random.default_rng(11)
     for app in (LOW, HIGH):
         p = app.plant
         lo, hi = np.radians(p.angle_range_deg)
         th = rng.uniform(lo, hi, 200)
-        om = rng.uniform(-1, 1, 200) * rng.choice([1e-4, 1e-2, 1.0], 200)
-        F, tau = rng.uniform(-100, 100, 200), rng.uniform(-10, 10, 200)
+        om = rng.uniform(-1.5, 1.5, 200) * rng.choice([1e-4, 1e-2, 1.0], 200)
+        F, tau = rng.uniform(-200, 200, 200), rng.uniform(-10, 10, 200)
         want = [door_acceleration(*x, p) for x in zip(th, om, F, tau, strict=True)]
         got = de.compiled_door_acceleration(th, om, F, tau, p)
-        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(got, want, rtol=5e-9, atol=5e-9)
+
+
+@pytest.mark.parametrize("app", [LOW, HIGH], ids=["low", "high"])
+def test_analytic_dh_equals_the_central_difference(app):
+    """Over the workspace the two differ by the central difference's rounding error only.
+
+    Measured: 2.2e-10 (low) and 1.0e-10 (high) of max |dh|; ``h`` itself is bit-identical.
+    """
+    g = app.plant.linkage.kernel_args()
+    th = np.linspace(*np.radians(app.plant.angle_range_deg), 2001)
+    h, dh = transmission_ratio_and_derivative_entry(th, g)
+    np.testing.assert_array_equal(h, transmission_ratio_entry(th, g))
+    cd = transmission_ratio_derivative_entry(th, g)
+    assert np.max(np.abs(dh - cd)) < 1e-9 * np.max(np.abs(dh))
 
 
 def test_a_diverging_lane_does_not_stop_the_others():
