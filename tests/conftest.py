@@ -5,6 +5,7 @@ import fcntl
 import io
 import json
 import os
+import traceback
 from pathlib import Path
 
 import matplotlib
@@ -69,8 +70,8 @@ class QuickRuns:
 
     Under pytest-xdist (``make test``: ``-n 2``) the folder is shared by the session's workers
     and each run happens under a file lock (in ``state``, beside the folder): the first worker
-    to need a run does it and records it done, the others wait and read what it wrote.
-    ``--dist loadgroup`` sends the tests that use the runs to one worker anyway.
+    to need a run does it and records it done (or failed), the others wait and read what it
+    wrote. ``--dist loadgroup`` sends the tests that use the runs to one worker anyway.
     """
 
     def __init__(self, out: Path, run_all: bool, state: Path):
@@ -80,43 +81,58 @@ class QuickRuns:
         out.mkdir(parents=True, exist_ok=True)
         state.mkdir(parents=True, exist_ok=True)
 
-    @contextlib.contextmanager
-    def _locked(self):
+    def _once(self, key: str, compute) -> None:
+        """``compute()`` unless this session did it already (in any worker), under the lock.
+
+        A run that raised is not repeated: later requests fail at once with its error (the
+        first one shows the traceback).
+        """
+        done, failed = self._state / f"{key}.done", self._state / f"{key}.failed"
         with open(self._state / "lock", "w") as fh:
             fcntl.flock(fh, fcntl.LOCK_EX)  # one run at a time; released when the file closes
-            yield
+            if not (done.exists() or failed.exists()):
+                try:
+                    compute()
+                except Exception as err:
+                    failed.write_text("".join(traceback.format_exception_only(err)))
+                    raise
+                done.touch()
+        if failed.exists():
+            pytest.fail(f"the session's {key} failed earlier: {failed.read_text()}")
 
     def run_all(self) -> tuple[int, str]:
         """``powerassist run all --quick --strict --out OUT``: its exit status and stdout."""
         record = self._state / "run_all.json"
-        with self._locked():
-            if not record.exists():
-                from powerassist.app.cli import main
-                from powerassist.studies import STUDY_MODULES
 
-                buf = io.StringIO()
-                with contextlib.redirect_stdout(buf):
-                    code = main(["run", "all", "--quick", "--out", str(self.out), "--strict"])
-                for name in STUDY_MODULES:
-                    if (self.out / name / "results.json").exists():
-                        (self._state / f"{name}.done").touch()
-                record.write_text(json.dumps([code, buf.getvalue()]))
+        def compute():
+            from powerassist.app.cli import main
+            from powerassist.studies import STUDY_MODULES
+
+            buf = io.StringIO()
+            with contextlib.redirect_stdout(buf):
+                code = main(["run", "all", "--quick", "--out", str(self.out), "--strict"])
+            for name in STUDY_MODULES:
+                if (self.out / name / "results.json").exists():
+                    (self._state / f"run {name} --quick.done").touch()
+            record.write_text(json.dumps([code, buf.getvalue()]))
+
+        self._once("run all --quick", compute)
         code, stdout = json.loads(record.read_text())
         return code, stdout
 
     def results(self, name: str):
         """The :class:`~powerassist.core.results.Results` of ``run NAME --quick`` (run once)."""
+        from powerassist.app.cli import run_study
         from powerassist.core.results import Results
 
         if self.want_all:
             self.run_all()
-        with self._locked():
-            if not (self._state / f"{name}.done").exists():
-                from powerassist.app.cli import run_study
 
-                with contextlib.redirect_stdout(io.StringIO()):
-                    run_study(name, self.out, quick=True)
-                (self._state / f"{name}.done").touch()
+        def compute():
+            with contextlib.redirect_stdout(io.StringIO()):
+                run_study(name, self.out, quick=True)
+
+        self._once(f"run {name} --quick", compute)
         return Results.load(self.out / name)
 
 
