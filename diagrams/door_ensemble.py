@@ -17,13 +17,18 @@ the Drake systems call (registered in :mod:`powerassist.systems.door.door_jit`):
 estimator, the disturbance observer's output, the gain law (VD-TG or constant), the torque
 reference ``Ref = K (v_m - v_a) - DistG d``, the drive ``F = sat(Ref / h)``; then the discrete
 updates (estimator, observer with the delayed applied torque, model impedance, the delay line
-of ``1 + extra_delay_samples`` samples, the hand's latch), in Drake's order; then the plant
+of ``1 + extra_delay_samples`` samples, which is Drake's DiscreteTimeDelay: a buffer of
+``2 + extra_delay_samples`` entries whose oldest is the output, the hand's latch), in Drake's
+order; then the plant
 (door, friction, and the weight or the hand) integrated to ``t_{k+1}`` with the held force.
 With ``drive_time_constant > 0`` the rail force is the drive lag's ``tau_c F' = F_cmd - F``
 (Drake's FirstOrderLowPassFilter ``drive_lag``) in its exact response to the held command
 (:func:`~powerassist.systems.door.door_drive.drive_lag_force`), not integrated: a lag of
 0.05 ms would otherwise hold the explicit steps below 0.1 ms (measured: 3x the evaluations
-of a lane without lag at 0.05-0.5 ms); the test pins it to the Drake block.
+of a lane without lag at 0.05-0.5 ms); the test pins it to the Drake block. One compiled
+form differs from the Python one on purpose: ``dh/dtheta`` inside the door's acceleration is
+analytic (:func:`~powerassist.systems.door.door_plant.transmission_and_derivative`, 24 % less
+CPU), the Drake plant's is the central difference; they agree within 1e-9 of max |dh| (tested).
 
 Integration: Bogacki-Shampine 3(2) with its own error-controlled step per lane (FSAL inside a
 sample interval; the held force restarts it at each sample). Friction's tanh with a small
@@ -31,6 +36,10 @@ smoothing velocity makes a stuck door stiff (~5,000 1/s on the high-friction doo
 controller then holds the step near the explicit method's stability limit (~0.5 ms), and
 gives 1 ms steps while the door moves. The sampled signals (``traces``) are the values at the
 sample times before the updates, as Drake's loggers record them.
+
+Parallel: ``threads`` numba threads over the lanes, or the sweep engine's processes over
+chunks of lanes (:func:`run_chunk`, one thread each); on this 2-core machine, shared with
+other jobs, the two were within 20 % of each other (benchmarks/bench_door_ensemble.py).
 
 The Drake diagram raises when the door leaves its workspace (``angle_range`` +- 0.2 rad); here
 such a lane stops with a status code (:data:`STATUS`) and the others go on.
@@ -232,16 +241,21 @@ def _tuples(p):
 
 @njit(cache=True)
 def _external_torque(t, th, om, p, strokes, latched, th0):
-    """The weight's or the hand's torque (N m) and the hand force (N) at time ``t``."""
+    """The weight's or the hand's torque (N m) and the hand force (N) at time ``t``.
+
+    ``strokes = (starts, ends, table)``: the lane's own arrays (no slicing in the hot loop:
+    a view's reference count on an array shared by the threads costs an atomic operation).
+    """
     if p[P_USER] == 0.0:
         tau = weight_torque_entry(th, p[P_WMASS], p[P_DLEN], p[P_PX], p[P_PY], p[P_HOME])
         return tau, 0.0
-    n = int(p[P_NSTROKES])
-    i = active_stroke(t, strokes[:n, 0], strokes[:n, 1])
+    starts, ends, tab = strokes
+    i = active_stroke(t, starts, ends)
     if i < 0 or latched != i:
         return 0.0, 0.0
-    s = strokes[i]
-    return hand_contact_entry(t, th0, s[0], s[1], s[2], s[3], th, om, p[P_LEVER], p[P_KH], p[P_CH])
+    return hand_contact_entry(
+        t, th0, tab[i, 0], tab[i, 1], tab[i, 2], tab[i, 3], th, om, p[P_LEVER], p[P_KH], p[P_CH]
+    )
 
 
 @njit(cache=True)
@@ -260,9 +274,11 @@ def _rhs(t, th, om, t0, f0, f_held, p, plant, fr, g, strokes, latched, th0):
 
 
 @njit(cache=True)
-def _lane(p, strokes, n_samples, rtol, atol, max_steps, quantize, trace, feat, F_log):
+def _lane(p, table, n_samples, rtol, atol, max_steps, quantize, trace, feat, F_log):
     """Simulate one lane for ``n_samples`` sample intervals; fill ``feat`` (and ``trace``)."""
     plant, fr, g = _tuples(p)
+    ns = int(p[P_NSTROKES])
+    st = (table[:ns, 0].copy(), table[:ns, 1].copy(), table)
     Ts = p[P_TS]
     tau_c = p[P_TAUC]
     lag = tau_c > 0.0
@@ -319,7 +335,7 @@ def _lane(p, strokes, n_samples, rtol, atol, max_steps, quantize, trace, feat, F
         F_cmd = drive_force(ref, transmission_ratio_entry(thm, g), p[P_FLIM])
         applied_ref = buf_ref[head]
         applied_F = buf_F[head]
-        tau_ext, f_hand = _external_torque(t, th, om, p, strokes, latched, th0_hand)
+        tau_ext, f_hand = _external_torque(t, th, om, p, st, latched, th0_hand)
         if not (np.isfinite(thm) and np.isfinite(F_cmd) and np.isfinite(tau_ext)):
             status = NONFINITE
             t_stop = t
@@ -371,13 +387,12 @@ def _lane(p, strokes, n_samples, rtol, atol, max_steps, quantize, trace, feat, F
         head = (head + 1) % nd
         f_held = buf_F[head]  # the oldest entry after the update: what the plant gets
         if p[P_USER] == 1.0:
-            n = int(p[P_NSTROKES])
-            i = active_stroke(t, strokes[:n, 0], strokes[:n, 1])
+            i = active_stroke(t, st[0], st[1])
             latched, th0_hand = hand_latch(i, latched, th0_hand, th)
         # ---- the plant over [t_k, t_k+1] with the held force ----
         t_end = (k + 1) * Ts
         tt = t
-        code, k1a, k1b = _rhs(tt, th, om, t, f_lag, f_held, p, plant, fr, g, strokes, latched,
+        code, k1a, k1b = _rhs(tt, th, om, t, f_lag, f_held, p, plant, fr, g, st, latched,
                               th0_hand)  # fmt: skip
         evals += 1
         n_int = 0
@@ -392,19 +407,19 @@ def _lane(p, strokes, n_samples, rtol, atol, max_steps, quantize, trace, feat, F
             hh = t_end - tt if last else h
             code, k2a, k2b = _rhs(
                 tt + _B21 * hh, th + _B21 * hh * k1a, om + _B21 * hh * k1b,
-                t, f_lag, f_held, p, plant, fr, g, strokes, latched, th0_hand,
+                t, f_lag, f_held, p, plant, fr, g, st, latched, th0_hand,
             )  # fmt: skip
             if code != OK:
                 break
             code, k3a, k3b = _rhs(
                 tt + _B32 * hh, th + _B32 * hh * k2a, om + _B32 * hh * k2b,
-                t, f_lag, f_held, p, plant, fr, g, strokes, latched, th0_hand,
+                t, f_lag, f_held, p, plant, fr, g, st, latched, th0_hand,
             )  # fmt: skip
             if code != OK:
                 break
             y1 = th + hh * (_B41 * k1a + _B42 * k2a + _B43 * k3a)
             y2 = om + hh * (_B41 * k1b + _B42 * k2b + _B43 * k3b)
-            code, k4a, k4b = _rhs(tt + hh, y1, y2, t, f_lag, f_held, p, plant, fr, g, strokes,
+            code, k4a, k4b = _rhs(tt + hh, y1, y2, t, f_lag, f_held, p, plant, fr, g, st,
                                   latched, th0_hand)  # fmt: skip
             evals += 3
             n_int += 1
@@ -495,10 +510,14 @@ def _oscillation(F, n, Ts, n_samples):
 
 @njit(cache=True)
 def _one_lane(lane, P, S, n_samples, rtol, atol, max_steps, quantize, trace_row, traces, feats):
+    # the lane's own copies: views of the shared arrays would cost atomic reference counts
     F_log = np.zeros(n_samples + 1)  # the lane's rail force, for the oscillation windows
+    feat = np.empty(feats.shape[1])
     r = trace_row[lane]
     tr = traces[r] if r >= 0 else traces[0, :0]
-    _lane(P[lane], S[lane], n_samples, rtol, atol, max_steps, quantize, tr, feats[lane], F_log)
+    _lane(P[lane].copy(), S[lane].copy(), n_samples, rtol, atol, max_steps, quantize, tr, feat,
+          F_log)  # fmt: skip
+    feats[lane, :] = feat
 
 
 @njit(cache=True, parallel=True)
