@@ -9,7 +9,8 @@ the thesis' with 1.5 x VGmax until ``powerassist.analysis.design`` provides one)
 It prints, as medians of ``--repeat`` runs:
 
 - the wall time of the whole ensemble with numba threads (``prange`` over the lanes, the
-  default engine) and runs/s;
+  default engine) and runs/s, and its CPU time (the machine is shared: CPU / 2 is the wall
+  time on two free cores);
 - on a subset (``--subset`` lanes), the engines side by side: numba threads, one thread, and
   the sweep engine's process pool (``powerassist.core.sweep.run_sweep`` over chunks of lanes,
   one thread each);
@@ -85,12 +86,16 @@ def lanes(plants):
     return apps, gains, users
 
 
-def timed(fn, repeat: int):
+def timed(fn, repeat: int, cpu: list | None = None):
+    """Median wall time of ``repeat`` calls and the last result; ``cpu`` gets the CPU times
+    of this process (all its threads; not the workers of a process pool)."""
     ts, out = [], None
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         out = fn()
         ts.append(time.perf_counter() - t)
+        if cpu is not None:
+            cpu.append(time.process_time() - c)
     return statistics.median(ts), out
 
 
@@ -151,14 +156,17 @@ def main(argv=None) -> None:
     )
 
     if not a.no_full:
-        w, r = timed(lambda: simulate_door_ensemble(apps, gains, users, DURATION), a.repeat)
+        cpu = []
+        w, r = timed(lambda: simulate_door_ensemble(apps, gains, users, DURATION), a.repeat, cpu)
         out = classify(r)
         counts = {
             o: int(np.sum(out == o)) for o in ("stable", "stick-slip", "oscillating", "diverging")
         }
         print(
             f"FULL: {n} runs in {w:.1f} s wall (median of {a.repeat}), {n / w:.0f} runs/s; "
-            f"ratio to today's loop (extrapolated) {n * base / w:.0f}x; outcomes {counts}"
+            f"ratio to today's loop (extrapolated) {n * base / w:.0f}x; outcomes {counts}; "
+            f"CPU {statistics.median(cpu):.1f} s (median; both threads), i.e. "
+            f"{statistics.median(cpu) / 2:.1f} s wall on 2 free cores"
         )
     print(f"load average after: {os.getloadavg()}")
 
