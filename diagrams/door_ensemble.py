@@ -158,6 +158,22 @@ MOVING_AVERAGE = 21
 #: creeps there at ~``smoothing_velocity``), moving again above ``STICK_HYSTERESIS`` times it.
 STICK_HYSTERESIS = 2.0
 
+#: Input-free intervals (external torque exactly 0): the speed is compared with the speed at the
+#: interval's start from this time on (s). The model impedance's state, which keeps assisting
+#: for a while after the user lets go, decays with J_M / B_M = 0.20 s (low) and 0.22 s (high),
+#: thesis Tabs. 4.3, 4.5: after 0.5 s (2.3-2.5 time constants) a stable door slows down.
+FREE_DECAY_TIME = 0.5
+#: rad/s: speeds at the start of a free interval are taken at least this (a door released at
+#: rest that starts to move by itself is compared with it).
+FREE_SPEED_FLOOR = 0.02
+#: ``free_speed_ratio`` above which a lane runs away (the door does not slow down by itself).
+RUNAWAY_RATIO = 0.95
+#: s: the windows of ``oscillating_windows``.
+OSCILLATION_WINDOW = 0.1
+#: Consecutive oscillating windows that make a sustained oscillation (0.3 s; a contact or
+#: reversal transient fills one or two).
+OSCILLATING_WINDOWS = 3
+
 #: Per-lane features (:class:`EnsembleResult` fields), units in :data:`FEATURE_UNITS`.
 FEATURES = (
     "status", "t_stop", "final_angle", "final_velocity", "max_abs_velocity",
@@ -165,6 +181,7 @@ FEATURES = (
     "force_oscillation_early", "force_oscillation_late", "stick_transitions",
     "hand_force_squared_integral", "user_work_abs", "peak_hand_force",
     "time_to_home", "steps", "rejected_steps", "evaluations",
+    "free_speed_ratio", "oscillating_windows",
 )  # fmt: skip
 FEATURE_UNITS = {
     "status": "code, STATUS",
@@ -186,6 +203,8 @@ FEATURE_UNITS = {
     "steps": "count",
     "rejected_steps": "count",
     "evaluations": "count",
+    "free_speed_ratio": "1",
+    "oscillating_windows": "count of OSCILLATION_WINDOW s",
 }
 #: What each feature is. Sums over the samples ``t_k < duration`` (rectangle rule, 1 ms).
 FEATURE_DOC = {
@@ -208,6 +227,12 @@ FEATURE_DOC = {
     "steps": "accepted integrator steps",
     "rejected_steps": "rejected integrator steps",
     "evaluations": "plant right-hand-side evaluations",
+    "free_speed_ratio": "largest |v(t)| / max(|v(t0)|, FREE_SPEED_FLOOR) over the input-free "
+    "intervals (external torque exactly 0: the weight resting at home, the hand out of contact) "
+    "starting at t0, at t >= t0 + FREE_DECAY_TIME and at the sample where the lane stopped: "
+    "a door that does not slow down by itself",
+    "oscillating_windows": "longest run of consecutive OSCILLATION_WINDOW-s windows (from 20 ms) "
+    "whose ptp of F - moving_average_21(F) exceeds OSCILLATION_N",
 }
 (
     F_STATUS, F_T_STOP, F_FINAL_ANGLE, F_FINAL_VELOCITY, F_MAX_ABS_VELOCITY,
@@ -215,6 +240,7 @@ FEATURE_DOC = {
     F_FORCE_OSCILLATION_EARLY, F_FORCE_OSCILLATION_LATE, F_STICK_TRANSITIONS,
     F_HAND_FORCE_SQUARED_INTEGRAL, F_USER_WORK_ABS, F_PEAK_HAND_FORCE,
     F_TIME_TO_HOME, F_STEPS, F_REJECTED_STEPS, F_EVALUATIONS,
+    F_FREE_SPEED_RATIO, F_OSCILLATING_WINDOWS,
 ) = range(len(FEATURES))  # fmt: skip
 
 #: Traced signals (every sample), as the Drake diagram's outputs of the same names.
@@ -312,6 +338,10 @@ def _lane(p, table, n_samples, rtol, atol, max_steps, quantize, trace, feat, F_l
     pw = 0.0
     peak_f = 0.0
     t_home = np.nan
+    free = False  # in an input-free interval (external torque exactly 0)
+    t_free0 = 0.0
+    v_free0 = 0.0
+    free_ratio = 0.0
     steps = 0
     rejected = 0
     evals = 0
@@ -358,6 +388,15 @@ def _lane(p, table, n_samples, rtol, atol, max_steps, quantize, trace, feat, F_l
         max_th = max(max_th, th)
         if np.isnan(t_home) and th <= p[P_HOME]:
             t_home = t
+        if tau_ext == 0.0:
+            if not free:
+                free = True
+                t_free0 = t
+                v_free0 = max(abs(om), FREE_SPEED_FLOOR)
+            elif t >= t_free0 + FREE_DECAY_TIME - 1e-12:
+                free_ratio = max(free_ratio, abs(om) / v_free0)
+        else:
+            free = False
         slider_speed = abs(transmission_ratio_entry(th, g) * om)
         if stuck and slider_speed > STICK_HYSTERESIS * p[P_VS]:
             stuck = False
@@ -452,6 +491,8 @@ def _lane(p, table, n_samples, rtol, atol, max_steps, quantize, trace, feat, F_l
         if code != OK:
             status = code
             t_stop = tt
+            if free:  # stopped (e.g. left the workspace) inside a free interval
+                free_ratio = max(free_ratio, abs(om) / v_free0)
             break
     feat[F_STATUS] = status
     feat[F_T_STOP] = t_stop
@@ -474,6 +515,8 @@ def _lane(p, table, n_samples, rtol, atol, max_steps, quantize, trace, feat, F_l
     feat[F_STEPS] = steps
     feat[F_REJECTED_STEPS] = rejected
     feat[F_EVALUATIONS] = evals
+    feat[F_FREE_SPEED_RATIO] = free_ratio
+    feat[F_OSCILLATING_WINDOWS] = _oscillating_windows(F_log, k_done + 1, Ts, n_samples)
 
 
 @njit(cache=True)
@@ -506,6 +549,33 @@ def _oscillation(F, n, Ts, n_samples):
             hi = max(hi, osc)
         out[w] = hi - lo if hi >= lo else np.nan
     return out[0], out[1]
+
+
+@njit(cache=True)
+def _oscillating_windows(F, n, Ts, n_samples):
+    """Longest run of consecutive ``OSCILLATION_WINDOW`` windows (from 20 ms) whose ptp of
+    ``F - moving_average_21(F)`` (as :func:`_oscillation`) exceeds ``OSCILLATION_N``."""
+    half = MOVING_AVERAGE // 2
+    w = max(1, int(OSCILLATION_WINDOW / Ts + 0.5))
+    k0 = int(0.02 / Ts + 0.5)
+    best = 0
+    run = 0
+    k = k0
+    while k + w <= n:
+        lo = np.inf
+        hi = -np.inf
+        for i in range(k, k + w):
+            acc = 0.0
+            for j in range(i - half, i + half + 1):
+                if 0 <= j < n_samples + 1 and j < n:
+                    acc += F[j]
+            osc = F[i] - acc / MOVING_AVERAGE
+            lo = min(lo, osc)
+            hi = max(hi, osc)
+        run = run + 1 if hi - lo > OSCILLATION_N else 0
+        best = max(best, run)
+        k += w
+    return best
 
 
 @njit(cache=True)
@@ -815,7 +885,8 @@ def simulate_door_ensemble(
             numba.set_num_threads(old)
     wall = _time.perf_counter() - t0
     features = {f: feats[:, j].copy() for j, f in enumerate(FEATURES)}
-    for f in ("status", "stick_transitions", "steps", "rejected_steps", "evaluations"):
+    for f in ("status", "stick_transitions", "steps", "rejected_steps", "evaluations",
+              "oscillating_windows"):  # fmt: skip
         features[f] = features[f].astype(np.int64)
     out_traces = {}
     for i in dict.fromkeys(traced):
@@ -826,11 +897,14 @@ def simulate_door_ensemble(
 
 
 # ---- the detector -----------------------------------------------------------------------------
-#: Outcomes of :func:`classify`, in the order of precedence.
-OUTCOMES = ("diverging", "oscillating", "stick-slip", "stable")
-#: Late-window rail-force oscillation (peak-to-peak, N) above which a lane oscillates: the
-#: 1 N of ``validate_by_simulation``. Nominal lanes (both apparatus, both gains, weight and
-#: hand) measure below 0.02 N; the quantisation alone gives ~1e-4 N.
+#: Outcomes of :func:`classify`, in the order of precedence. ``diverging`` and ``oscillating``
+#: are failures of the loop; ``end-stop`` (the door coasted into the end of its range, slowing
+#: down: stable but too little damping for the room it has) and ``stick-slip`` are reported
+#: apart.
+OUTCOMES = ("diverging", "oscillating", "end-stop", "stick-slip", "stable")
+#: Rail-force oscillation (peak-to-peak of ``F - moving_average_21(F)``, N) above which a
+#: window oscillates: the 1 N of ``validate_by_simulation``. Nominal lanes (both apparatus,
+#: both gains, weight and hand) measure below 0.02 N; the quantisation alone gives ~1e-4 N.
 OSCILLATION_N = 1.0
 #: Fraction of the last second's samples with the force at its limit above which a lane
 #: oscillates (a loop held in saturation is a limit cycle the moving average hides).
@@ -845,22 +919,38 @@ STICK_SLIP_TRANSITIONS = 8
 def classify(result: EnsembleResult) -> np.ndarray:
     """Outcome per lane (:data:`OUTCOMES`), by this detector, first match wins:
 
-    - ``diverging``: the lane stopped (left the workspace, non-finite, integrator failure:
-      ``status != OK``);
-    - ``oscillating``: the late-window rail-force oscillation exceeds :data:`OSCILLATION_N`, or
-      the force is saturated in more than :data:`SATURATION_LAST_SECOND` of the last second;
+    - ``diverging``: non-finite or an integrator failure, or the door runs away: in an
+      input-free interval it does not slow down by itself (``free_speed_ratio`` above
+      :data:`RUNAWAY_RATIO` from :data:`FREE_DECAY_TIME` after the interval's start, or where
+      it left the workspace);
+    - ``oscillating``: a sustained rail-force oscillation (at least
+      :data:`OSCILLATING_WINDOWS` consecutive :data:`OSCILLATION_WINDOW`-s windows above
+      :data:`OSCILLATION_N` peak-to-peak after a 21-sample moving average is taken off), or the
+      force saturated in more than :data:`SATURATION_LAST_SECOND` of the last second;
+    - ``end-stop``: the door left its workspace (``angle_range`` +- 0.2 rad) while slowing down
+      (coasting into its end stop: not a failure of the loop);
     - ``stick-slip``: more than :data:`STICK_SLIP_TRANSITIONS` transitions of the slider speed
       in and out of the stuck band (below ``stribeck_velocity``, out above
       :data:`STICK_HYSTERESIS` times it);
     - ``stable`` otherwise.
+
+    Calibration (measured with the ensemble, 3 s runs): the sampled plants of the default
+    uncertainty set under the thesis' VD-TG have ``free_speed_ratio`` < 1e-8 and no oscillating
+    window; the high-friction door with friction x0.5 under a VD-TG of 4x its certified sector
+    runs at ~v3 with no input (ratio ~1.0); constant gains above K_max on the low-friction door
+    (inertia x0.8) speed up by 1-3 rad/s with no input.
     """
     f = result.features
-    late = np.nan_to_num(f["force_oscillation_late"], nan=np.inf)
     sat = np.nan_to_num(f["saturated_fraction_last_second"], nan=1.0)
+    ratio = np.nan_to_num(f["free_speed_ratio"], nan=np.inf)
     out = np.full(len(f["status"]), "stable", dtype=object)
     out[f["stick_transitions"] > STICK_SLIP_TRANSITIONS] = "stick-slip"
-    out[(late > OSCILLATION_N) | (sat > SATURATION_LAST_SECOND)] = "oscillating"
-    out[f["status"] != OK] = "diverging"
+    out[f["status"] == LEFT_WORKSPACE] = "end-stop"
+    out[(f["oscillating_windows"] >= OSCILLATING_WINDOWS) | (sat > SATURATION_LAST_SECOND)] = (
+        "oscillating"
+    )
+    failed = (f["status"] != OK) & (f["status"] != LEFT_WORKSPACE)
+    out[failed | (ratio > RUNAWAY_RATIO)] = "diverging"
     return out
 
 

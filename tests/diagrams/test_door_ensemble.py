@@ -176,7 +176,39 @@ def test_a_diverging_lane_does_not_stop_the_others():
     assert both.status_text(0).startswith("left the workspace")
     for k, v in alone.features.items():
         np.testing.assert_array_equal(both[k][1], v[0], err_msg=k)
-    assert list(de.classify(both)) == ["diverging", "stable"]
+    # K = 3000 (5000 x the thesis' P) shakes the door out of its range: a sustained oscillation
+    assert list(de.classify(both)) == ["oscillating", "stable"]
+    assert both["oscillating_windows"][0] >= de.OSCILLATING_WINDOWS
+
+
+def test_detector_tells_runaway_from_coasting_into_the_end_stop():
+    """Mismatched plants of the default uncertainty set (issue #11), values measured once:
+
+    - high friction x0.5 (a DC crossing of the loop) under a VD-TG of 32 x its margin-free
+      certified sector (10.37 N m s/rad): the door keeps its speed with no input (ratio 0.98);
+    - low friction x0.5 under the thesis' VD-TG: the very free door coasts into its end stop,
+      slowing down (ratio 0.5);
+    - low friction, inertia ratio 0.8 (the binding plant) under 16 x its sector (23.2): a
+      sustained oscillation of the rail force.
+    """
+    from powerassist.analysis.design import UncertaintyPoint, UncertaintySet, with_vdtg
+    from powerassist.systems.fspac.velocity_dependent_triangular_gain import VdtgParameters
+
+    unc = UncertaintySet()
+    runaway = with_vdtg(
+        unc.apply(HIGH, UncertaintyPoint(0.8, 0.5, 1e-3, 1)),
+        VdtgParameters(32 * 10.37, 0.00972, 0.254, 0.5756),
+    )
+    coasting = unc.apply(LOW, UncertaintyPoint(1.0, 0.5, 0.0, 0))
+    shaking = with_vdtg(
+        unc.apply(LOW, UncertaintyPoint(0.8, 1.5, 0.0, 1)),
+        VdtgParameters(16 * 23.2, 0.0111, 0.1345, 0.71),
+    )
+    r = de.simulate_door_ensemble([runaway, coasting, shaking], "vdtg", "weight", 3.0)
+    assert list(de.classify(r)) == ["diverging", "end-stop", "oscillating"]
+    assert r["free_speed_ratio"][0] > de.RUNAWAY_RATIO
+    assert r["status"][1] == de.LEFT_WORKSPACE and r["free_speed_ratio"][1] < 0.8
+    assert r["oscillating_windows"][2] >= de.OSCILLATING_WINDOWS
 
 
 def test_detector_on_known_lanes():
