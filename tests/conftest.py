@@ -42,21 +42,28 @@ def pytest_collection_modifyitems(config, items):
 
 
 def _group_for_workers(items) -> None:
-    """Mark each test with the pytest-xdist group that sends it to one worker.
+    """Mark each test with the pytest-xdist group that sends it to one worker, slow groups first.
 
     A test module is one group (its module-scoped fixtures are built once, as in a serial run),
     and every module with a test that uses ``quick_runs`` joins the group ``quick_runs``: the
     session's quick runs then happen on one worker, whose other tests need them too, while the
     other worker runs the rest of the suite. A new study's tests join by using the fixture.
+    The groups go out in collection order (``--no-loadscope-reorder``) and the items are sorted
+    here: the quick runs first, then the modules holding a ``slow`` test, then the rest, so no
+    long module starts last while the other worker has nothing left to do.
     """
     by_module = {}
     for item in items:
         by_module.setdefault(item.path, []).append(item)
+    rank = {}
     for path, module_items in by_module.items():
         shared = any("quick_runs" in item.fixturenames for item in module_items)
+        slow = any(item.get_closest_marker("slow") for item in module_items)
+        rank[path] = 0 if shared else 1 if slow else 2
         name = "quick_runs" if shared else path.as_posix()
         for item in module_items:
             item.add_marker(pytest.mark.xdist_group(name))
+    items.sort(key=lambda item: rank[item.path])  # stable: modules stay in their order
 
 
 class QuickRuns:
