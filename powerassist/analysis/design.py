@@ -50,7 +50,8 @@ frees them: ~1-2 MB each), reused by :class:`PlantLoops` across calls. A process
 (``executor="local"``) took 6.9 s for the quick grid: no gain on these two shared cores.
 
 Assumptions (stated with every verdict): the loop is linearised at each operating velocity
-(frozen parameters, door angle frozen at the middle of its range); for ``|v| >= v1`` the
+(frozen parameters, the door angle frozen at each of :data:`DEFAULT_ANGLES` angles over its
+usable range, ends included: the mismatch to ``J_n, B_n`` grows towards the ends); for ``|v| >= v1`` the
 friction is viscous plus a Coulomb term that is constant there (the Stribeck term has decayed
 by the definition of ``v1``), so the circle criterion applies there, where the VD-TG acts; the
 VD-TG is treated as any time-varying gain in ``[0, VGmax]`` (absolute stability, Khalil Thm.
@@ -523,6 +524,31 @@ QUICK_GRID = {"inertia_ratio": 3, "friction_scale": 3, "drive_time_constant": 2}
 #: Velocities per plant in [v1, v3] (log-spaced, both ends) for the full and quick grids.
 FULL_VELOCITIES = 6
 QUICK_VELOCITIES = 2
+#: Door angles per plant (evenly over its usable ``angle_range_deg``, both ends): the
+#: transmission ``h(theta)`` sets the reflected inertia ``m h^2`` and friction ``h^2 b``, so the
+#: mismatch to the observers' ``J_n, B_n`` (matched near the middle) grows towards the ends of
+#: the range (measured on the low-friction door, inertia 0.83, friction 0.74: K_max 2050 at
+#: 62.5 deg, 9.5 at 15 deg, 1.6 at 110 deg).
+DEFAULT_ANGLES = 3
+
+
+def operating_angles(apparatus: DoorApparatus, angles: int | Sequence[float] | None) -> list:
+    """The door angles (rad) a certificate linearises at: ``None`` (the middle of the range
+    only, the frozen angle of :func:`fspac_loop`), a count (evenly over ``angle_range_deg``,
+    both ends) or the angles themselves (rad, inside the range)."""
+    lo, hi = np.radians(apparatus.plant.angle_range_deg)
+    if angles is None:
+        return [None]
+    if isinstance(angles, int | np.integer) and not isinstance(angles, bool):
+        n = whole_number(angles, "certify: angles", lo=1)
+        return [float(x) for x in (np.linspace(lo, hi, n) if n > 1 else [(lo + hi) / 2])]
+    out = [float(a) for a in angles]
+    if not out or not all(lo - 1e-12 <= a <= hi + 1e-12 for a in out):
+        raise ValueError(
+            f"certify: angles must lie in the plant's range {apparatus.plant.angle_range_deg} deg "
+            f"(in rad); got {angles!r}"
+        )
+    return out
 
 
 class PlantLoops:
@@ -548,20 +574,29 @@ class PlantLoops:
             app = self._apps[point] = self.uncertainty.apply(self.apparatus, point)
         return app
 
-    def loop(self, point: UncertaintyPoint, velocity: float):
-        key = (point, float(velocity))
+    def loop(self, point: UncertaintyPoint, velocity: float, angle: float | None = None):
+        """``L`` at door velocity ``velocity`` (rad/s) and door angle ``angle`` (rad; default the
+        middle of the angle range, where the transmission is frozen)."""
+        key = (point, float(velocity)) if angle is None else (point, float(velocity), float(angle))
         got = self._loops.get(key)
         if got is None:
             from powerassist.diagrams.fspac_linearization import fspac_loop
 
-            got = self._loops[key] = fspac_loop(self.plant(point), float(velocity), with_vdtg=False)
+            got = self._loops[key] = fspac_loop(
+                self.plant(point),
+                float(velocity),
+                angle=None if angle is None else float(angle),
+                with_vdtg=False,
+            )
         return got.L
 
-    def limits(self, point: UncertaintyPoint, velocity: float) -> LoopLimits:
-        key = (point, float(velocity))
+    def limits(
+        self, point: UncertaintyPoint, velocity: float, angle: float | None = None
+    ) -> LoopLimits:
+        key = (point, float(velocity)) if angle is None else (point, float(velocity), float(angle))
         got = self._limits.get(key)
         if got is None:
-            got = self._limits[key] = loop_limits(self.loop(point, velocity))
+            got = self._limits[key] = loop_limits(self.loop(point, velocity, angle))
         return got
 
 
@@ -639,6 +674,9 @@ class PlantCertificate:
         ``margin * gain <= limit`` and ``L`` stable at every velocity in ``[v1, v3]``.
     gain, v2 : float
         The law's largest gain (VGmax or the constant K) and the velocity of :meth:`margins`.
+    angle_of_limit : ndarray
+        rad: the door angle where the limit at each velocity is reached (NaN: the middle of the
+        range only was checked).
     """
 
     point: UncertaintyPoint
@@ -654,6 +692,7 @@ class PlantCertificate:
     v2: float = 0.0
     _loops: object = field(default=None, repr=False)
     _margins: dict | None = field(default=None, repr=False)
+    angle_of_limit: np.ndarray | None = None
 
     def margins(self) -> dict:
         """Gain margin (factor) and phase margin (deg) of ``gain * L`` at ``v2`` (computed on
@@ -662,7 +701,11 @@ class PlantCertificate:
         misses a crossing at DC (a real pole through ``z = 1``, the high-friction door's
         low-friction plants), which ``K_max`` catches."""
         if self._margins is None:
-            L2 = self._loops.loop(self.point, self.v2)
+            th = None
+            if self.angle_of_limit is not None and np.isfinite(self.angle_of_limit).any():
+                j = int(np.argmin(np.abs(self.velocities - self.v2)))
+                th = float(self.angle_of_limit[j])  # the binding angle near v2
+            L2 = self._loops.loop(self.point, self.v2, th)
             w = st.loop_frequencies(L2, 3000)
             gm, pm, wpc, wgc = st.margins_from_response(self.gain * st.frequency_response(L2, w), w)
             k2, _ = st.stable_gain_limit(L2)
@@ -695,6 +738,11 @@ class PlantCertificate:
             "below_v1_open_loop_stable": {f"{v:.6g}": ok for v, ok in self.below_v1.items()},
             "limit": self.limit,
             "certified": self.certified,
+            "angle_of_limit_deg": None
+            if self.angle_of_limit is None
+            else [
+                None if not np.isfinite(a) else float(np.degrees(a)) for a in self.angle_of_limit
+            ],
         }
 
 
@@ -738,7 +786,8 @@ class Certificate:
     loops: PlantLoops | None = field(default=None, repr=False)
     nominal_inertia_ratio: float = 1.0
     assumptions: str = (
-        "frozen-velocity linearisations at the middle of the angle range; for |v| >= v1 the "
+        "frozen-velocity linearisations at door angles over the usable range (ends and middle); "
+        "for |v| >= v1 the "
         "friction is viscous plus a constant Coulomb term; the VD-TG as any time-varying gain in "
         "[0, VGmax] (circle criterion); quantisation, the force limit and the friction below v1 "
         "outside the linear part"
@@ -808,6 +857,9 @@ class Certificate:
                 "label": w.point.label(),
                 "limit": w.limit,
                 "velocity_rad_s": float(w.velocities[i]),
+                "angle_deg": None
+                if w.angle_of_limit is None or not np.isfinite(w.angle_of_limit[i])
+                else float(np.degrees(w.angle_of_limit[i])),
                 "frequency_rad_s": float(w.circle_frequency[i]),
                 "nyquist_rad_s": float(np.pi / self.loops.apparatus.controller.sample_period),
             },
@@ -855,6 +907,7 @@ def certify(
     below_v1: Sequence[float] = (0.5, 0.9),
     loops: PlantLoops | None = None,
     executor=None,
+    angles: int | Sequence[float] | None = DEFAULT_ANGLES,
 ) -> Certificate:
     """Certify a gain law on every plant of a grid over ``uncertainty``.
 
@@ -881,6 +934,10 @@ def certify(
         Fractions of ``v1`` where the open loop's stability at gain 0 is reported.
     loops : PlantLoops, optional
         Linearisations to reuse (from an earlier call on the same apparatus and set).
+    angles : int, sequence of float or None
+        Door angles (rad) at which each (plant, velocity) is linearised, or how many evenly over
+        the plant's ``angle_range_deg`` (default :data:`DEFAULT_ANGLES`, ends included); the
+        limit at a velocity is the smallest over them. ``None``: the middle of the range only.
     executor : Executor or str, optional
         Linearise the plants on a process pool or Dask (:func:`powerassist.core.sweep.run_sweep`,
         one case per plant; e.g. ``"local"``) instead of in this process. Measured on this
@@ -906,8 +963,18 @@ def certify(
         loops = PlantLoops(apparatus, unc)
     vals = unc.axis_values(FULL_GRID if grid is None else grid, step)
     points = unc.grid(FULL_GRID if grid is None else grid, step)
-    pairs = [(p, float(v)) for p in points for v in vs]
+    ths = operating_angles(apparatus, angles)
+
+    def key(p, v, th):
+        return (p, float(v)) if th is None else (p, float(v), th)
+
+    pairs = [key(p, v, th) for p in points for v in vs for th in ths]
     below_cache = {}
+    if executor is not None and ths != [None]:
+        raise ValueError(
+            "certify: executor= linearises at the middle of the angle range only; pass "
+            "angles=None with it"
+        )
     if executor is not None:
         _limits_on_pool(apparatus, unc, points, vs, [f * v1 for f in below_v1], loops, executor)
         below_cache = loops._stable
@@ -916,7 +983,21 @@ def certify(
     gain = law.vg_max if isinstance(law, VdtgParameters) else float(law)
     plants = []
     for p in points:
-        rows = [lim_of[(p, float(v))] for v in vs]
+        rows, at = [], []
+        for v in vs:  # the smallest limit over the angles at each velocity
+            by_angle = [lim_of[key(p, v, th)] for th in ths]
+            j = int(np.argmin([r.circle_sector if isinstance(law, VdtgParameters) else r.k_max
+                               for r in by_angle]))  # fmt: skip
+            r = by_angle[j]
+            rows.append(
+                LoopLimits(
+                    min(x.k_max for x in by_angle),
+                    all(x.open_loop_stable for x in by_angle),
+                    min(x.circle_sector for x in by_angle),
+                    r.circle_frequency,
+                )
+            )
+            at.append(np.nan if ths[j] is None else ths[j])
         k = np.asarray([r.k_max for r in rows])
         ol = np.asarray([r.open_loop_stable for r in rows])
         cs = np.asarray([r.circle_sector for r in rows])
@@ -930,7 +1011,7 @@ def certify(
         plants.append(
             PlantCertificate(
                 p, vs, k, ol, cs, cf, below, limit, bool(ol.all() and m * gain <= limit),
-                float(gain), float(v2), loops,
+                float(gain), float(v2), loops, None, np.asarray(at),
             )
         )  # fmt: skip
     cert_gain = float(min(pl.limit for pl in plants) / m)
@@ -949,6 +1030,7 @@ def mechanism_limits(
     velocities: int | Sequence[float] = FULL_VELOCITIES,
     v1: float | None = None,
     v3: float | None = None,
+    angles: int | Sequence[float] | None = DEFAULT_ANGLES,
 ) -> dict:
     """Which mechanism binds: the VD-TG sector certificate with one axis of the set on at a time.
 
@@ -968,7 +1050,7 @@ def mechanism_limits(
     for name, u in sets.items():
         c = certify(
             apparatus, None, u, margin, grid=grid, velocities=velocities, v1=v1, v3=v3,
-            below_v1=(),
+            below_v1=(), angles=angles,
         )  # fmt: skip
         b = c.binding()["worst"]
         out[name] = {
@@ -993,6 +1075,7 @@ def certified_vg_max(
     step: Mapping[str, float] | None = None,
     n_velocities: int = FULL_VELOCITIES,
     loops: PlantLoops | None = None,
+    angles: int | Sequence[float] | None = DEFAULT_ANGLES,
 ) -> tuple[float, Certificate]:
     """The largest VD-TGmax certified over the grid for ``(v1, v2, v3)`` (rad/s) and ``margin``.
 
@@ -1004,7 +1087,7 @@ def certified_vg_max(
     probe = VdtgParameters(vg_max=1.0, v1=v1, v2=v2, v3=v3)
     c0 = certify(
         apparatus, probe, uncertainty, margin, grid=grid, step=step, velocities=n_velocities,
-        loops=loops,
+        loops=loops, angles=angles,
     )  # fmt: skip
     vg = c0.certified_gain
     if not (np.isfinite(vg) and vg > 0):
@@ -1017,7 +1100,7 @@ def certified_vg_max(
     law = VdtgParameters(vg_max=vg, v1=v1, v2=v2, v3=v3)
     cert = certify(
         apparatus, law, uncertainty, margin, grid=grid, step=step, velocities=n_velocities,
-        loops=c0.loops,
+        loops=c0.loops, angles=angles,
     )  # fmt: skip
     return vg, cert
 
@@ -1364,6 +1447,7 @@ def design_vdtg(
     step: Mapping[str, float] | None = None,
     n_velocities: int = FULL_VELOCITIES,
     loops: PlantLoops | None = None,
+    angles: int | Sequence[float] | None = DEFAULT_ANGLES,
 ) -> VdtgDesign:
     """A systematic VD-TG: ``(v1, v2, v3, VGmax)`` and its certificate.
 
@@ -1399,7 +1483,7 @@ def design_vdtg(
     t = time.perf_counter()
     vg, cert0 = certified_vg_max(
         apparatus, (v1, math.sqrt(v1 * v3), v3), unc, margin, grid, step=step,
-        n_velocities=n_velocities, loops=loops,
+        n_velocities=n_velocities, loops=loops, angles=angles,
     )  # fmt: skip
     times["vg_max"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -1425,7 +1509,7 @@ def design_vdtg(
     params = VdtgParameters(vg, v1, v2, v3)
     cert = certify(
         apparatus, params, unc, margin, grid=grid, step=step, velocities=n_velocities,
-        loops=cert0.loops,
+        loops=cert0.loops, angles=angles,
     )  # fmt: skip
     times["certificate"] = time.perf_counter() - t
     times["total"] = time.perf_counter() - t0

@@ -154,9 +154,19 @@ def test_off_axes_reproduce_the_apparatus_exactly():
     from powerassist.diagrams.fspac_linearization import fspac_loop
 
     v = LOW_FRICTION.controller.vdtg
-    cert = D.certify(LOW_FRICTION, None, off, 2.0, velocities=[v.v1, v.v2], below_v1=())
+    cert = D.certify(
+        LOW_FRICTION, None, off, 2.0, velocities=[v.v1, v.v2], below_v1=(), angles=None
+    )
     k_ref, _ = st.stable_gain_limit(fspac_loop(LOW_FRICTION, v.v2, with_vdtg=False).L)
     assert cert.plants[0].k_max[1] == k_ref
+    # over the angle range (the default): the smallest K_max of fspac_loop at those angles
+    ends = D.certify(LOW_FRICTION, None, off, 2.0, velocities=[v.v1, v.v2], below_v1=())
+    lo, hi = np.radians(LOW_FRICTION.plant.angle_range_deg)
+    ks = [
+        st.stable_gain_limit(fspac_loop(LOW_FRICTION, v.v2, angle=a, with_vdtg=False).L)[0]
+        for a in np.linspace(lo, hi, D.DEFAULT_ANGLES)
+    ]
+    assert ends.plants[0].k_max[1] == min(ks) < k_ref
 
 
 def test_apply_refuses_an_impossible_inertia():
@@ -180,7 +190,11 @@ SMALL = D.UncertaintySet(
 @pytest.fixture(scope="module")
 def low_cert():
     v = LOW_FRICTION.controller.vdtg
-    return D.certified_vg_max(LOW_FRICTION, (v.v1, v.v2, v.v3), SMALL, 2.0, grid=2, n_velocities=2)
+    # the thesis' [v1, v3] at the middle of the angle range (at the range's ends the thesis' v1
+    # lies in the Stribeck region of the slower slider: some L is unstable there)
+    return D.certified_vg_max(
+        LOW_FRICTION, (v.v1, v.v2, v.v3), SMALL, 2.0, grid=2, n_velocities=2, angles=None
+    )
 
 
 def test_certified_vg_max_is_the_smallest_sector_over_the_margin(low_cert):
@@ -195,7 +209,9 @@ def test_certified_vg_max_is_the_smallest_sector_over_the_margin(low_cert):
     # a VD-TG above it is not certified on the worst plant
     worst = cert.worst()
     law = VdtgParameters(vg * 1.01, cert.v1, cert.v2, cert.v3)
-    over = D.certify(LOW_FRICTION, law, SMALL, 2.0, grid=2, velocities=2, loops=cert.loops)
+    over = D.certify(
+        LOW_FRICTION, law, SMALL, 2.0, grid=2, velocities=2, loops=cert.loops, angles=None
+    )
     assert not over.certified
     assert not next(p for p in over.plants if p.point == worst.point).certified
 
@@ -224,7 +240,7 @@ def test_margins_at_v2_use_the_law_gain(low_cert):
 def test_constant_gain_certificate_uses_k_max(low_cert):
     _, cert = low_cert
     K = LOW_FRICTION.controller.constant_gain
-    c = D.certify(LOW_FRICTION, K, SMALL, 2.0, grid=2, velocities=2, loops=cert.loops)
+    c = D.certify(LOW_FRICTION, K, SMALL, 2.0, grid=2, velocities=2, loops=cert.loops, angles=None)
     assert c.certified_gain == pytest.approx(min(p.k_max.min() for p in c.plants) / 2.0)
     assert c.certified == (2.0 * K <= min(p.k_max.min() for p in c.plants))
 
@@ -258,11 +274,11 @@ def test_certified_vg_max_stable_to_grid_density():
     loops = D.PlantLoops(LOW_FRICTION, u)
     coarse, _ = D.certified_vg_max(
         LOW_FRICTION, (v.v1, v.v2, v.v3), u, 2.0, step={"inertia_ratio": 0.2},
-        n_velocities=2, loops=loops,
+        n_velocities=2, loops=loops, angles=None,
     )  # fmt: skip
     fine, _ = D.certified_vg_max(
         LOW_FRICTION, (v.v1, v.v2, v.v3), u, 2.0, step={"inertia_ratio": 0.1},
-        n_velocities=2, loops=loops,
+        n_velocities=2, loops=loops, angles=None,
     )  # fmt: skip
     assert fine <= coarse * (1 + 1e-12)  # a finer grid only adds plants
     assert abs(fine - coarse) <= GRID_DENSITY_RTOL * coarse
@@ -387,7 +403,7 @@ def test_mechanism_limits_show_what_binds_and_where():
     # binds at tens of rad/s (measured: 16.6 at 2.5 rad/s; 265 at 64 rad/s; alone 402)
     u = D.UncertaintySet(inertia_ratio=(0.8, 1.0), friction_scale=None,
                          drive_time_constant=(0.0, 3e-3), extra_delay_samples=None)  # fmt: skip
-    r = D.mechanism_limits(LOW_FRICTION, u, 2.0, grid=2, velocities=2)
+    r = D.mechanism_limits(LOW_FRICTION, u, 2.0, grid=2, velocities=2, angles=None)
     mis, lag, alone = r["inertia_ratio"], r["drive_time_constant"], r["apparatus_alone"]
     assert mis["certified_gain"] < lag["certified_gain"] < alone["certified_gain"]
     assert mis["worst"] == "rJ=0.8" and lag["worst"] == "tau_ms=3"
@@ -401,8 +417,11 @@ def test_certify_on_an_executor_matches_serial():
     u = D.UncertaintySet(inertia_ratio=(0.8, 1.2), friction_scale=None,
                          drive_time_constant=None, extra_delay_samples=None)  # fmt: skip
     with ThreadPoolExecutor(1) as ex:
-        pooled = D.certify(LOW_FRICTION, None, u, 2.0, grid=2, velocities=2, executor=ex)
-    serial = D.certify(LOW_FRICTION, None, u, 2.0, grid=2, velocities=2)
+        # the pool path linearises at the middle of the angle range (angles=None)
+        pooled = D.certify(
+            LOW_FRICTION, None, u, 2.0, grid=2, velocities=2, executor=ex, angles=None
+        )
+    serial = D.certify(LOW_FRICTION, None, u, 2.0, grid=2, velocities=2, angles=None)
     assert pooled.certified_gain == serial.certified_gain
     for a, b in zip(pooled.plants, serial.plants, strict=True):
         np.testing.assert_array_equal(a.k_max, b.k_max)
