@@ -22,6 +22,7 @@ STUDY_MODULES = {
     "infnorm_dynamic": "powerassist.studies.infnorm_dynamic",
     "nlpdc_dynamic": "powerassist.studies.nlpdc_dynamic",
     "nonredundant": "powerassist.studies.nonredundant",
+    "vdtg_design": "powerassist.studies.vdtg_design",
 }
 
 

@@ -105,6 +105,21 @@ def verdict(value: Any, check: Check | dict) -> str:
     return "pass" if ok else "fail"
 
 
+def finite_or_none(x):
+    """``x`` with every non-finite float (inf, NaN) replaced by ``None``, recursively (dicts,
+    lists, tuples, numpy scalars): for values where "no bound" or "not reached" is meaningful,
+    which results.json cannot hold as numbers."""
+    if isinstance(x, dict):
+        return {k: finite_or_none(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [finite_or_none(v) for v in x]
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
+
+
 def _jsonable(x):
     if isinstance(x, dict):
         return {str(k): _jsonable(v) for k, v in x.items()}
