@@ -1,9 +1,10 @@
 """Benchmark the compiled door ensemble against today's per-run loop (issue #11, Speed).
 
-The Monte Carlo of issue #11: ``--plants`` sampled door plants (default 2,000: both apparatus,
-door inertia x U(0.5, 1.5), friction x U(0.5, 2), drive lag U(0, 2) ms, 0-1 extra delay
-samples) x 3 gain laws (constant, the thesis' VD-TG, and a stand-in for the designed VD-TG:
-the thesis' with 1.5 x VGmax until ``powerassist.analysis.design`` provides one) x 2 inputs
+The Monte Carlo of issue #11: ``--plants`` door plants (default 2,000, half per apparatus)
+drawn from the study's uncertainty set (``powerassist.analysis.design.UncertaintySet()``:
+inertia ratio 0.8-1.2, friction x 0.5-1.5, drive lag 0-1 ms, 0-1 extra delay samples) x 3 gain
+laws (the thesis' constant gain, its VD-TG, and a designed VD-TG: ``design_vdtg`` on the quick
+grid with the simulation-free objective, as fast to simulate as the study's) x 2 inputs
 (weight, hand), 3 s each, encoders quantised.
 
 It prints, as medians of ``--repeat`` runs:
@@ -37,46 +38,59 @@ from pathlib import Path
 import numpy as np
 
 from powerassist.core.sweep import run_sweep
-from powerassist.diagrams.door_ensemble import classify, run_chunk, simulate_door_ensemble, warm_up
+from powerassist.diagrams.door_ensemble import (
+    OUTCOMES,
+    classify,
+    run_chunk,
+    simulate_door_ensemble,
+    warm_up,
+)
 from powerassist.diagrams.fspac_door import make_fspac_door_diagram, simulate_fspac
 from powerassist.systems.door.door_apparatus import HIGH_FRICTION, LOW_FRICTION
 
 DURATION = 3.0
-LAWS = ("constant", "vdtg", "vdtg_x1.5")
+LAWS = ("constant", "vdtg", "designed_vdtg")
+_DESIGNED: dict = {}
+
+
+def designed_vdtg(app):
+    """A designed VD-TG for ``app`` (quick grid, simulation-free objective), made once."""
+    from powerassist.analysis.design import (
+        QUICK_GRID,
+        QUICK_VELOCITIES,
+        ReferenceAssist,
+        UncertaintySet,
+        design_vdtg,
+    )
+
+    if app.name not in _DESIGNED:
+        _DESIGNED[app.name] = design_vdtg(
+            app, UncertaintySet(), 2.0, ReferenceAssist(), grid=QUICK_GRID,
+            n_velocities=QUICK_VELOCITIES,
+        ).params  # fmt: skip
+    return _DESIGNED[app.name]
 
 
 def sample_plants(n: int, seed: int = 11) -> list:
-    """``n`` mismatched apparatus (plants differ; the controllers' nominal models stay)."""
-    rng = np.random.default_rng(seed)
+    """``n`` mismatched apparatus drawn from ``UncertaintySet()`` (half per apparatus; the
+    controllers' nominal models stay), each tagged with its apparatus' designed VD-TG."""
+    from powerassist.analysis.design import UncertaintySet
+
+    unc = UncertaintySet()
     out = []
-    for i in range(n):
-        a = (LOW_FRICTION, HIGH_FRICTION)[i % 2]
-        f = a.plant.friction
-        s = rng.uniform(0.5, 2.0)
-        plant = dc.replace(
-            a.plant,
-            door_inertia=a.plant.door_inertia * rng.uniform(0.5, 1.5),
-            friction=dc.replace(
-                f, viscous=f.viscous * s, coulomb=f.coulomb * s, static=f.static * s
-            ),
-            drive_time_constant=rng.uniform(0.0, 2e-3),
-        )
-        ctl = dc.replace(a.controller, extra_delay_samples=int(rng.integers(0, 2)))
-        out.append(dc.replace(a, plant=plant, controller=ctl))
+    for k, a in enumerate((LOW_FRICTION, HIGH_FRICTION)):
+        m = n // 2 + (n % 2 if k == 0 else 0)
+        out += [(unc.apply(a, p), designed_vdtg(a)) for p in unc.sample(m, seed + k)]
     return out
 
 
 def lanes(plants):
     """Every plant x gain law x input: (apparatus, gain, user) lists."""
     apps, gains, users = [], [], []
-    for a in plants:
+    for a, designed in plants:
         for law in LAWS:
-            if law == "vdtg_x1.5":
-                v = a.controller.vdtg
-                a_law = dc.replace(
-                    a,
-                    controller=dc.replace(a.controller, vdtg=dc.replace(v, vg_max=1.5 * v.vg_max)),
-                )
+            if law == "designed_vdtg":
+                a_law = dc.replace(a, controller=dc.replace(a.controller, vdtg=designed))
             else:
                 a_law = a
             for user in ("weight", "hand"):
@@ -159,9 +173,7 @@ def main(argv=None) -> None:
         cpu = []
         w, r = timed(lambda: simulate_door_ensemble(apps, gains, users, DURATION), a.repeat, cpu)
         out = classify(r)
-        counts = {
-            o: int(np.sum(out == o)) for o in ("stable", "stick-slip", "oscillating", "diverging")
-        }
+        counts = {o: int(np.sum(out == o)) for o in OUTCOMES}
         print(
             f"FULL: {n} runs in {w:.1f} s wall (median of {a.repeat}), {n / w:.0f} runs/s; "
             f"ratio to today's loop (extrapolated) {n * base / w:.0f}x; outcomes {counts}; "

@@ -68,11 +68,11 @@ class VdtgDesignConfig:
     # axes of the UncertaintySet fixed to one value (None: its stated default ranges)
     fixed_axes: dict | None = None
     grid: dict = field(
-        default_factory=lambda: {"inertia_ratio": 4, "friction_scale": 4, "drive_time_constant": 2}
+        default_factory=lambda: {"inertia_ratio": 3, "friction_scale": 3, "drive_time_constant": 2}
     )  # points per continuous axis of the certificate's plant grid (x 2 delays, x 3 angles)
-    n_velocities: int = 3  # operating velocities per plant in [v1, v3] (the bound sits at v1)
-    mc_plants: int = 2000  # plants drawn from the set per apparatus (each law, both inputs)
-    over_plants: int = 500  # of them, simulated with the law above the certified bound
+    n_velocities: int = 2  # operating velocities per plant: v1 and v3 (the bound sits at v1)
+    mc_plants: int = 1000  # plants drawn from the set per apparatus (each law, both inputs)
+    over_plants: int = 250  # of them, simulated with the law above the certified bound
     duration: float = 3.0  # s simulated per run
     chunk: int = 500  # runs per sweep case
     seed: int = 11  # of the plants drawn
@@ -413,7 +413,7 @@ def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
         )
         params[f"design_{a}"] = des.as_dict()
         params[f"comparison_with_thesis_{a}"] = cmp
-        v = np.linspace(0.0, max(th.v3, des.v3) * 1.05, 600)
+        v = np.geomspace(1e-3, max(th.v3, des.v3) * 1.3, 600)
         series[f"gains_{a}"] = {
             "velocity_rad_s": v,
             "constant_Nms_rad": np.full_like(v, app.controller.constant_gain),
@@ -435,11 +435,13 @@ def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
             "extra_delay_samples": np.asarray(
                 [p.point.extra_delay_samples for p in c.plants], dtype=float
             ),
-            "circle_sector_min_Nms_rad": np.asarray([p.limit for p in c.plants]),
-            "k_max_min_Nms_rad": np.asarray(
-                [float(np.min(p.k_max)) for p in certs[a]["constant"].plants]
-            ),
-        }
+            # per law: its limit on each grid plant (the circle sector for a VD-TG, K_max for
+            # the constant gain; the smallest over its velocities and the door angles), N m s/rad
+            **{f"limit_{law}_Nms_rad": np.asarray([p.limit for p in certs[a][law].plants])
+               for law in LAWS},
+            **{f"certified_{law}": np.asarray([float(p.certified) for p in certs[a][law].plants])
+               for law in LAWS},
+        }  # fmt: skip
         params[f"laws_{a}"] = {k: _law_spec(g) for k, g in laws.items()}
         samples[a] = unc.sample(cfg.mc_plants, cfg.seed)
 
@@ -589,7 +591,7 @@ def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
         )
         metrics[f"worst_certified_plant_{a}"] = wp.point.label()
         metrics[f"worst_certified_plant_outcomes_{a}"] = [str(o) for o in classify(rr)]
-    timings["worst_plant_traces"] = time.perf_counter() - t0
+    timings["robustness_and_traces"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_all
     metrics["study_seconds"] = timings["total"]
     params["timings_s"] = timings
@@ -711,11 +713,12 @@ def plot(results: Results, out_dir: Path) -> list[str]:
     for a in APPARATUS:
         g = results.series[f"grid_{a}"]
         mc = results.series[f"mc_{a}"]
-        fig, axes = plt.subplots(1, len(LAWS), figsize=(17, 4.6), sharey=True)
+        fig, axes = plt.subplots(
+            1, len(LAWS), figsize=(17, 5.0), sharey=True, constrained_layout=True
+        )
         for ax, law in zip(axes, LAWS, strict=True):
             # the certified region: the smallest limit over the other axes at each (rJ, sf)
-            key = "k_max_min_Nms_rad" if law == "constant" else "circle_sector_min_Nms_rad"
-            rj, sf, lim = g["inertia_ratio"], g["friction_scale"], g[key]
+            rj, sf, lim = g["inertia_ratio"], g["friction_scale"], g[f"limit_{law}_Nms_rad"]
             ur, us = np.unique(rj), np.unique(sf)
             Z = np.full((us.size, ur.size), np.inf)
             for x, y, z in zip(rj, sf, lim, strict=True):
@@ -730,11 +733,11 @@ def plot(results: Results, out_dir: Path) -> list[str]:
                 ax.contour(ur, us, Z, levels=[need], colors="k", linewidths=1.5)
             except ValueError:
                 pass
-            cert = ax.scatter(
-                rj[lim >= need], sf[lim >= need], s=30, facecolors="none", edgecolors="k",
-                label="grid plant certified",
+            ok = g[f"certified_{law}"] > 0.5
+            ax.scatter(
+                rj[ok], sf[ok], s=40, facecolors="none", edgecolors="k", clip_on=False,
+                label=f"grid plants certified ({int(ok.sum())}/{ok.size})",
             )  # fmt: skip
-            del cert
             oc, x, y = mc[f"outcome_{law}"], mc["inertia_ratio"], mc["friction_scale"]
             for code, (mk, col) in marker.items():
                 sel = oc == code
@@ -749,21 +752,22 @@ def plot(results: Results, out_dir: Path) -> list[str]:
         axes[0].set_ylabel("friction scale [-]")
         fig.colorbar(cs, ax=axes, label="log10 limit (circle sector / K_max) [N m s/rad]")
         fig.suptitle(
-            f"{a} friction: certified region (black contour: limit = margin x gain; circles: "
-            "certified grid plants) and Monte Carlo outcomes (issue #11; thesis Sec. 4.3.2)"
+            f"{a} friction: certified region (shading: the law's limit, smallest over the other "
+            "axes; black line: limit = margin x gain) and Monte Carlo outcomes\n(issue #11; "
+            "thesis Sec. 4.3.2)"
         )
         files.append(save(fig, out_dir, f"certified_region_mc_{a}.png"))
 
         s = results.series[f"gains_{a}"]
         fig, ax = plt.subplots(1, 2, figsize=(12, 4.2))
-        for law in LAWS:
+        for law in LAWS[:3]:  # the law above the bound is in the region figure (its VGmax)
             ax[0].plot(s["velocity_rad_s"], s[f"{law}_Nms_rad"], label=LAW_LABELS[law])
         ax[0].axhline(
             m[f"certified_vg_max_{a}"], color="k", ls=":", lw=1,
             label=f"certified VGmax {m[f'certified_vg_max_{a}']:.3g} (margin "
             f"{results.parameters['config']['margin']:g})",
         )  # fmt: skip
-        ax[0].set_xscale("symlog", linthresh=1e-3)
+        ax[0].set_xscale("log")
         ax[0].set_xlabel("|v_a| [rad/s]")
         ax[0].set_ylabel("gain [N m s/rad]")
         ax[0].set_title("gain laws: designed vs thesis (Tabs. 4.4/4.6)")
@@ -774,9 +778,14 @@ def plot(results: Results, out_dir: Path) -> list[str]:
         ax[1].axvline(m[f"designed_v2_{a}"], color="tab:green", label="designed v2")
         ax[1].axvline(m[f"thesis_v2_{a}"], color="tab:red", ls="--", label="thesis v2")
         ax[1].set_xscale("log")
+        ax[1].xaxis.set_major_formatter(plt.matplotlib.ticker.ScalarFormatter())
+        ax[1].xaxis.set_minor_formatter(plt.matplotlib.ticker.NullFormatter())
         ax[1].set_xlabel("v2 [rad/s]")
         ax[1].set_ylabel("user effort, integral F_hand^2 dt [N^2 s]")
-        ax[1].set_title("assist objective over v2 (push and pull)")
+        c = np.asarray(o["hand_effort_N2s"], dtype=float)
+        ax[1].set_title(
+            f"assist objective over v2 (push and pull; varies by {100 * np.ptp(c) / c.min():.1f} %)"
+        )
         ax[1].legend(fontsize=7)
         ax[1].grid(alpha=0.3)
         fig.suptitle(f"{a} friction: the systematic VD-TG against the thesis' hand tuning")

@@ -499,13 +499,19 @@ def robust_gain_limit(
         raise ValueError("robust_gain_limit: points is empty")
     t0 = time.perf_counter()
     limits = []
+    from tqdm import tqdm
+
+    todo = sum(1 for p in pts if cache is None or p not in cache)
+    bar = tqdm(total=todo, desc="linearise loops", unit="loop", disable=todo < 50, leave=False)
     for p in pts:
         lim = None if cache is None else cache.get(p)
         if lim is None:
             lim = loop_limits(_loop_L(loop_of(p)), n_frequencies)
+            bar.update(1)
             if cache is not None:
                 cache[p] = lim
         limits.append(lim)
+    bar.close()
     k = np.asarray([lim.k_max for lim in limits])
     s = np.asarray([lim.circle_sector for lim in limits])
     ik, isec = int(np.argmin(k)), int(np.argmin(s))
