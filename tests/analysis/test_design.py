@@ -427,3 +427,24 @@ def test_certify_on_an_executor_matches_serial():
         np.testing.assert_array_equal(a.k_max, b.k_max)
         np.testing.assert_array_equal(a.circle_sector, b.circle_sector)
         assert a.below_v1 == b.below_v1
+
+
+def test_certified_vg_max_over_the_angle_range_stable_to_grid_density():
+    """The default certificate (door angles over the range) on the binding axis of the
+    high-friction door (friction scale): halving the step moves the certified VGmax by less
+    than GRID_DENSITY_RTOL, and the bound sits at a DC crossing (a real pole through z = 1)."""
+    u = D.UncertaintySet(inertia_ratio=None, friction_scale=(0.5, 1.5),
+                         drive_time_constant=None, extra_delay_samples=None)  # fmt: skip
+    v1 = D.linear_friction_velocity(HIGH_FRICTION, 0.05, u)
+    v3 = D.SafetyLimit().max_velocity(HIGH_FRICTION, u)
+    loops = D.PlantLoops(HIGH_FRICTION, u)
+    got = {}
+    for step in (0.5, 0.25):
+        got[step], cert = D.certified_vg_max(
+            HIGH_FRICTION, (v1, (v1 * v3) ** 0.5, v3), u, 2.0, step={"friction_scale": step},
+            n_velocities=2, loops=loops,
+        )  # fmt: skip
+    assert got[0.25] <= got[0.5] * (1 + 1e-12)
+    assert abs(got[0.25] - got[0.5]) <= GRID_DENSITY_RTOL * got[0.5]
+    assert cert.binding()["worst"]["point"]["friction_scale"] == 0.5
+    assert cert.binding()["worst"]["frequency_rad_s"] < 0.01
