@@ -101,7 +101,11 @@ def test_every_study_is_declared_and_states_its_options():
         assert spec.name == name == mod.NAME and spec.title == mod.TITLE
         assert mod.run == spec.run
         offered[name] = study_options(mod)
-    assert {n for n, o in offered.items() if "executor" in o} == {"fspac_door", "nlpdc_dynamic"}
+    assert {n for n, o in offered.items() if "executor" in o} == {
+        "fspac_door",
+        "nlpdc_dynamic",
+        "vdtg_design",
+    }
     assert {n for n, o in offered.items() if "plant" in o} == {
         "fspac_door",
         "infnorm_dynamic",
