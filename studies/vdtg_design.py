@@ -71,8 +71,8 @@ class VdtgDesignConfig:
         default_factory=lambda: {"inertia_ratio": 3, "friction_scale": 3, "drive_time_constant": 2}
     )  # points per continuous axis of the certificate's plant grid (x 2 delays, x 3 angles)
     n_velocities: int = 2  # operating velocities per plant: v1 and v3 (the bound sits at v1)
-    mc_plants: int = 1000  # plants drawn from the set per apparatus (each law, both inputs)
-    over_plants: int = 250  # of them, simulated with the law above the certified bound
+    mc_plants: int = 2000  # plants drawn from the set per apparatus (each law, both inputs)
+    over_plants: int = 500  # of them, simulated with the law above the certified bound
     duration: float = 3.0  # s simulated per run
     chunk: int = 500  # runs per sweep case
     seed: int = 11  # of the plants drawn
