@@ -43,8 +43,11 @@ def velocity_loop(m: float, k: float = 1.0):
     return d
 
 
-def grows(m: float, k: float, seconds: float = 20.0) -> bool:
-    """Simulate the closed loop from v = 1 m/s: does |v| end larger than it started?"""
+def grows(m: float, k: float, seconds: float = 5.0) -> bool:
+    """Simulate the closed loop from v = 1 m/s: does |v| end larger than it started?
+
+    5 s (500 samples) show the growth at 1.1 K_max; much longer runs of the unstable loop
+    overflow to inf, where the error-controlled integrator stalls."""
     d = velocity_loop(m, k)
     sim = Simulator(d)
     ctx = sim.get_mutable_context()
