@@ -520,13 +520,24 @@ def _lane(p, table, n_samples, rtol, atol, max_steps, quantize, trace, feat, F_l
 
 
 @njit(cache=True)
+def _highpassed(F, k, n, n_samples):
+    """``F[k]`` minus the centred 21-sample moving average of ``F`` (zeros beyond the run, as
+    ``np.convolve(..., "same")``; only the first ``n`` samples were reached)."""
+    half = MOVING_AVERAGE // 2
+    acc = 0.0
+    for j in range(k - half, k + half + 1):
+        if 0 <= j < n_samples + 1 and j < n:
+            acc += F[j]
+    return F[k] - acc / MOVING_AVERAGE
+
+
+@njit(cache=True)
 def _oscillation(F, n, Ts, n_samples):
     """Peak-to-peak of ``F - moving_average_21(F)`` in the early and late windows (N).
 
     The moving average is centred with zeros beyond the run (``np.convolve(..., "same")``), as
     ``validate_by_simulation``. NaN for a window the lane did not reach.
     """
-    half = MOVING_AVERAGE // 2
     T = n_samples * Ts
     out = np.empty(2)
     for w in range(2):
@@ -540,11 +551,7 @@ def _oscillation(F, n, Ts, n_samples):
             t = k * Ts
             if not (t >= a and t < b):
                 continue
-            acc = 0.0
-            for j in range(k - half, k + half + 1):
-                if 0 <= j < n_samples + 1 and j < n:
-                    acc += F[j]
-            osc = F[k] - acc / MOVING_AVERAGE
+            osc = _highpassed(F, k, n, n_samples)
             lo = min(lo, osc)
             hi = max(hi, osc)
         out[w] = hi - lo if hi >= lo else np.nan
@@ -555,7 +562,6 @@ def _oscillation(F, n, Ts, n_samples):
 def _oscillating_windows(F, n, Ts, n_samples):
     """Longest run of consecutive ``OSCILLATION_WINDOW`` windows (from 20 ms) whose ptp of
     ``F - moving_average_21(F)`` (as :func:`_oscillation`) exceeds ``OSCILLATION_N``."""
-    half = MOVING_AVERAGE // 2
     w = max(1, int(OSCILLATION_WINDOW / Ts + 0.5))
     k0 = int(0.02 / Ts + 0.5)
     best = 0
@@ -565,11 +571,7 @@ def _oscillating_windows(F, n, Ts, n_samples):
         lo = np.inf
         hi = -np.inf
         for i in range(k, k + w):
-            acc = 0.0
-            for j in range(i - half, i + half + 1):
-                if 0 <= j < n_samples + 1 and j < n:
-                    acc += F[j]
-            osc = F[i] - acc / MOVING_AVERAGE
+            osc = _highpassed(F, i, n, n_samples)
             lo = min(lo, osc)
             hi = max(hi, osc)
         run = run + 1 if hi - lo > OSCILLATION_N else 0
