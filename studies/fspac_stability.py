@@ -35,11 +35,10 @@ from pathlib import Path
 import numpy as np
 
 from powerassist.analysis.fspac_analysis import (  # the library code; this study composes it
-    _clean,
     analyze,
     write_analysis,
 )
-from powerassist.core.results import Check, Results
+from powerassist.core.results import Check, Results, finite_or_none
 from powerassist.core.study import Computed, RunOptions, Study
 
 NAME = "fspac_stability"
@@ -186,7 +185,7 @@ def compute(cfg: FspacStabilityConfig, options: RunOptions) -> Computed:
             "L_real": r.loop_response.real,
             "L_imag": r.loop_response.imag,
         }
-        params[f"margins_{a}"] = _clean(r.margins_json())
+        params[f"margins_{a}"] = finite_or_none(r.margins_json())
     return Computed(metrics, series, params, list(NOTES))
 
 

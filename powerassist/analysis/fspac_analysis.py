@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from powerassist.analysis import stability as st
+from powerassist.core.results import finite_or_none
 from powerassist.systems.door.door_apparatus import DoorApparatus, door_apparatus
 from powerassist.systems.fspac.velocity_dependent_triangular_gain import (
     VdtgParameters,
@@ -475,18 +476,6 @@ def write_analysis(res: FspacAnalysis, out_dir: Path, suffix: str = "") -> list[
     files.append(save(fig, out_dir, f"gain_vs_margin{suffix}.png"))
 
     (out_dir / f"margins{suffix}.json").write_text(
-        json.dumps(_clean(res.margins_json()), indent=2) + "\n"
+        json.dumps(finite_or_none(res.margins_json()), indent=2) + "\n"
     )
     return files
-
-
-def _clean(x):
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_clean(v) for v in x]
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    return x

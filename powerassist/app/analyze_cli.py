@@ -267,7 +267,7 @@ def _analyze_factory(args) -> int:
                 ax=ax, label=label, title=f"Nyquist of $K\\,L$ ($K = {gain:g}$)"
             )
         files.append(save(fig, out, "nyquist.png"))
-    from powerassist.analysis.fspac_analysis import _clean
+    from powerassist.core.results import finite_or_none
 
     report = {
         "diagram": diagram.get_name() or args.target,
@@ -279,7 +279,7 @@ def _analyze_factory(args) -> int:
         "operating_points": points,
         "seconds": time.perf_counter() - t0,
     }
-    (out / "margins.json").write_text(json.dumps(_clean(report), indent=2) + "\n")
+    (out / "margins.json").write_text(json.dumps(finite_or_none(report), indent=2) + "\n")
     print(f"{report['diagram']}: loop cut at {', '.join(first.at)} ({report['seconds']:.1f} s)")
     for e in points:
         line = f"  {e['label']}: "
