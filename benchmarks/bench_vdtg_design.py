@@ -27,24 +27,6 @@ import time
 from pathlib import Path
 
 
-def simulated_seconds(results) -> tuple[int, float]:
-    """(runs, simulated seconds) of the non-linear door runs of a vdtg_design result."""
-    cfg = results.parameters["config"]
-    d = cfg["duration"]
-    n_app = 2
-    mc = int(results.metrics["mc_runs"])
-    probes = n_app * len(cfg["probe_factors"]) * cfg["probe_plants"] * 2
-    robust = (
-        n_app * len(cfg["robust_factors"]) * 2 * min(cfg["robust_plants"], cfg["mc_plants"]) * 2
-    )
-    traces = n_app * 2
-    objective = sum(
-        len(results.parameters[f"design_{a}"]["v2_candidates"]) for a in ("low", "high")
-    )
-    runs = mc + probes + robust + traces
-    return runs + objective, runs * d + objective * 4.0
-
-
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="the study's --quick config")
@@ -61,7 +43,8 @@ def main(argv=None) -> None:
         t = time.perf_counter()
         res = vdtg_design.run(quick=a.quick, work_dir=Path(work))
         wall = time.perf_counter() - t
-    runs, sim_s = simulated_seconds(res)
+    runs = sum(res.parameters["simulated_runs"].values())
+    sim_s = res.parameters["simulated_seconds"]
     print(f"vdtg_design ({'quick' if a.quick else 'full'}): {wall:.1f} s wall (target <= 180 s)")
     for k, v in res.parameters["timings_s"].items():
         print(f"  {k:32s} {v:7.1f} s")

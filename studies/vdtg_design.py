@@ -206,20 +206,18 @@ def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
     return float(ci.low), float(ci.high)
 
 
-def _axis_key(p) -> tuple:
-    return (p.inertia_ratio, p.friction_scale, p.drive_time_constant, p.extra_delay_samples)
-
-
 def in_certified_region(points, certificate) -> np.ndarray:
     """Whether each point lies in a cell of the certificate's grid whose corners are all certified.
 
     The certificate is computed at the grid's points; a plant between them counts as certified
     only when every corner of its grid cell is (the grid-density test backs this reading).
     """
-    from powerassist.analysis.design import AXES
+    import itertools
+
+    from powerassist.analysis.design import AXES, UncertaintyPoint
 
     vals = certificate.axis_values
-    ok = {_axis_key(p.point): p.certified for p in certificate.plants}
+    ok = {p.point: p.certified for p in certificate.plants}
     out = np.zeros(len(points), dtype=bool)
     for i, pt in enumerate(points):
         choices = []
@@ -230,15 +228,9 @@ def in_certified_region(points, certificate) -> np.ndarray:
                 continue
             j = int(np.clip(np.searchsorted(v, x, side="right") - 1, 0, len(v) - 2))
             choices.append([v[j], v[j + 1]])
-        corners = [ok.get(tuple(c), False) for c in _product(choices)]
+        corners = [ok.get(UncertaintyPoint(*c), False) for c in itertools.product(*choices)]
         out[i] = all(corners)
     return out
-
-
-def _product(choices):
-    import itertools
-
-    return itertools.product(*choices)
 
 
 def _plant_outcome(outcomes_by_user: list[list[str]]) -> list[str]:
@@ -270,78 +262,84 @@ def _design(a: str, cfg: VdtgDesignConfig):
     return app, unc, des
 
 
-def _probe(app, unc, des, cfg: VdtgDesignConfig) -> tuple[dict, float | None]:
+def _start_angle_deg(app, user: str, cfg: VdtgDesignConfig) -> float:
+    """Where a run starts: the weight's release angle, or the hand's start angle (deg)."""
+    return cfg.hand_start_angle_deg if user == "hand" else app.release_angle_deg
+
+
+def _simulate(app, unc, cfg: VdtgDesignConfig, cases, traces=()):
+    """Each case ``(tag, point, law spec)`` with the weight and with the hand, in the compiled
+    ensemble: ``[(tag, user, outcome)]`` in that order (two lanes a case), and the result."""
+    from powerassist.diagrams.door_ensemble import classify, simulate_door_ensemble
+
+    apps, gains, users, tags = [], [], [], []
+    for tag, point, spec in cases:
+        a, g = _with_law(unc.apply(app, point), spec)
+        for u in USERS:
+            apps.append(a)
+            gains.append(g)
+            users.append(u)
+            tags.append(tag)
+    angles = [math.radians(_start_angle_deg(app, u, cfg)) for u in users]
+    r = simulate_door_ensemble(
+        apps, gains, users, cfg.duration, initial_angle=angles, traces=traces
+    )
+    return list(zip(tags, users, classify(r), strict=True)), r
+
+
+def _probe(app, unc, des, cfg: VdtgDesignConfig) -> tuple[dict, float | None, int]:
     """Simulate the designed shape with VGmax = each probe factor x the margin-free bound on
     the grid's ``probe_plants`` worst plants (weight and hand): failures per factor, and the
-    smallest factor with a failure (None if none up to the largest)."""
-    from powerassist.diagrams.door_ensemble import classify, simulate_door_ensemble
+    smallest factor with a failure (None if none up to the largest), and the runs simulated."""
     from powerassist.systems.fspac.velocity_dependent_triangular_gain import VdtgParameters
 
     worst = sorted(des.certificate.plants, key=lambda p: p.limit)[: cfg.probe_plants]
     bound = des.vg_max * cfg.margin
-    apps, users, rows = [], [], []
-    for f in cfg.probe_factors:
-        law = VdtgParameters(vg_max=bound * f, v1=des.v1, v2=des.v2, v3=des.v3)
-        for p in worst:
-            for u in USERS:
-                apps.append(_with_law(unc.apply(app, p.point), _law_spec(law))[0])
-                users.append(u)
-                rows.append(f)
-    angles = [
-        math.radians(cfg.hand_start_angle_deg if u == "hand" else app.release_angle_deg)
-        for u in users
+    cases = [
+        (f, p.point, _law_spec(VdtgParameters(vg_max=bound * f, v1=des.v1, v2=des.v2, v3=des.v3)))
+        for f in cfg.probe_factors
+        for p in worst
     ]
-    out = classify(simulate_door_ensemble(apps, "vdtg", users, cfg.duration, initial_angle=angles))
     fails = {f: 0 for f in cfg.probe_factors}
-    for f, o in zip(rows, out, strict=True):
+    runs = _simulate(app, unc, cfg, cases)[0]
+    for f, _, o in runs:
         fails[f] += int(o in FAILURES)
-    return fails, next((f for f in cfg.probe_factors if fails[f] > 0), None)
+    return fails, next((f for f in cfg.probe_factors if fails[f] > 0), None), len(runs)
 
 
-def _robustness(app, unc, des, points, cfg: VdtgDesignConfig) -> dict:
+def _robustness(app, unc, des, points, cfg: VdtgDesignConfig) -> tuple[dict, int]:
     """Failure-free fraction of ``points`` under a constant gain K = g and under the designed
     VD-TG shape with VGmax = g, for g = each of ``robust_factors`` x the margin-free bound
-    (weight and hand runs; a plant fails when either run diverges or oscillates)."""
-    from powerassist.diagrams.door_ensemble import classify, simulate_door_ensemble
+    (weight and hand runs; a plant fails when either run diverges or oscillates), and the runs
+    simulated."""
     from powerassist.systems.fspac.velocity_dependent_triangular_gain import VdtgParameters
 
     bound = des.vg_max * cfg.margin
-    apps, gains, users, rows = [], [], [], []
+    cases = []
     for f in cfg.robust_factors:
         g = bound * f
         for law, spec in (
             ("constant", {"constant": g}),
             ("vdtg", _law_spec(VdtgParameters(vg_max=g, v1=des.v1, v2=des.v2, v3=des.v3))),
         ):
-            for i, pt in enumerate(points):
-                for u in USERS:
-                    a, gname = _with_law(unc.apply(app, pt), spec)
-                    apps.append(a)
-                    gains.append(gname)
-                    users.append(u)
-                    rows.append((f, law, i))
-    angles = [
-        math.radians(cfg.hand_start_angle_deg if u == "hand" else app.release_angle_deg)
-        for u in users
-    ]
-    out = classify(simulate_door_ensemble(apps, gains, users, cfg.duration, initial_angle=angles))
-    failed = {}
-    for (f, law, i), o in zip(rows, out, strict=True):
-        failed.setdefault((f, law), set())
+            cases += [((f, law, i), pt, spec) for i, pt in enumerate(points)]
+    failed = {(f, law): set() for f in cfg.robust_factors for law in ("constant", "vdtg")}
+    runs = _simulate(app, unc, cfg, cases)[0]
+    for (f, law, i), _, o in runs:
         if o in FAILURES:
             failed[(f, law)].add(i)
     n = len(points)
     return {
         law: [1.0 - len(failed[(f, law)]) / n for f in cfg.robust_factors]
         for law in ("constant", "vdtg")
-    }
+    }, len(runs)
 
 
 def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
     """Design, certify, simulate; the metrics state units in their names or notes."""
     from powerassist.analysis.design import certify, compare_with_thesis
     from powerassist.core.sweep import run_sweep
-    from powerassist.diagrams.door_ensemble import OUTCOMES, classify, simulate_door_ensemble
+    from powerassist.diagrams.door_ensemble import OUTCOMES
     from powerassist.systems.fspac.velocity_dependent_triangular_gain import (
         VdtgParameters,
         vdtg_gain,
@@ -357,6 +355,8 @@ def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
     notes: list[str] = []
     timings: dict = {}
     designs, certs, samples = {}, {}, {}
+    # the non-linear door runs simulated, by part (the design's objective runs are 4 s each)
+    simulated = {"design_objective": 0, "probes": 0, "monte_carlo": 0, "robustness": 0, "traces": 0}
     t_all = time.perf_counter()
     # 1-3: design and certificates (linearisations shared through one PlantLoops per apparatus)
     for a in APPARATUS:
@@ -366,7 +366,9 @@ def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
         th = app.controller.vdtg
         bound = des.vg_max * cfg.margin  # the margin-free bound of the designed shape
         t1 = time.perf_counter()
-        fails, first = _probe(app, unc, des, cfg)
+        fails, first, n_probe = _probe(app, unc, des, cfg)
+        simulated["probes"] += n_probe
+        simulated["design_objective"] += len(des.v2_candidates)
         timings[f"probes_{a}"] = time.perf_counter() - t1
         # twice the smallest multiple that failed on the grid's worst plants: at that multiple
         # itself the failures sit at the grid's corners, which few sampled plants reach
@@ -465,9 +467,7 @@ def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
                         "points": chunk,
                         "duration": cfg.duration,
                         "fixed_axes": cfg.fixed_axes,
-                        "initial_angle_deg": cfg.hand_start_angle_deg
-                        if u == "hand"
-                        else designs[a][0].release_angle_deg,
+                        "initial_angle_deg": _start_angle_deg(designs[a][0], u, cfg),
                     }
     store = Path(options.work_dir) / "sweep.jsonl" if options.work_dir is not None else None
     res = run_sweep(
@@ -482,6 +482,7 @@ def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
     timings["monte_carlo"] = time.perf_counter() - t0
     n_runs = sum(len(c["points"]) for c in cases.values())
     metrics["mc_runs"] = n_runs
+    simulated["monte_carlo"] = n_runs
     metrics["mc_seconds"] = timings["monte_carlo"]
     metrics["mc_runs_per_second"] = n_runs / max(timings["monte_carlo"], 1e-9)
 
@@ -547,18 +548,8 @@ def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
         worst = sorted(des.certificate.plants, key=lambda p: p.limit)
         # time responses of the designed VD-TG on the worst certified plant of the grid
         wp = worst[0]
-        tr_apps = [_with_law(unc.apply(app, wp.point), _law_spec(des.params))[0]] * 2
-        rr = simulate_door_ensemble(
-            tr_apps,
-            "vdtg",
-            list(USERS),
-            cfg.duration,
-            initial_angle=[
-                math.radians(app.release_angle_deg),
-                math.radians(cfg.hand_start_angle_deg),
-            ],
-            traces=[0, 1],
-        )
+        runs, rr = _simulate(app, unc, cfg, [("worst", wp.point, _law_spec(des.params))], [0, 1])
+        simulated["traces"] += len(runs)
         for i, u in enumerate(USERS):
             tr = rr.traces[i]
             series[f"worst_plant_{u}_{a}"] = {
@@ -572,7 +563,8 @@ def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
                 "actuator_force_N": tr["actuator_force"],
             }
         t1 = time.perf_counter()
-        rob = _robustness(app, unc, des, samples[a][: cfg.robust_plants], cfg)
+        rob, n_rob = _robustness(app, unc, des, samples[a][: cfg.robust_plants], cfg)
+        simulated["robustness"] += n_rob
         timings[f"robustness_{a}"] = time.perf_counter() - t1
         gains_nms = [des.vg_max * cfg.margin * f for f in cfg.robust_factors]
         series[f"robustness_{a}"] = {
@@ -593,11 +585,16 @@ def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
             largest_safe(rob["vdtg"]) > largest_safe(rob["constant"])
         )
         metrics[f"worst_certified_plant_{a}"] = wp.point.label()
-        metrics[f"worst_certified_plant_outcomes_{a}"] = [str(o) for o in classify(rr)]
+        metrics[f"worst_certified_plant_outcomes_{a}"] = [str(o) for _, _, o in runs]
     timings["robustness_and_traces"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_all
     metrics["study_seconds"] = timings["total"]
     params["timings_s"] = timings
+    params["simulated_runs"] = simulated
+    params["simulated_seconds"] = (
+        cfg.duration * (sum(simulated.values()) - simulated["design_objective"])
+        + EnsembleHandEffort().duration * simulated["design_objective"]
+    )
     notes += NOTES
     # "no bound" (an infinite sector or gain margin) and "never" (NaN) are stored as None
     return Computed(finite_or_none(metrics), series, finite_or_none(params), notes)
