@@ -87,6 +87,17 @@ class VdtgDesignConfig:
     robust_factors: tuple = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0)
     robust_plants: int = 100
 
+    def __post_init__(self):
+        from powerassist.analysis.design import AXES, UncertaintySet
+
+        unknown = sorted(set(self.fixed_axes or {}) - set(AXES))
+        if unknown:
+            raise ValueError(
+                f"VdtgDesignConfig.fixed_axes: unknown axis {unknown[0]!r}; the axes are "
+                f"{', '.join(AXES)}"
+            )
+        UncertaintySet(**(self.fixed_axes or {}))  # each value checked where it is defined
+
     @classmethod
     def quick(cls) -> VdtgDesignConfig:
         """CI: the 2 x 2 corners of the mismatch (1 ms lag, 1 extra sample), 2 velocities, 60

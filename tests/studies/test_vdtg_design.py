@@ -94,3 +94,12 @@ def test_figures_drawn(quick_runs, res):
         assert (folder / name).stat().st_size > 20_000
     assert {f"certified_region_mc_{a}.png" for a in vd.APPARATUS} <= set(res.figures)
     assert "robustness_vdtg_vs_constant.png" in res.figures
+
+
+@pytest.mark.parametrize(
+    "fixed, match",
+    [({"inertia": 1.0}, "unknown axis 'inertia'"), ({"friction_scale": -1.0}, "friction_scale")],
+)
+def test_config_refuses_bad_fixed_axes(fixed, match):
+    with pytest.raises(ValueError, match=match):
+        vd.VdtgDesignConfig(fixed_axes=fixed)
