@@ -3,7 +3,9 @@
 The ``ball`` fixture runs each of its tests on both builds of the bouncing ball.
 """
 
+import ctypes
 import functools
+import gc
 import re
 import zipfile
 from pathlib import Path
@@ -327,7 +329,7 @@ def test_run_plant_option_is_for_one_study(capsys):
     assert "--plant applies to one study" in capsys.readouterr().err
 
 
-def test_no_leak_over_1000_instantiate_free_cycles(ball, tmp_path):
+def test_no_leak_over_500_instantiate_free_cycles(ball, tmp_path):
     # issue #5: measured on the FMU's own lifecycle (load, instantiate, initialise, terminate,
     # free, unload), which is what the wrappers do per system
     from fmpy import read_model_description
@@ -354,24 +356,40 @@ def test_no_leak_over_1000_instantiate_free_cycles(ball, tmp_path):
         f.freeInstance()
         f.freeLibrary()
 
-    def rss_mb():
-        return int(Path("/proc/self/statm").read_text().split()[1]) * 4096 / 1e6
+    # What the FMU's C code and fmpy allocate lives on glibc's heap: its bytes in use
+    # (mallinfo2: uordblks, plus hblkhd for mmap'd blocks) measure a leak directly. The RSS
+    # measured before cannot: it moves in page and arena steps (3.7 MB over 500 cycles in one
+    # xdist worker, 0.5 MB in a fresh process), and an instance left unfreed (about 300 B a
+    # cycle, measured by skipping freeInstance) hardly moves it at all.
+    class _Mallinfo2(ctypes.Structure):
+        _fields_ = [
+            (n, ctypes.c_size_t)
+            for n in "arena ordblks smblks hblks hblkhd usmblks fsmblks uordblks fordblks "
+            "keepcost".split()
+        ]
 
-    for _ in range(50):
+    libc = ctypes.CDLL("libc.so.6")
+    libc.mallinfo2.restype = _Mallinfo2
+
+    def heap_bytes():
+        gc.collect()
+        m = libc.mallinfo2()
+        return m.uordblks + m.hblkhd
+
+    def mapped_copies():  # the FMU's shared library, still mapped after freeLibrary
+        return Path("/proc/self/maps").read_text().count("bouncing_ball.so")
+
+    for _ in range(100):  # fmpy's and ctypes' caches fill on the first cycles
         cycle()
-    # A leak grows the process by the same amount every cycle; the allocator's arenas grow in
-    # steps that settle. So the rate is measured over the second 500 of 1000 cycles, against
-    # the same bound as before, 5 kB per cycle: measured
-    # over all 1000, one fresh-clone run under load showed 5.84 MB where the others stayed under 5.
-    for _ in range(500):
+    before = heap_bytes()
+    n = 400
+    for _ in range(n):
         cycle()
-    before = rss_mb()
-    for _ in range(500):
-        cycle()
-    growth = rss_mb() - before
-    assert growth < 2.5, (
-        f"{growth:.2f} MB over cycles 551-1050 (a leak of {growth * 2:.2f} kB/cycle)"
-    )
+    per_cycle = (heap_bytes() - before) / n
+    # Measured in a fresh process: 29 B/cycle of noise (Python's own caches); an unfreed
+    # instance: ~300 B/cycle. 150 B/cycle is half the smallest leak of the instance.
+    assert per_cycle < 150, f"the heap grew by {per_cycle:.0f} B per cycle over {n} cycles"
+    assert mapped_copies() == 0, "freeLibrary left the FMU's shared library mapped"
 
 
 def test_wrapper_frees_its_instance_and_files(ball):
