@@ -58,6 +58,10 @@ def test_sampled_data_loop_is_the_analytic_discrete_model():
     phi = np.exp(-A_P * T)
     gam = B_P * (1 - phi) / A_P
     A = [[phi, gam, 0.0], [-T * K_I, 1.0, 0.0], [0.0, 1.0, 0.0]]
+    # issue #20 audit: scipy's expm of [[A, B], [0, 0]] T (backward stable, ||.|| = 0.03) vs
+    # np.exp and B (1 - phi) / a: few u each, and 1 - phi = 0.03 amplifies u 34x: ~4e-15
+    # relative (measured 1e-17 abs); zeros and B, C, D are structural (AutoDiff of linear
+    # maps: exact)
     np.testing.assert_allclose(sys.A, A, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(sys.B, [[0.0], [T * K_I], [0.0]], atol=1e-14)
     np.testing.assert_allclose(sys.C, [[1.0, 0.0, 0.0]], atol=1e-14)
@@ -85,6 +89,9 @@ def test_sampled_data_model_predicts_the_simulation():
     y_sim = log.FindLog(ctx).data()[0]
     lin = powerassist.linearize(_sampled_loop())  # default context: zero state, zero input
     resp = control.forced_response(lin, np.arange(21) * T, np.ones(21))
+    # issue #20 audit: RK3 with error control vs the exact discrete model: each accepted step's
+    # embedded-RK2 estimate is <= 1e-10 (absolute: |y| < 1), and RK3's own local error is
+    # h |lambda| <= 0.03 times that; over the 465 steps taken: <= 1.4e-9 (measured 8.4e-12)
     np.testing.assert_allclose(y_sim[:21], resp.outputs, atol=1e-8)
 
 
@@ -96,6 +103,8 @@ def test_continuous_system_with_a_period_is_its_zoh_discretisation():
     np.testing.assert_allclose(cont.A, A)
     zoh = powerassist.linearize(sysd, period=0.05)
     ref = control.c2d(control.ss(A, [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]]), 0.05, "zoh")
+    # same code path: both take scipy's expm of the same [[A, B], [0, 0]] * 0.05 (c2d's zoh);
+    # bit-identical on any IEEE machine (measured 0)
     for m in "ABCD":
         np.testing.assert_allclose(getattr(zoh, m), getattr(ref, m), rtol=1e-12, atol=1e-15)
 
@@ -177,6 +186,7 @@ def test_open_loop_sign_convention_and_margins():
     d = _continuous_loop(k)  # the cut as (system, port) and the diagram from a factory
     K2, _ = powerassist.open_loop(d, (d.GetSubsystemByName("gain"), "y0")).gain_limit()
     K3, _ = powerassist.open_loop(lambda: _continuous_loop(k), ("gain", "u0")).gain_limit()
+    # same code path: the same diagram and cut named two ways; bit-identical on any IEEE machine
     assert K2 == pytest.approx(K, rel=1e-9) and K3 == pytest.approx(K, rel=1e-9)
     dm = lp.disk_margins()
     # disk margins are more conservative than the gain margin; balanced disk of radius alpha:
@@ -205,6 +215,9 @@ def test_sampled_data_cut_on_the_continuous_side_reads_the_held_value():
         # the loop closed at K = 1 is the diagram itself: its eigenvalues are the linearisation's
         full = powerassist.linearize(d)
         lam = np.sort_complex(np.linalg.eigvals(st.closed_loop_matrix(lp.L_full, 1.0)))
+        # issue #20 audit: two 3x3 matrices equal up to the interconnection's roundings (u |A|,
+        # |A| ~ 1); LAPACK's eigenvalues move by kappa(lambda) u |A|, kappa <= ~40 (the complex
+        # pair is 0.055 apart): ~1e-14 (measured 0); 1e-10 leaves 1e4
         np.testing.assert_allclose(lam, np.sort_complex(np.linalg.eigvals(full.A)), atol=1e-10)
 
 
@@ -355,6 +368,8 @@ def test_wrong_directional_derivatives_are_replaced_by_finite_differences(fmi):
     assert s.jacobians(ctx)[2][0, 0] == 0.0  # the FMU's own answer, wrong
     with pytest.warns(DirectionalDerivativeWarning, match="disagree with central differences"):
         lin = powerassist.linearize(s, ctx, outputs=["x0", "x1"])
+    # issue #20 audit: central differences (relative step 1e-6) of y = x: no truncation
+    # (f''' = 0), rounding u |x| / h ~ 1.1e-16 * 2 / 2e-6 ~ 1e-10; 1e-8 leaves 100x
     np.testing.assert_allclose(lin.C, np.eye(2), atol=1e-8)
     mu = 1.0  # VanDerPol's default: x0' = x1, x1' = mu (1 - x0^2) x1 - x0
     A = [[0.0, 1.0], [-2 * mu * x0[0] * x0[1] - 1.0, mu * (1 - x0[0] ** 2)]]
@@ -418,6 +433,8 @@ def test_analyze_your_own_factory_cli(tmp_path, monkeypatch, capsys):
     assert [p["label"] for p in m["operating_points"]] == ["x = 0", "x = 1"]
     # a linear loop: the same K_max at both points, and the margins of 2 L are half of L's
     k = m["operating_points"][0]["k_max"]
+    # same code path: AutoDiff of linear systems gives the same matrices at any state (exact
+    # products by unit gradients), so the two K_max are bit-identical
     assert m["operating_points"][1]["k_max"] == pytest.approx(k, rel=1e-9)
     assert m["operating_points"][0]["gain_margin"] == pytest.approx(k / 2, rel=2e-3)
     assert (tmp_path / "bode.png").exists() and (tmp_path / "nyquist.png").exists()
@@ -455,6 +472,8 @@ def test_two_cuts_give_a_mimo_loop_with_disk_margins():
     assert (lp2.L.noutputs, lp2.L.ninputs) == (2, 2)
     dm2 = lp2.disk_margins()
     dm1 = powerassist.open_loop(_continuous_loop(0.5), "gain.u0").disk_margins()
+    # issue #20 audit: an inequality that may hold with equality; the MIMO margin (singular
+    # values) and the SISO one (|.|) on the same grid differ by cond * u ~ 1e-15 relative
     assert 1 < dm2.gain_margin <= dm1.gain_margin * (1 + 1e-9)
     with pytest.raises(ValueError, match="must be SISO"):
         lp2.gain_limit()
