@@ -63,6 +63,12 @@ FEEDTHROUGH_INPUTS = {
     "Boolean_input": True,
     "Enumeration_input": 2,
 }
+# issue #20 audit. CS_TOL: same code path: the same FMU binary's doStep with the same step
+# and inputs at the same communication points (Reference FMUs integrate with fixed steps of
+# +, *): bit-identical on any IEEE machine (measured 0 on every FMU, times too); the CLI's CSV
+# holds repr() of each float (exact round trip). CSV_TOL: the same FMU arithmetic, printed
+# with 17 significant digits (a single rounding, 5.6e-17 relative); 1e-9 of the range.
+# ME_TOL and EVENT_TOL: two integrators (RK3 at 1e-8, CVODE at rtol 1e-10), see the docstring.
 CS_TOL, ME_TOL, EVENT_TOL, CSV_TOL = 1e-9, 1e-5, 1e-5, 1e-9
 
 
@@ -152,6 +158,8 @@ def test_co_simulation_wrapper_matches_fmpy(path):
     ours = _run_wrapper(path, "cs", stop, h, inputs)
     ref = _fmpy(path, "cs", stop, h, inputs)
     n_ours = len(ours["time"])
+    # times: t0 + k h here and fmpy's, each within n u t <= 100 * 1.1e-16 * 10 = 1.1e-13 of
+    # k h (measured equal); 1e-12 leaves 10x and is far below h
     if ours["terminated_at"] is not None:  # the outputs at the last successful time, kept
         assert ref["time"][-1] == pytest.approx(ours["terminated_at"], abs=1e-12)
         assert ours["stopped"] == "kReachedTerminationCondition"
@@ -171,6 +179,8 @@ def _regular(ref, h):
     """fmpy ME rows on the output grid that are not event rows (fmpy records both sides of an event)."""
     t = ref["time"]
     dup = np.zeros(len(t), bool)
+    # fmpy writes both sides of an event with the same time value: a classification, any
+    # threshold between 0 and h works (1e-12 is above a time's rounding, 1e-13)
     dup[1:] |= np.isclose(t[1:], t[:-1], rtol=0, atol=1e-12)
     dup[:-1] |= dup[1:]
     on_grid = np.isclose(t / h, np.round(t / h), rtol=0, atol=1e-6)
@@ -191,7 +201,7 @@ def test_model_exchange_wrapper_matches_fmpy(path):
     assert len(ev_ours) == len(ref_events), (ev_ours, ref_events)
     np.testing.assert_allclose(ev_ours, ref_events, atol=EVENT_TOL)
     t_ref = ref["time"][keep]
-    idx = np.searchsorted(ours["time"], t_ref - 1e-9)
+    idx = np.searchsorted(ours["time"], t_ref - 1e-9)  # a lookup: > time rounding, << h
     ok = idx < len(ours["time"])
     near = np.array([np.min(np.abs(t - ref_events)) if len(ref_events) else np.inf for t in t_ref])
     ok &= near > 2 * h  # away from events (their isolation differs within EVENT_TOL)
@@ -224,6 +234,7 @@ def test_co_simulation_matches_the_fmus_own_reference_result(path):
     start_inputs = {n: None for n in _settings(path)[3]}  # held at their start values
     ours = _run_wrapper(path, "cs", float(t[-1]), h, start_inputs)
     n = len(ours["time"])
+    # times: k h accumulated (n u t <= 1.1e-13) vs the CSV's 17 digits (exact round trip)
     if ours["terminated_at"] is not None:
         assert ours["terminated_at"] == pytest.approx(t[-1], abs=1e-12)
     else:
@@ -289,7 +300,7 @@ def test_cli_simulate_matches_fmpy(path, interface, tmp_path, capsys):
             if not keep[j] or (len(events) and np.min(np.abs(t - events)) <= 2 * h):
                 continue
             k = int(np.argmin(np.abs(data["time"] - t)))
-            if abs(data["time"][k] - t) > 1e-9:
+            if abs(data["time"][k] - t) > 1e-9:  # a lookup: > time rounding, << h
                 continue
             tol = CS_TOL if interface == "cs" else ME_TOL * max(1.0, float(np.max(np.abs(want))))
             np.testing.assert_allclose(got[k], want[j], rtol=0, atol=tol, err_msg=f"{name} at {t}")
