@@ -27,12 +27,17 @@ def test_transmission_is_ds_dtheta_and_eq_4_2_4_3(name):
     num = (g.slider_position(ANGLES + 1e-7) - g.slider_position(ANGLES - 1e-7)) / 2e-7
     np.testing.assert_allclose(h, num, rtol=1e-6)
     # J^T F with the rail reaction that makes the door-link pin torque-free (eqs. (4.2)-(4.3))
+    # issue #20 audit: two formulas (loop-closure sqrt vs link angle, arctan2, sin/cos), both
+    # well conditioned here: each within 3.9e-16 relative of a long-double evaluation
+    # (measured, both apparatus); 1e-12 leaves 1e3 of margin
     np.testing.assert_allclose(h, g.eq_4_2_3_ratio(ANGLES), rtol=1e-12)
 
 
 @pytest.mark.parametrize("name", ["low", "high"])
 def test_inverse_kinematics_round_trip(name):
     g = APPARATUS[name].plant.linkage
+    # issue #20 audit: forward (error <= 9e-17 m vs long double) and inverse kinematics
+    # (arccos, far from |c| = 1 on 30-90 deg): round trip measured 4.4e-16 rad; 1e-12 >> that
     np.testing.assert_allclose(
         g.door_angle(g.slider_position(ANGLES), np.radians(60)), ANGLES, atol=1e-12
     )
@@ -72,6 +77,8 @@ def test_unknown_apparatus():
 def test_friction_is_viscous_plus_coulomb_beyond_stribeck():
     f = LOW_FRICTION.plant.friction
     v = 0.02  # m/s, far beyond the Stribeck and smoothing velocities
+    # issue #20 audit: there exp(-(v / v_s)^2) = exp(-1600) underflows to 0 and tanh(400) = 1
+    # exactly, so both sides are b v + F_c up to operation order: a few u (1e-9 >> that)
     assert friction_force(v, f) == pytest.approx(f.viscous * v + f.coulomb, rel=1e-9)
     assert friction_force(-v, f) == pytest.approx(-(f.viscous * v + f.coulomb), rel=1e-9)
     assert friction_force(f.smoothing_velocity * 3, f) == pytest.approx(
@@ -108,6 +115,7 @@ def test_plant_dynamics_at_rest(name):
     deriv = s.EvalTimeDerivatives(ctx).CopyToVector()
     h = p.linkage.transmission_ratio(th)
     assert deriv[0] == 0.0
+    # same expression: h (F - 0) + tau - 0 over J + m h h, the same h (a few u at most)
     assert deriv[1] == pytest.approx(
         (h * 10.0 + 2.0) / (p.door_inertia + p.moving_mass * h * h), rel=1e-12
     )
@@ -141,6 +149,9 @@ def test_energy_balance_of_coriolis_term():
     dh = p.linkage.transmission_ratio_derivative(th)
     M = p.door_inertia + p.moving_mass * h * h
     dE = M * om * acc + 0.5 * (2 * p.moving_mass * h * dh) * om**3
+    # issue #20 audit: both sides use the same central-difference h' (DH_STEP), so dE is the
+    # power of the 1e-12 damping and friction (~2.5e-13) plus u |M omega acc| ~ 3e-19
+    # (measured -1.9e-13); 1e-9 leaves 1e3 of margin
     assert dE == pytest.approx(0.0, abs=1e-9)
 
 
@@ -159,10 +170,13 @@ def test_encoder_quantises_to_its_resolution():
     enc.GetInputPort("slider_position").FixValue(ctx, [s0 + 0.4 * p.encoder_resolution])
     a = enc.GetOutputPort("measured_door_angle").Eval(ctx)[0]
     q = np.round(s0 / p.encoder_resolution) * p.encoder_resolution
+    # same code path: the encoder runs quantize_entry and door_angle on the same float:
+    # bit-identical on any IEEE machine
     assert a == pytest.approx(float(p.linkage.door_angle(q, np.radians(60))), abs=1e-15)
     exact = DoorEncoder(p, quantize=False)
     c2 = exact.CreateDefaultContext()
     exact.GetInputPort("slider_position").FixValue(c2, [s0])
+    # the kinematics round trip above (measured 4.4e-16 rad) under 1e-12
     assert exact.GetOutputPort("measured_door_angle").Eval(c2)[0] == pytest.approx(
         np.radians(60), abs=1e-12
     )
