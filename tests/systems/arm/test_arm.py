@@ -37,6 +37,9 @@ def test_mass_matrix_and_bias_match_multibody_plant(x):
     mbp = m.multibody_plant
     ctx = mbp.CreateDefaultContext()
     mbp.SetPositionsAndVelocities(ctx, x)
+    # issue #20 audit: closed form vs Drake's composite-body algorithm: a few u of entries
+    # and terms <= ~10 (~1e-15; measured 1.8e-15 M, 4.4e-16 bias, where one bias entry is 0
+    # mathematically); the default rtol 1e-7 covers the rest
     np.testing.assert_allclose(mass_matrix(x[:2], P), mbp.CalcMassMatrix(ctx), atol=1e-12)
     np.testing.assert_allclose(bias_torque(x[:2], x[2:], P), mbp.CalcBiasTerm(ctx), atol=1e-12)
 
@@ -55,6 +58,10 @@ def test_trajectories_match_multibody_plant():
     x0 = STATES[0]
     a = _simulate_plant(TwoLinkArmPlant(P), x0, [0.4, -0.2], 1.0)
     b = _simulate_plant(MultibodyArmPlant(P), x0, [0.4, -0.2], 1.0)
+    # issue #20 audit: two RK3 runs at accuracy 1e-12 (~4200 steps of h ~ 2.4e-4 s): each
+    # step's estimate (RK2's error) <= 1e-12 |x|, RK3's own error h |lambda| ~ 2.4e-3 times that:
+    # <= 1e-11 per run, grown <= e^3 over 1 s; right-hand sides differ by a few u (~1e-15).
+    # <= ~2e-10 (measured 9.7e-14)
     np.testing.assert_allclose(a, b, atol=1e-9)
 
 
@@ -110,6 +117,7 @@ def test_eq_17_peak_torques_infinity_norm_paper():
 def test_limit_modes_respect_the_limit(mode):
     T = np.array([[-1.152, -1.152], [0.3, -2.0]])
     tau = resolve_with_limit(T, "two_norm", 0.576, mode)
+    # tau scaled by limit / max|tau|: within a few u of 0.576 (1e-12 >> 2e-16)
     assert np.all(np.abs(tau) <= 0.576 + 1e-12)
     if mode == "exact":
         assert np.max(np.abs(tau[0])) == pytest.approx(0.576)
@@ -232,8 +240,14 @@ def test_scalar_kernel_equals_the_general_resolvers(method):
         )
     fn = rr.pdc_activations if method == "pdc" else rr.nlpdc_activations
     ref = np.array([fn(th[i], q[i], lim, (1.0, 0.8)) for i in range(n)])
+    # issue #20 audit: the same expressions, on scalars vs arrays (numpy's sin/cos may take a
+    # SIMD path for arrays): vertex angles within ~cond(J) u (cond(J) <= ~50 here), PDC's
+    # frac = dist / span amplifies that by 1 / span (min span 0.0125 in this sample), times
+    # activations <= 2: <= ~1e-12 (measured 0); NLPDC's (5.57)-(5.62) a few u of the limits
     np.testing.assert_allclose(act, ref, atol=1e-10)
     Fref = rr.max_force(method, th, q, lim, (1.0, 0.8)).force
+    # interpolated vertex forces vs J^-T of interpolated torques: cond(J) u |F| <= 1.6e-13
+    # (|F| <= 29; measured 5.3e-15)
     np.testing.assert_allclose(F, Fref, rtol=1e-9, atol=1e-9)
 
 
@@ -315,6 +329,9 @@ def test_nlpdc_paper_loop_linearises_by_autodiff(method, limit):
         sys_.GetInputPort("desired_position").FixValue(ctx, Xd)
     got = ad.GetOutputPort("muscle_activation").Eval(cad)
     want = ctl.GetOutputPort("muscle_activation").Eval(c)
+    # issue #20 audit: AutoDiff values (numpy, vectorised resolvers) vs the numba-compiled
+    # kernel (LLVM's libm): the same formulas, a few u * cond(J) (~3) of activations ~10:
+    # ~1e-14 (measured 1.8e-15); rtol 1e-11 leaves 1e3
     np.testing.assert_allclose([v.value() for v in got], want, rtol=1e-11, atol=1e-11)
 
     d = make_arm_diagram(method, limits=lim)
