@@ -114,9 +114,13 @@ def test_model_exchange_every_event_kind_matches_the_exact_solution(strict):
     ev = np.array([e for e in ours["events"] if e > 0])
     np.testing.assert_allclose(ev, want, atol=1e-6)  # state, time and input events
     assert len(resets) >= 3
+    # sample times k H (Drake's publish times, numpy's arange): a few ulp of t <= 2.5, ~1e-15
+    # (measured equal); 1e-12 is far below H
     np.testing.assert_allclose(ours["time"], grid, atol=1e-12)
     near = np.array([np.min(np.abs(t - resets)) for t in grid]) < 1e-6
     np.testing.assert_allclose(ours["x"][~near], x_exact[~near], atol=1e-6)
+    # counts: ticks fall on grid points up to ~1e-15 of rounding; resets near a grid point
+    # are masked (near); 1e-12 classifies, it compares no two computations
     n_ticks = np.array([np.sum(ticks <= t + 1e-12) for t in grid])
     n_resets = np.array([np.sum(resets <= t + 1e-12) for t in grid])
     # Int32 outputs; a sample at an event time shows the value before it (Drake publishes first)
@@ -137,6 +141,9 @@ def test_co_simulation_matches_fmpy(strict):
     ours = _ours(lambda: FmuCoSimulationSystem(strict, H))
     ref = _fmpy(strict, "CoSimulation")
     n = len(ours["time"])
+    # same code path: the FMU's own fixed-step doStep called with the same steps and inputs
+    # (d steps at the 1.2 s communication point in both): bit-identical on any IEEE machine
+    # (measured 0 in x, ticks, resets and the times)
     np.testing.assert_allclose(ours["time"], ref["time"][:n], atol=1e-12)
     for name in ("x", "ticks", "resets"):
         np.testing.assert_allclose(ours[name], ref[name][:n], rtol=0, atol=1e-9, err_msg=name)
