@@ -53,6 +53,8 @@ def test_toy_loop_is_g_over_z_minus_a(toy_loops):
     L = toy_loops[2.0].L
     w = np.array([0.1, 100.0, np.pi / DT])
     z = np.exp(1j * w * DT)
+    # issue #20 audit: a batched solve of (z - 0.5) x = 2 vs the formula: a few u times
+    # |z| / |z - a| <= 3 (a = 0.5, |z| = 1): ~1e-15 relative; 1e-12 leaves 1e3
     np.testing.assert_allclose(st.frequency_response(L, w), 2.0 / (z - A_POLE), rtol=1e-12)
 
 
@@ -130,6 +132,8 @@ def test_apply_maps_a_point_to_the_plant(app):
     u = D.UncertaintySet()
     pt = D.UncertaintyPoint(0.9, 0.7, 5e-4, 1)
     a = u.apply(app, pt)
+    # (r J_n - m h^2) + m h^2 over J_n: a few u, amplified by m h^2 / J < 1 (1e-12 >> that);
+    # the frictions are one multiplication (0.7 x: a single rounding)
     assert D.inertia_ratio(a) == pytest.approx(0.9, rel=1e-12)
     f0, f = app.plant.friction, a.plant.friction
     for name in ("viscous", "coulomb", "static"):
@@ -200,6 +204,8 @@ def low_cert():
 def test_certified_vg_max_is_the_smallest_sector_over_the_margin(low_cert):
     vg, cert = low_cert
     sectors = np.concatenate([p.circle_sector for p in cert.plants])
+    # by construction: vg = min(sector) / 2 * (1 - 1e-9) (certified_vg_max steps just inside
+    # the bound) from the same sectors; rel 1e-8 is 10x that shrink
     assert vg == pytest.approx(np.min(sectors) / 2.0, rel=1e-8)
     assert cert.certified and cert.fraction_certified == 1.0
     assert len(cert.plants) == 4 and cert.plants[0].velocities.size == 2
@@ -233,6 +239,8 @@ def test_margins_at_v2_use_the_law_gain(low_cert):
     # a gain margin of VGmax L can not exceed K_max(v2) / VGmax
     L2 = cert.loops.loop(cert.worst().point, cert.v2)
     k2 = st.stable_gain_limit(L2)[0]
+    # same code path: margins() runs the same stable_gain_limit on the same L2 and stores
+    # k2 / vg; times vg: two roundings (2u)
     assert m["k_max_over_gain"] * vg == pytest.approx(k2, rel=1e-12)
     assert m["gain_margin"] * vg <= k2 * (1 + 1e-3)
 
@@ -280,7 +288,9 @@ def test_certified_vg_max_stable_to_grid_density():
         LOW_FRICTION, (v.v1, v.v2, v.v3), u, 2.0, step={"inertia_ratio": 0.1},
         n_velocities=2, loops=loops, angles=None,
     )  # fmt: skip
-    assert fine <= coarse * (1 + 1e-12)  # a finer grid only adds plants
+    # a finer grid only adds plants: linspace's points for n - 1 = 2 and 4 (steps 0.2 = 2 x 0.1,
+    # exact) coincide bit for bit, so the minimum over the superset is <= exactly
+    assert fine <= coarse * (1 + 1e-12)
     assert abs(fine - coarse) <= GRID_DENSITY_RTOL * coarse
 
 
@@ -330,6 +340,7 @@ def test_v3_from_the_kinetic_energy_limit():
     big = u.apply(LOW_FRICTION, D.UncertaintyPoint(inertia_ratio=1.2)).plant
     th = np.radians(np.linspace(*big.angle_range_deg, 61))
     J = float(np.max(big.inertia(th)))
+    # the same J (same grid and plant); 0.5 J sqrt(2 E / J)^2 = E to a few roundings (~5u)
     assert 0.5 * J * v3**2 == pytest.approx(D.DOOR_KINETIC_ENERGY_LIMIT, rel=1e-12)
     assert D.DOOR_KINETIC_ENERGY_LIMIT == pytest.approx(1.69, abs=0.01)  # A156.19 Sec. 4.5
     tip = D.SafetyLimit(kinetic_energy=None, tip_speed=0.25).max_velocity(LOW_FRICTION)
@@ -363,6 +374,7 @@ def test_design_vdtg(designs, low_cert):
         LOW_FRICTION, (d.v1, d.v2, d.v3), SMALL, 2.0, grid=2, n_velocities=2,
         loops=d.certificate.loops,
     )  # fmt: skip
+    # same code path: certified_vg_max on the same loops and (v1, v2, v3) as design_vdtg's
     assert d.vg_max == pytest.approx(vg, rel=1e-9)
     # the chosen v2 is the best evaluated, and no point of a dense scan is much better
     cost = D.ReferenceAssist()([D.with_vdtg(LOW_FRICTION, d.params)])[0]
@@ -444,6 +456,7 @@ def test_certified_vg_max_over_the_angle_range_stable_to_grid_density():
             HIGH_FRICTION, (v1, (v1 * v3) ** 0.5, v3), u, 2.0, step={"friction_scale": step},
             n_velocities=2, loops=loops,
         )  # fmt: skip
+    # superset of bit-identical points (linspace, n - 1 = 2 and 4): <= holds exactly
     assert got[0.25] <= got[0.5] * (1 + 1e-12)
     assert abs(got[0.25] - got[0.5]) <= GRID_DENSITY_RTOL * got[0.5]
     assert cert.binding()["worst"]["point"]["friction_scale"] == 0.5
