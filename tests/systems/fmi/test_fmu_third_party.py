@@ -82,6 +82,8 @@ def test_vanderpol_fmi3_model_exchange_matches_fmpy(vanderpol):
         stop_time=2.0,
         output_interval=0.01,
     )
+    # same code path: x + h f(x) with the same f (the FMU's) and h on both sides: bit-identical
+    # on any IEEE machine (measured 0); VanDerPol is autonomous, so time rounding cannot enter
     np.testing.assert_allclose(np.interp(ref["time"], t, x), ref["x0"], rtol=0, atol=1e-9)
 
 
@@ -114,6 +116,9 @@ def test_vanderpol_fmi3_co_simulation_matches_fmpy(vanderpol):
         str(vanderpol), fmi_type="CoSimulation", stop_time=3.0, output_interval=0.01
     )
     n = min(len(t), len(ref["time"]))
+    # issue #20 audit: the FMU's own Euler doStep on both sides, but fmpy passes the step as
+    # (n + 1) h - t, off h by <= ulp(t) = 4.4e-16 (t < 4 s): over 300 steps a time shift
+    # along the orbit <= 1.3e-13 s, times |x0'| <= 2.7: <= 3.6e-13 (measured 1.3e-15)
     np.testing.assert_allclose(t[:n], ref["time"][:n], atol=1e-12)
     np.testing.assert_allclose(x[:n], ref["x0"][:n], rtol=0, atol=1e-12)
 
@@ -130,5 +135,6 @@ def test_dahlquist_fmi2_co_simulation_matches_fmpy(dahlquist):
         start_values={"k": 2.0},
     )
     n = min(len(t), len(ref["time"]))
+    # as above: 10 steps, step sizes within ulp(1) = 2.2e-16, |x'| <= 2: <= 4.4e-15
     np.testing.assert_allclose(x[:n], ref["x"][:n], rtol=0, atol=1e-12)
     assert x[5] == pytest.approx(0.8**5)  # explicit Euler: x_n = (1 - k h)^n

@@ -61,6 +61,7 @@ def need_third_party(name: str) -> Path:
 def _compare(ours: dict, ref, tol: float, skip=()):
     """Every output fmpy recorded, row by row, within ``tol`` of its range (at least 1e-300)."""
     assert len(ours["time"]) == len(ref), (len(ours["time"]), len(ref))
+    # output times start + k h on both sides, each within n u t <= 3.3e-13 (n <= 1000, t <= 3)
     np.testing.assert_allclose(ours["time"], ref["time"], rtol=0, atol=1e-12)
     checked = 0
     for name in ref.dtype.names[1:]:
@@ -248,6 +249,8 @@ def test_input_file_errors_are_one_line(tmp_path, capsys):
     args = ["fmu", "simulate", str(path), "--input", str(good), "--step", "0.5", "--stop-time", "1"]
     assert main([*args, "--out", str(out)]) == 0
     data = np.genfromtxt(out, delimiter=",", names=True)
+    # exact: linear interpolation of 1..3 at t = 0, 0.5, 1 (a single rounding, results exact),
+    # the feedthrough copies it, the CSV holds repr()
     np.testing.assert_allclose(data["Float64_continuous_output"], [1.0, 2.0, 3.0], rtol=1e-15)
     capsys.readouterr()
     bad = tmp_path / "bad.csv"
