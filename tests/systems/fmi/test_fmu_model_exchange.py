@@ -174,6 +174,9 @@ def test_co_simulation_matches_fmpy_and_rewinds(ball):
     ref = fmpy.simulate_fmu(
         str(ball), fmi_type="CoSimulation", stop_time=1.0, output=["h"], output_interval=0.01
     )
+    # issue #20 audit: the FMU's own RK4 doStep on both sides; fmpy's step (n + 1) h - t is off
+    # h by <= ulp(1) = 2.2e-16: over 100 steps a time shift <= 2.2e-14 s times |v| <= 4.4 m/s
+    # (bounces shrink it by e = 0.7): <= 1e-13 (measured 9.4e-16); sample times equal
     np.testing.assert_allclose(
         np.interp(ref["time"], log.sample_times(), log.data()[0]), ref["h"], atol=1e-12
     )
@@ -182,6 +185,7 @@ def test_co_simulation_matches_fmpy_and_rewinds(ball):
     sim2 = Simulator(d, ctx)
     sim2.AdvanceTo(0.5)
     h05 = s.GetOutputPort("h").Eval(s.GetMyContextFromRoot(ctx))[0]
+    # the same comparison at 0.5 s (a rerun from t = 0 is the same doStep sequence)
     assert h05 == pytest.approx(np.interp(0.5, ref["time"], ref["h"]), abs=1e-12)
 
 
@@ -444,6 +448,12 @@ def test_linearize_through_an_fmu_plant(tmp_path, fmi, monkeypatch):
             )
         )
     assert len(calls) == 1  # "auto" took the FMU's directional derivatives, once
+    # issue #20 audit: native AutoDiff vs the FMU's directional derivatives (Richardson of
+    # central differences of model_evaluate at h_o = 1e-6 (1 + 20), whose inner dh is itself a
+    # central difference at 1e-6: its rounding ~1.2e-16 / 1e-6 -> m h omega^2 / M * 1.2e-10 =
+    # eps ~ 4.4e-13 in the acceleration; 3 eps / h_o ~ 6.3e-8 in A[1, 0] (measured 6.2e-8),
+    # under rtol 1e-6 * 0.18 + 1e-8 = 1.9e-7); our central differences: measured 1.9e-9.
+    # Zero entries are structural (exact) on every path
     for other in models[1:]:
         for m in ("A", "B", "C", "D"):
             np.testing.assert_allclose(
@@ -456,6 +466,7 @@ def test_linearize_through_an_fmu_plant(tmp_path, fmi, monkeypatch):
     native = linearize_plant(app, op)
     with_fmu = linearize_plant(app, op, plant=FmuDoorPlant(app.plant, fmu))
     assert len(calls) == 2
+    # as above, at another operating point (measured 1.4e-10 of entries up to 4.6)
     for m in ("A", "B", "C", "D"):
         np.testing.assert_allclose(getattr(with_fmu, m), getattr(native, m), rtol=1e-6, atol=1e-9)
     k_native = st.stable_gain_limit(fspac_loop(app, 0.08, with_vdtg=False).L)[0]
@@ -492,6 +503,8 @@ def test_composed_linearisation_equals_autodiff_in_a_feedback_loop():
     a = powerassist.linearize(d, ctx, method="autodiff")
     c = powerassist.linearize(d, ctx, method="composed")
     assert np.any(np.asarray(a.D) != 0)  # the feedthrough reaches the output
+    # exact paths: AutoDiff and the composition of the leaves' exact matrices (entries <= 4),
+    # a few roundings each: ~1e-15
     for m in ("A", "B", "C", "D"):
         np.testing.assert_allclose(getattr(c, m), getattr(a, m), rtol=1e-7, atol=1e-9)
 
