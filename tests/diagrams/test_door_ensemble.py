@@ -100,6 +100,7 @@ def test_traces_match_the_drake_diagram(lane, ensemble, references):
     tr = ensemble.traces[lane]
     n = len(ref["time"])
     assert ensemble["status"][lane] == de.OK
+    # sample times k dt on both sides: a few ulp of t <= DURATION (~1e-15); 1e-12 << dt
     np.testing.assert_allclose(tr["time"][:n], ref["time"], rtol=0, atol=1e-12)
     worst = {s: float(np.max(np.abs(tr[s][:n] - ref[s]))) for s in TOLERANCE}
     bad = {s: w for s, w in worst.items() if not w <= TOLERANCE[s]}
@@ -150,6 +151,10 @@ def test_compiled_kernels_equal_the_python_functions():
         F, tau = rng.uniform(-200, 200, 200), rng.uniform(-10, 10, 200)
         want = [door_acceleration(*x, p) for x in zip(th, om, F, tau, strict=True)]
         got = de.compiled_door_acceleration(th, om, F, tau, p)
+        # issue #20 audit: analytic dh (compiled) vs the central difference (Python, step 1e-6):
+        # its rounding eps_h / 1e-6 with eps_h ~ 4 u |h| (|h| <= 0.8): <= 3.5e-10 in dh, times
+        # m |h| omega^2 / M <= 2.3 (high friction, |omega| <= 1.5): <= 8e-10 rad/s^2; numba vs
+        # numpy's own roundings a few u of |acc| <= 40 (~1e-14). 5e-9 leaves 6x
         np.testing.assert_allclose(got, want, rtol=5e-9, atol=5e-9)
 
 
@@ -164,6 +169,9 @@ def test_analytic_dh_equals_the_central_difference(app):
     h, dh = transmission_ratio_and_derivative_entry(th, g)
     np.testing.assert_array_equal(h, transmission_ratio_entry(th, g))
     cd = transmission_ratio_derivative_entry(th, g)
+    # issue #20 audit: the central difference's rounding eps_h / step, eps_h ~ 4 u |h|: 1.9e-10
+    # (low: |h| <= 0.44, max |dh| 0.47: 4e-10 of it) and 3.5e-10 (high: |h| <= 0.8, max |dh|
+    # 5.3: 7e-11); truncation step^2 |h'''| / 6 ~ 1e-11 or less. 1e-9 holds with >= 2.5x
     assert np.max(np.abs(dh - cd)) < 1e-9 * np.max(np.abs(dh))
 
 
