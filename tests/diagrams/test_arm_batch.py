@@ -69,6 +69,10 @@ def _random_states(n, seed=1):
 def test_derivatives_equal_the_general_resolution_functions(method):
     x, Xd = _random_states(300)
     got = closed_loop_derivatives(method, x, Xd)
+    # issue #20 audit: the numba kernel vs numpy's vectorised functions: the same formulas, so
+    # only libm/SIMD roundings (a few u), amplified by cond(J) (<= ~60 for |sin q2| >= 0.05),
+    # PDC's 1 / span and M^-1: ~1e-13 relative (measured 2.3e-13 absolute of |f| <= 1122,
+    # 2.5e-4 of the bound); rtol 1e-11 leaves >= 100x
     np.testing.assert_allclose(
         got, _reference_derivatives(method, x, Xd, LIM), rtol=1e-11, atol=1e-11
     )
@@ -81,6 +85,7 @@ def test_derivatives_with_binding_muscle_limits(method):
     x, Xd = _random_states(200, seed=2)
     got = closed_loop_derivatives(method, x, Xd, limits=lim)
     ref = _reference_derivatives(method, x, Xd, lim)
+    # as above; clipping to the limits is exact (measured 0)
     np.testing.assert_allclose(got, ref, rtol=1e-11, atol=1e-11)
 
 
