@@ -69,6 +69,9 @@ def test_max_force_resolver_output_matches_function(method):
     s.GetInputPort("force_direction").FixValue(ctx, [THETA])
     s.GetInputPort("joint_position").FixValue(ctx, Q)
     expected = rr.max_force(method, THETA, Q, limits)
+    # issue #20 audit: the system and the function (PDC/NLPDC: the scalar kernel vs the
+    # vectorised form; LP: the same HiGHS problem) differ by a few u * cond(J) / span at most
+    # (~1e-15 at this Q; measured 0); activations / r * r with r = 0.5 are exact
     np.testing.assert_allclose(
         s.GetOutputPort("actuator_torque").Eval(ctx), expected.actuator_torque, atol=1e-12
     )
@@ -90,7 +93,8 @@ def test_two_norm_linearizes_to_its_matrix():
     ctx = s.CreateDefaultContext()
     s.GetInputPort("joint_torque").FixValue(ctx, [0.3, 0.2])
     lin = Linearize(s, ctx)
-    # eqs. (5.25)-(5.27): the constant matrix of the equal-limit 2-norm
+    # eqs. (5.25)-(5.27): the constant matrix of the equal-limit 2-norm; AutoDiff of the
+    # closed form, a few roundings of thirds (no entry is 0: the default rtol 1e-7 governs)
     np.testing.assert_allclose(
         lin.D(), [[2 / 3, -1 / 3], [-1 / 3, 2 / 3], [1 / 3, 1 / 3]], atol=1e-14
     )
@@ -134,8 +138,10 @@ def test_nlpdc_sigma_fraction_parameter_changes_sum_mode_only():
     tau0 = s.GetOutputPort("actuator_torque").Eval(ctx).copy()
     s.set_sigma_fraction(ctx, [0.0, 0.0, 1.0])
     act = s.GetOutputPort("muscle_activation").Eval(ctx)
+    # (f + sigma) - (e + sigma) = f - e to a rounding of |f + sigma| <= 2 (4.4e-16)
     np.testing.assert_allclose(s.GetOutputPort("actuator_torque").Eval(ctx), tau0, atol=1e-12)
-    # eq. (5.70): sigma3 up to min(e3^m, 0.4 f3^m) -> e3 = 0.398, f3 = 1.0
+    # eq. (5.70): sigma3 up to min(e3^m, 0.4 f3^m) -> e3 = 0.398, f3 = 1.0 (the constant to 15
+    # digits: 5e-16; the kernel a few u)
     np.testing.assert_allclose(act[4:], [1 - 0.602175265240684, 1.0], atol=1e-12)
     with pytest.raises(ValueError, match=r"sigma_fraction must be 3 numbers in \[0, 1\]"):
         s.set_sigma_fraction(ctx, [0.0, 0.0, 1.5])
@@ -184,6 +190,7 @@ def test_end_effector_statics_structure_and_value():
     s.GetInputPort("joint_position").FixValue(ctx, Q)
     np.testing.assert_allclose(s.GetOutputPort("joint_torque").Eval(ctx), [1.5, -0.5])
     F = s.GetOutputPort("end_effector_force").Eval(ctx)
+    # atan(0.6) in degrees printed to 1e-9 deg (rounding <= 5e-10); the computation a few u
     assert np.degrees(np.arctan2(F[1], F[0])) == pytest.approx(30.963756532, abs=1e-8)
     assert s.ToAutoDiffXd().num_output_ports() == 2
 
@@ -196,6 +203,7 @@ def test_static_max_force_diagram(method):
     d.GetInputPort("force_direction").FixValue(ctx, [THETA])
     d.GetInputPort("joint_position").FixValue(ctx, Q)
     F = d.GetOutputPort("end_effector_force").Eval(ctx)
+    # as in test_max_force_resolver_output_matches_function, through J^-T (cond ~ 3): measured 0
     np.testing.assert_allclose(
         F, rr.max_force(method, THETA, Q, rr.MuscleLimits.symmetric()).force, atol=1e-12
     )
