@@ -28,7 +28,9 @@ def test_inside_the_limits_every_distribution_realises_the_command(method):
     T = np.array([0.03, -0.02])  # N m, well inside the 0.06 N m actuators
     tau, util = distribute(method, T, Q, P)
     assert util < 1.0
-    np.testing.assert_allclose(TRANSMISSION @ tau, T, atol=1e-12)  # A tau = T exactly
+    # A tau = T exactly: closed forms a few u of |T| = 0.03; NLPDC through J^-T and back,
+    # cond(J) u |T| ~ 1e-17 (and the default rtol 1e-7 of |T| applies on top)
+    np.testing.assert_allclose(TRANSMISSION @ tau, T, atol=1e-12)
     assert np.max(np.abs(tau)) <= P.tau_max
 
 
@@ -37,6 +39,7 @@ def test_beyond_the_limits_the_command_is_scaled_along_its_direction(method):
     T = np.array([2.0, -1.0])  # N m, far beyond
     tau, util = distribute(method, T, Q, P)
     assert util > 1.0
+    # tau / (max|tau| / tau_max): max|tau| = tau_max to two roundings (2u)
     assert np.max(np.abs(tau)) == pytest.approx(P.tau_max, rel=1e-12)
     applied = TRANSMISSION @ tau
     assert applied @ T / (np.linalg.norm(applied) * np.linalg.norm(T)) == pytest.approx(1.0)
@@ -50,6 +53,8 @@ def test_unknown_distribution_is_refused():
 def test_arm_model_is_the_arm_packages_model():
     arm = P.arm()
     m = ArmModel(arm)
+    # same code path: both evaluate mass_matrix_entries and kinematics_entries on the same
+    # constants; bit-identical on any IEEE machine
     np.testing.assert_allclose(m.inertia(Q), mass_matrix(Q, arm), rtol=1e-14)
     np.testing.assert_allclose(m.jacobian(Q), jacobian(Q, P.lengths), rtol=1e-14)
 
@@ -62,7 +67,8 @@ def test_momentum_bias_is_mdot_v_minus_coriolis():
     dq = np.array([0.0, 1e-6])
     dM = (mass_matrix(Q + dq, arm) - mass_matrix(Q - dq, arm)) / (2 * dq[1]) * v[1]
     expected = dM @ v - bias_torque(Q, v, arm)
-    # central differences of cos: error ~ h^2 ~ 1e-12 relative
+    # central differences of cos: truncation ~ h^2 / 6 ~ 2e-13 relative; rounding (a few u of
+    # |M| <= 0.033 kg m^2) / h ~ 1e-11, times |v| <= 1.3: ~1e-11, under 1e-10
     np.testing.assert_allclose(m.momentum_bias(Q, v), expected, atol=1e-10)
 
 
@@ -80,7 +86,7 @@ def test_minimum_jerk_starts_and_ends_at_rest():
     xm, vm = minimum_jerk(0.5, a, b, 1.0)
     np.testing.assert_allclose(x0, a)
     np.testing.assert_allclose(x1, b)
-    np.testing.assert_allclose(v0, 0.0, atol=1e-15)
+    np.testing.assert_allclose(v0, 0.0, atol=1e-15)  # exact: every term of dp(0) is 0
     np.testing.assert_allclose(xm, (a + b) / 2)
     np.testing.assert_allclose(vm, 1.875 * (b - a))  # peak of 30 s^2 (1 - s)^2 at s = 1/2
 
