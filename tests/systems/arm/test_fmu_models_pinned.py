@@ -84,10 +84,15 @@ def test_arm_c_model_equals_the_python_kernels(arm_fmu, seed):
     a1, a2 = joint_accelerations(
         x[:, 1], x[:, 2], x[:, 3], T[:, 0], T[:, 1], p.dynamics_constants()
     )
+    # issue #20 audit: the C model and the numpy kernel are the same formulas in the same
+    # order (measured 0 here: glibc's sin/cos on both sides). Where numpy's sin/cos take a SIMD
+    # path (a few ulp apart), |M^-1| (4u |M| |qdd| + 4u |terms|) is at most 1.6% of
+    # 1e-12 + 1e-12 |qdd| over these samples (cond(M) <= 38)
     np.testing.assert_allclose(der, np.column_stack([x[:, 2:], a1, a2]), rtol=1e-12, atol=1e-12)
     X, Y, ja, jb, jc, jd, _, _ = kinematics_entries(x[:, 0], x[:, 1], 0.0, 0.0, *p.lengths)
     Xd = ja * x[:, 2] + jb * x[:, 3]
     Yd = jc * x[:, 2] + jd * x[:, 3]
+    # the same kinematics expressions: a few ulp of |X| <= 4 m (measured 0)
     np.testing.assert_allclose(out, np.column_stack([X, Y, Xd, Yd]), rtol=1e-12, atol=1e-12)
 
 
@@ -145,9 +150,14 @@ def test_door_c_model_equals_the_python_plant(door_fmu, seed, high):
         fmu.free()
     acc = np.array([door_acceleration(*args, p) for args in zip(theta, omega, F, tau, strict=True)])
     np.testing.assert_allclose(der[:, 0], omega, rtol=0, atol=0)
+    # issue #20 audit: both take dh as a central difference (step 1e-6) of the same h; with h
+    # 4 ulp apart in each evaluation (another libm), dh moves by 4u |h| / 1e-6 and the
+    # acceleration by m |h| omega^2 / M times that: <= 6.1e-10 over these samples, 6% of the
+    # bound (measured 3e-16 here)
     np.testing.assert_allclose(der[:, 1], acc, rtol=1e-9, atol=1e-9)
     g = p.linkage
     ref = np.column_stack([theta, omega, g.slider_position(theta), g.transmission_ratio(theta) * F])
+    # copies and the same closed forms (s, h F): a few ulp (measured 0)
     np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-12)
 
 
@@ -199,6 +209,8 @@ def test_door_defaults_xml_and_c_equal_the_low_friction_apparatus(door_fmu):
     want["omega"] = 0.0
     xml = _xml_starts(door_fmu)
     c = _c_defaults(door_fmu, list(want))
+    # exact: the XML and the C literals carry 17 significant digits (a correctly rounded
+    # round trip); rel 1e-15 is a few ulp
     for name, value in want.items():
         assert float(xml[name]) == pytest.approx(value, rel=1e-15, abs=0), name
         assert c[name] == pytest.approx(value, rel=1e-15, abs=0), name
