@@ -43,6 +43,8 @@ def test_observer_step_response_is_first_order():
     ctx = _run(s, {"door_velocity": 0.0, "applied_torque": -1.0}, 0.15)
     # 1/(T s + 1) step, sampled exactly: 1 - a^n after the n = 150 updates at t = 0 .. 0.149 s
     expected = 1 - np.exp(-TS / 0.15) ** 150
+    # issue #20 audit: 150 updates x+ = a x + (1 - a) u vs the closed form: <= 150 * 2u =
+    # 3.3e-14 relative (1 - a^n = 0.63, no cancellation); rel 1e-9 leaves >= 1e4
     assert s.GetOutputPort("estimated_disturbance").Eval(ctx)[0] == pytest.approx(
         expected, rel=1e-9
     )
@@ -62,10 +64,13 @@ def test_force_and_disturbance_observer_agree_when_T0_equals_T1():
 def test_model_impedance_steady_state_and_time_constant():
     s = ModelImpedance(0.56, 2.86, TS)
     ctx = _run(s, {"estimated_force": 1.0}, 5.0)
+    # after 5000 updates the transient a^n = exp(-25.5) = 8e-12 and the rounding
+    # (<= 5000 * 2u = 1.1e-12) are both below rel 1e-9
     assert s.GetOutputPort("model_velocity").Eval(ctx)[0] == pytest.approx(1 / 2.86, rel=1e-9)
     t_end = 0.56 / 2.86  # one time constant J_M / B_M
     ctx = _run(s, {"estimated_force": 1.0}, t_end)
     n = int(np.ceil(t_end / TS))  # updates at t = 0, Ts, ... < t_end
+    # n = 196 updates: <= 196 * 2u = 4.4e-14 relative of (1 - a^n) / B = 0.22; rel 1e-12 is 20x
     assert s.GetOutputPort("model_velocity").Eval(ctx)[0] == pytest.approx(
         (1 - np.exp(-TS * 2.86 / 0.56) ** n) / 2.86, rel=1e-12
     )
@@ -76,7 +81,8 @@ def test_velocity_estimator_on_a_ramp():
     ctx = s.CreateDefaultContext()
     s.set_initial_angle(ctx, 1.0, 0.3)
     s.GetInputPort("measured_door_angle").FixValue(ctx, [1.0])
-    # at steady ramp input the estimate stays at the slope
+    # at steady ramp input the estimate stays at the slope (the initial slope copied through
+    # a few roundings of the filter state: a few u)
     assert s.GetOutputPort("door_velocity").Eval(ctx)[0] == pytest.approx(0.3, rel=1e-12)
 
 
@@ -124,6 +130,7 @@ def test_one_sample_delay_from_reference_to_force():
     log = simulate_fspac(d, 0.05, np.radians(67.0))
     T1, ref = log["drive_torque"], log["torque_reference"]
     assert np.isclose(ref[0], 0.0)  # nothing applied before the first sample
+    # the 1e-9 terms only guard an all-zero reference; the bound is the 2 % relative one
     assert np.max(np.abs(T1 - ref)) < 0.02 * max(np.max(np.abs(ref)), 1e-9) + 1e-9
 
 
