@@ -50,6 +50,8 @@ def test_unstable_loop_states_it_and_gives_no_margins(factories, tmp_path, capsy
     assert "gain margin" not in out and "phase margin" not in out and "disk margin" not in out
     m = json.loads((tmp_path / "margins.json").read_text())["operating_points"][0]
     assert m["closed_loop_stable"] is False and m["open_loop_poles_outside"] == 1
+    # exact: the 1 x 1 closed-loop matrix 1 - 0.5 * 1 = 0.5 (one exact subtraction), JSON
+    # written with repr()
     assert m["closed_loop_poles"] == [[pytest.approx(0.5, abs=1e-12), 0.0]]
     ((lo, hi),) = m["stable_gain_ranges"]
     assert lo == pytest.approx(2.0, rel=1e-5) and hi is None  # null: no upper bound
@@ -120,7 +122,9 @@ def test_steady_state_says_why_it_found_none(factories):
         powerassist.steady_state(d, moving=["x"])
     # x = 0 is its equilibrium (unstable, but an equilibrium): the solve finds it
     ctx = powerassist.steady_state(d, ctx, method="solve")
-    assert ctx.get_continuous_state_vector()[0] == pytest.approx(0.0, abs=1e-10)
+    # issue #20 audit: the solve accepts |x'| = 0.5 |x| <= atol + rtol |x| (1e-10, 1e-8), so
+    # its contract is |x| <= 1e-10 / (0.5 - 1e-8) = 2.0e-10; the old 1e-10 was half of it
+    assert ctx.get_continuous_state_vector()[0] == pytest.approx(0.0, abs=2e-10)
 
 
 def test_several_stable_gain_ranges():

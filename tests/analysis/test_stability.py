@@ -77,6 +77,9 @@ def test_operating_point_is_a_steady_state(app):
     v = app.controller.vdtg.v2
     op = operating_point(app, v, 1.0)
     acc = door_acceleration(op.angle, op.velocity, op.actuator_force, op.external_torque, app.plant)
+    # issue #20 audit: the force is solved from the same expression (same central-difference
+    # h'), so the residual is the rounding of terms <= ~10 N m over M ~ 5: a few u * 2
+    # (~1e-15; measured 6e-17); 1e-12 leaves 1e3
     assert acc == pytest.approx(0.0, abs=1e-12)
     c = app.controller
     assert op.estimated_disturbance == pytest.approx(c.nominal_damping * v - op.torque_reference)

@@ -198,6 +198,7 @@ def test_a_changed_parameter_takes_effect(runs, fmi):
     default = _outputs(runs, f"{case}/drake")
     got = _outputs(runs, f"{case}/{fmi}/fmpy_changed")
     span = np.ptp(ref["feedback_gain"])
+    # as in test_exported_fmu_equals_the_diagram: the same AdvanceTo loop inside the FMU
     assert np.abs(got["feedback_gain"] - ref["feedback_gain"]).max() <= 1e-9 * span
     # VD-TGmax 0.85 -> 1.7 N m s/rad: the gain is VD-TGmax times a shape of the velocity, so
     # the peak gain doubles (rel 0.05: the velocities, and so where the shape is read, differ)
