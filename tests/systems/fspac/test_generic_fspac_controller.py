@@ -87,7 +87,10 @@ def test_cart_reaches_the_hand_computed_steady_state():
 def test_two_dof_with_constant_inertia_is_two_one_dof_controllers():
     one, f1, _, _ = _settle(_cart(1, push=1.0), 0.3)
     two, f2, _, _ = _settle(_cart(2, push=1.0), 0.3)
-    # the same arithmetic per coordinate, up to the order of additions in the momentum form
+    # the same arithmetic per coordinate, up to the order of additions in the momentum form;
+    # identical coordinates give the integrator the same error norms, hence the same steps, so
+    # the runs differ by roundings (a few u per update) carried by a stable loop over ~300
+    # updates: ~1e-13 relative; rtol 1e-9 leaves >= 1e3
     np.testing.assert_allclose(two[2:], [one[1], one[1]], rtol=1e-9)
     np.testing.assert_allclose(f2, [f1[0], f1[0]], rtol=1e-9)
 
@@ -152,7 +155,9 @@ def test_joint_observer_with_constant_inertia_matches_the_thesis_observer():
     sb.AdvanceTo(0.4)
     ya = a.get_output_port(0).Eval(ca)[0]
     yb = b.get_output_port(0).Eval(cb)[0]
-    assert yb == pytest.approx(ya, rel=1e-12)  # round-off of (B - J/T) v vs B v - J v / T
+    # round-off of (B - J/T) v vs B v - J v / T: terms ~8 for y ~ 0.6 (14x cancellation,
+    # ~3e-15 per update), kept by the observer filter for 1 / (1 - a) = 150 updates: <= 4.6e-13
+    assert yb == pytest.approx(ya, rel=1e-12)
 
 
 def test_task_map_estimates_the_end_effector_force():
@@ -163,6 +168,7 @@ def test_task_map_estimates_the_end_effector_force():
     m.GetInputPort("position").FixValue(ctx, [0.1, 0.2])
     m.GetInputPort("joint_velocity").FixValue(ctx, [1.0, 2.0])
     m.GetInputPort("joint_disturbance").FixValue(ctx, J.T @ F)  # tau_ext = J^T F
+    # J^-T (J^T F): cond(J) = 2.3, a few u (~1e-15); rtol 1e-12 leaves 1e3
     np.testing.assert_allclose(m.GetOutputPort("task_force").Eval(ctx), F, rtol=1e-12)
     np.testing.assert_allclose(m.GetOutputPort("task_velocity").Eval(ctx), J @ [1.0, 2.0])
     assert m.ToAutoDiffXd() is not None
