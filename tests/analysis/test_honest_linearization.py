@@ -134,8 +134,11 @@ def test_an_input_that_acts_at_second_order_only_gives_its_zero_model():
     ctx = s.CreateDefaultContext()
     s.get_input_port(0).FixValue(ctx, [0.0])
     lin = powerassist.linearize(s, ctx, method="finite_difference")
-    assert np.asarray(lin.D) == pytest.approx(np.zeros((1, 1)), abs=1e-9)  # FD error ~ step
+    # exact: (+h)^2 and (-h)^2 are the same float, so the central difference is 0
+    assert np.asarray(lin.D) == pytest.approx(np.zeros((1, 1)), abs=1e-9)
     s.get_input_port(0).FixValue(ctx, [3.0])
+    # central difference of u^2 (h = 1e-6 * 3): no truncation (f''' = 0); rounding u * 9 / h
+    # ~ 3.3e-10, 5.5e-11 of 6; rel 1e-9 leaves 18x
     assert float(powerassist.linearize(s, ctx).D[0, 0]) == pytest.approx(6.0, rel=1e-9)
 
 

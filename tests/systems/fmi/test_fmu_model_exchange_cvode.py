@@ -41,6 +41,7 @@ def test_structure_and_dahlquist_against_exp():
         assert ctx.num_continuous_states() == 0 and ctx.num_discrete_state_groups() == 1
         _, log = _run(s, 2.0, 0.1)
         t = log.sample_times()
+        # sample times k 0.1: a few ulp of t <= 2 (~1e-15)
         np.testing.assert_allclose(t, 0.1 * np.arange(21), rtol=0, atol=1e-12)
         # x' = -k x, k = 1, x(0) = 1 (the FMU's readme). CVODE bounds the local error per
         # step by rtol (1e-8); the global error sums them over the ~100 steps to 2 s: 1e-6
@@ -107,6 +108,9 @@ def test_initialize_again_restarts_the_fmu_at_the_contexts_time():
         sim.Initialize()
         sim.AdvanceTo(0.5)
         assert log.sample_times()[0] == pytest.approx(0.2) and log.data("x")[0][0] == 1.0
-        np.testing.assert_allclose(log.data("x")[0][1], first[1], rtol=1e-12)  # shifted
+        # shifted: Dahlquist is autonomous, so the run from 0.2 s takes the same steps; only the
+        # times' roundings differ (ulp(0.3) / h ~ 1e-14 relative in the steps and the output
+        # interpolation): ~1e-15 of x; rtol 1e-12 leaves >= 100x
+        np.testing.assert_allclose(log.data("x")[0][1], first[1], rtol=1e-12)
     finally:
         s.free()
