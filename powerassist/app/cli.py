@@ -395,20 +395,20 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _supervised(args):
-    """``fmu simulate`` runs the FMU in a child process (powerassist.core.supervise): a crash
-    or a hang inside an FMU call is one line and exit 1, its temp folder removed; the child's
-    own --timeout gets the first word, the supervisor kills a hang 1 s after it."""
-    from powerassist.app import fmu_cli
+    """``fmu simulate`` and ``ssp simulate`` run their FMUs in a child process
+    (powerassist.core.supervise): a crash or a hang inside an FMU call is one line and exit 1,
+    the rows up to then kept where --out says, the temp folder removed. Each command's
+    ``SUPERVISION`` says how (its --timeout, the grace the child's own limit gets, where the
+    rows go). ``POWERASSIST_UNSUPERVISED=1`` runs them in this process."""
+    from powerassist.app import fmu_cli, ssp_cli
 
-    if args.func is not getattr(fmu_cli, "_simulate_cmd", None) or os.environ.get(
-        "POWERASSIST_UNSUPERVISED"
-    ):
+    spec = {fmu_cli._simulate_cmd: fmu_cli.SUPERVISION, ssp_cli._simulate: ssp_cli.SUPERVISION}
+    how = spec.get(getattr(args, "func", None))
+    if how is None or os.environ.get("POWERASSIST_UNSUPERVISED"):
         return args.func
     from powerassist.core.supervise import supervised_command
 
-    return supervised_command(
-        args.func, lambda a: getattr(a, "timeout", None), grace=1.0, rows_to=lambda a: a.out
-    )
+    return supervised_command(args.func, **how)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,10 @@ the variable's type; inputs are held at their ``--start`` or start values, or fo
 Rows are at start + k*step, the first at the start time; the last at the stop time (a step
 that does not divide the span is shortened to one that does, with a note), or at the time the
 FMU asked to stop ("stopped by the FMU at t = 9 s", exit 0). Bad input is a one-line error,
-exit 2.
+exit 2. The FMU runs in a supervised child process: a segfault or abort in it is one line
+("FMU X crashed (SIGSEGV) in fmi2DoStep at t = 1.23 s"), a hang inside an FMU call is killed
+1 s after --timeout; either way the rows up to then are kept in --out and --mcap, the exit
+status is 1 and the temporary folder is removed (POWERASSIST_UNSUPERVISED=1 runs in-process).
 """
 
 from __future__ import annotations
@@ -295,6 +298,7 @@ def fmu_simulate(
     from pydrake.systems.framework import DiagramBuilder, EventStatus
     from pydrake.systems.primitives import ConstantVectorSource
 
+    from powerassist.core.supervise import row_sink
     from powerassist.systems.fmi.fmu_co_simulation_system import FmuCoSimulationSystem
     from powerassist.systems.fmi.fmu_common import (
         open_fmi_interface,
@@ -406,6 +410,10 @@ def fmu_simulate(
         for i in range(s.num_output_ports())
         if s.get_output_port(i).get_name() != "fmu_state"
     ]
+    # supervised (powerassist.core.supervise): every row, as it is recorded, into a page the
+    # parent keeps if the FMU crashes or hangs; None otherwise
+    sink = row_sink(_columns(s, names))
+    stream_rows = _row_streamer(logger, sink) if sink is not None else None
     d = b.Build()
     sim = Simulator(d)
     ctx = sim.get_mutable_context()
@@ -426,6 +434,8 @@ def fmu_simulate(
     deadline = _time.monotonic() + timeout
 
     def monitor(root_context):
+        if stream_rows is not None:
+            stream_rows()
         if _time.monotonic() > deadline:
             return EventStatus.Failed(
                 d,
@@ -468,6 +478,8 @@ def fmu_simulate(
                     <= 1e-9 * max(1.0, abs(target))
                 ):
                     logger.ForcedPublish(log_ctx)
+                    if stream_rows is not None:
+                        stream_rows()
         except RuntimeError as err:
             raise RuntimeError(
                 f"{path.name}: the simulation stopped at t = {sim.get_context().get_time():.6g} s: {err}"
@@ -502,34 +514,9 @@ def fmu_simulate(
         s.free()
     res = {"time": times, **res}
     if mcap is not None:
-        from powerassist.core.logs import McapLog
-        from powerassist.systems.fmi.fmu_units import declared_units
-
-        names_out = [k for k in res if k != "time"]
-        declared = declared_units(path)  # the FMU's units, by port name (arrays: per element)
-        units = {n: declared[n.split("[")[0]] for n in names_out if n.split("[")[0] in declared}
-        with McapLog(mcap) as log:
-            log.channel("/fmu/outputs", names_out, units)
-            for k, t in enumerate(res["time"]):
-                log.write("/fmu/outputs", float(t), [res[n][k] for n in names_out])
+        write_mcap(mcap, path, list(res), zip(*res.values(), strict=True))
     if out is not None:
-        from powerassist.core.atomic import atomic_open
-
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
-        # a file through a temporary one renamed onto it; a device or a pipe (/dev/stdout,
-        # /dev/full) written in place, never replaced
-        special = Path(out).exists() and not Path(out).is_file()
-        opener = open(out, "w", newline="") if special else atomic_open(out, "w", newline="")
-        try:
-            with opener as fh:
-                w = csv.writer(fh)
-                w.writerow(list(res))
-                for row in zip(*res.values(), strict=True):
-                    w.writerow([repr(float(x)) for x in row])
-        except OSError as err:
-            if str(out) in str(err):
-                raise
-            raise OSError(f"cannot write --out {out}: {err.strerror or err}") from err
+        write_csv(out, list(res), zip(*res.values(), strict=True))
     res["_info"] = {
         "terminated_by_fmu": terminated,
         "end_time": t_end,
@@ -551,6 +538,100 @@ def fmu_simulate(
         "outputs_given": outputs_given,
     }
     return res
+
+
+def _columns(system, names) -> list[str]:
+    """``time`` and every output's column (an array output one per element, ``y[0]``, ...)."""
+    cols = ["time"]
+    for n in names:
+        size = system.GetOutputPort(n).size()
+        cols += [n] if size == 1 else [f"{n}[{k}]" for k in range(size)]
+    return cols
+
+
+def _row_streamer(logger, sink):
+    """``keep()``: the logger's rows not yet in ``sink`` into it (a row the logger replaced at
+    its time, after an event, written again). Called after every simulator step: a row is in
+    the sink before the next FMU call, so a crash loses none of the rows recorded."""
+    times, rows = logger.recorded()
+    done = [0, None]  # rows in the sink, the last one written (replaced when not this array)
+
+    def keep():
+        n, k = len(times), done[0]
+        if k and k <= n and rows[k - 1] is not done[1]:
+            k -= 1  # the last row written was replaced (ForcedPublish at its time)
+        for j in range(k, n):
+            sink.put(j, times[j], rows[j])
+        if n:
+            done[:] = [n, rows[n - 1]]
+
+    return keep
+
+
+def write_csv(out, header, rows) -> None:
+    """``header`` and ``rows`` (sequences of numbers, written by ``repr``) to the CSV ``out``:
+    a file through a temporary one renamed onto it; a device or a pipe (/dev/stdout,
+    /dev/full) written in place, never replaced. An error names ``--out``."""
+    from powerassist.core.atomic import atomic_open
+
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    special = Path(out).exists() and not Path(out).is_file()
+    opener = open(out, "w", newline="") if special else atomic_open(out, "w", newline="")
+    try:
+        with opener as fh:
+            w = csv.writer(fh)
+            w.writerow(list(header))
+            for row in rows:
+                w.writerow([repr(float(x)) for x in row])
+    except OSError as err:
+        if str(out) in str(err):
+            raise
+        raise OSError(f"cannot write --out {out}: {err.strerror or err}") from err
+
+
+def write_mcap(mcap, path, header, rows) -> None:
+    """``rows`` (time first, then the columns of ``header[1:]``) as the MCAP channel
+    ``/fmu/outputs``, each field with the FMU's declared unit."""
+    from powerassist.core.logs import McapLog
+    from powerassist.systems.fmi.fmu_units import declared_units
+
+    names_out = list(header[1:])
+    declared = declared_units(path)  # the FMU's units, by port name (arrays: per element)
+    units = {n: declared[n.split("[")[0]] for n in names_out if n.split("[")[0] in declared}
+    with McapLog(mcap) as log:
+        log.channel("/fmu/outputs", names_out, units)
+        for row in rows:
+            log.write("/fmu/outputs", float(row[0]), [float(x) for x in row[1:]])
+
+
+def keep_rows(args, kept) -> str:
+    """A supervised ``fmu simulate`` crashed or was killed: the rows recorded up to then
+    (:class:`~powerassist.core.supervise.KeptRows`) go to ``--out`` (CSV) and ``--mcap``, as a
+    finished run's would; returns what the one-line message adds."""
+    files = []
+    if args.out is not None:
+        write_csv(args.out, kept.header, kept.data)
+        files.append(str(args.out))
+    if args.mcap is not None:
+        write_mcap(args.mcap, args.fmu, kept.header, kept.data)
+        files.append(str(args.mcap))
+    rows = f"{len(kept)} rows up to t = {kept.end_time:.6g} s"
+    if not files:
+        return f"; {rows} were computed (--out FILE.csv keeps them)"
+    return f"; {rows} kept in {' and '.join(files)}"
+
+
+def _timeout(args) -> float:
+    """``--timeout`` (s), checked before the child starts: > 0 and finite."""
+    t = args.timeout
+    if not (math.isfinite(t) and t > 0):
+        raise ValueError(f"--timeout must be > 0 s and finite; got {t}")
+    return t
+
+
+#: how ``powerassist fmu simulate`` runs supervised (powerassist.app.cli): the child's own
+#: --timeout gets the first word, the supervisor kills a hang 1 s after it
+SUPERVISION = {"timeout_of": _timeout, "grace": 1.0, "keep": keep_rows}
 
 
 def parse_start(path: Path, items) -> dict:
@@ -680,7 +761,9 @@ def add_parser(sub) -> None:
         type=Path,
         default=None,
         help="CSV file: time (s) and every output (in the units `fmu info` lists), one row per "
-        "step (default: print a summary)",
+        "step (default: print a summary). If the FMU crashes or hangs past --timeout, the rows "
+        "up to then are written here (and to --mcap, a complete log of those rows) and the "
+        "exit status is 1",
     )
     s.add_argument(
         "--mcap",

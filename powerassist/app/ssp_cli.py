@@ -11,6 +11,9 @@ system left out), one row per communication step from the start time (DefaultExp
 DefaultExperiment's ``osp:FixedStepAlgorithm baseStepSize``, else stop/500. ``--input CSV``:
 a ``time`` column and one column per top-level input connector or unconnected FMU input
 (``Component.connector``); Real inputs are interpolated linearly, Integer and Boolean ones held.
+The FMUs run in a supervised child process: a segfault or abort in any of them is one line
+("FMU X crashed (SIGSEGV) in fmi2DoStep at t = 1.23 s"), ``--timeout`` kills a hang; either
+way the rows up to then are kept, the exit status is 1 and the temporary folder is removed.
 """
 
 from __future__ import annotations
@@ -75,11 +78,19 @@ def _info(args) -> int:
 def _simulate(args) -> int:
     import time
 
+    from powerassist.core.supervise import row_sink
     from powerassist.ssp import simulate_ssp
+    from powerassist.ssp.run import integer_columns
 
     t = time.perf_counter()
+    _timeout(args)
     d = _load(args)
-    res = simulate_ssp(d, args.stop_time)
+    # supervised: every row into a page the parent keeps if an FMU crashes or hangs
+    sink = row_sink(
+        ["time", *(name for name, _, _ in d.columns)],
+        {"integer": sorted(integer_columns(d))},
+    )
+    res = simulate_ssp(d, args.stop_time, rows=sink)
     wall = time.perf_counter() - t
     if args.out is None or str(args.out) == "-":
         import io
@@ -96,6 +107,44 @@ def _simulate(args) -> int:
         file=sys.stderr,
     )
     return 0
+
+
+def keep_rows(args, kept) -> str:
+    """A supervised ``ssp simulate`` crashed or was killed: the rows computed up to then
+    (:class:`~powerassist.core.supervise.KeptRows`) go to ``--out``, or to standard output,
+    as a finished run's would; returns what the one-line message adds."""
+    from powerassist.ssp.run import SspResult
+
+    names = kept.header[1:]
+    res = SspResult(
+        kept.data[:, 0],
+        {n: kept.data[:, i] for i, n in enumerate(names, start=1)},
+        set(kept.meta.get("integer", ())),
+    )
+    rows = f"{len(kept)} rows up to t = {kept.end_time:.6g} s"
+    if args.out is None or str(args.out) == "-":
+        import io
+
+        buf = io.StringIO()
+        _write(res, buf)
+        sys.stdout.write(buf.getvalue())
+        sys.stdout.flush()
+        return f"; {rows} kept (on standard output)"
+    res.write_csv(args.out)
+    return f"; {rows} kept in {args.out}"
+
+
+def _timeout(args) -> float | None:
+    """``--timeout`` (s), checked: > 0 and finite, or None."""
+    t = getattr(args, "timeout", None)
+    if t is not None and not (np.isfinite(t) and t > 0):
+        raise ValueError(f"--timeout must be > 0 s and finite; got {t}")
+    return t
+
+
+#: how ``powerassist ssp simulate`` runs supervised (powerassist.app.cli): the supervisor
+#: kills the child at --timeout (the master has no limit of its own)
+SUPERVISION = {"timeout_of": _timeout, "grace": 0.0, "keep": keep_rows}
 
 
 def _write(res, fh) -> None:
@@ -209,7 +258,20 @@ def add_parser(sub) -> None:
     )
     file_arg(sim)
     run_args(sim)
-    sim.add_argument("--out", type=Path, default=None, help="CSV file (default: standard output)")
+    sim.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="CSV file (default: standard output). If an FMU crashes or hangs past --timeout, "
+        "the rows up to then are written (here or to standard output) and the exit status is 1",
+    )
+    sim.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        help="wall-clock limit, s (default: none): the run, a hang inside an FMU call "
+        "included, is killed at the limit, with one line naming the FMU, the call and the time",
+    )
     sim.set_defaults(func=_simulate)
     dg = ss.add_parser(
         "diagram", help="the Drake diagram of the system (Graphviz; svg/png need dot)"

@@ -101,14 +101,28 @@ def _row_reader(diagram, ctx):
     return read
 
 
+def integer_columns(diagram) -> set:
+    """The names of the diagram's Integer and Boolean columns (written as integers)."""
+    integer = set()
+    for name, comp, var in diagram.flat.columns:
+        md = diagram.flat.components[comp].md
+        v = {x.name: x for x in md.modelVariables}[var]
+        if v.type not in ("Real", "Float64", "Float32"):
+            integer.add(name)
+    return integer
+
+
 def simulate_ssp(
-    diagram, stop_time: float | None = None, *, accuracy: float | None = None
+    diagram, stop_time: float | None = None, *, accuracy: float | None = None, rows=None
 ) -> SspResult:
     """Run an :class:`~powerassist.ssp.build.SspDiagram` from its start to ``stop_time`` (s).
 
     ``accuracy``: the integrator's target accuracy where Model Exchange FMUs are integrated.
+    ``rows``: an object whose ``put(k, t, values)`` gets each row as soon as it is computed
+    (a supervised child's :func:`powerassist.core.supervise.row_sink`: kept if an FMU crashes).
     """
     from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import EventStatus
 
     stop = stop_time if stop_time is not None else diagram.stop_time
     if stop is None:
@@ -136,8 +150,21 @@ def simulate_ssp(
         # one AdvanceTo runs the whole experiment (Drake's per-call setup paid once)
         idx = np.array([master.output_offset(c, v) for _, c, v in cols], dtype=int)
         sub = master.GetMyContextFromRoot(ctx)
-        rows = [sub.get_discrete_state(master._Y).get_value()[idx].copy()]
+        rows0 = [sub.get_discrete_state(master._Y).get_value()[idx].copy()]
         master.record = []
+        if rows is not None:
+            rows.put(0, times[0], rows0[0])
+            sent = [0]
+            rec_now = master.record
+
+            def monitor(_ctx):  # each step's outputs into ``rows`` before the next doStep
+                n = min(len(rec_now), len(times) - 1)
+                for j in range(sent[0], n):
+                    rows.put(j + 1, times[j + 1], rec_now[j][idx])
+                sent[0] = n
+                return EventStatus.Succeeded()
+
+            sim.set_monitor(monitor)
         try:
             sim.AdvanceTo(float(t0 + (len(times) - 1) * h))
             rec = master.record
@@ -152,19 +179,17 @@ def simulate_ssp(
                     else ""
                 )
             )
-        out = np.vstack([rows[0], np.asarray(rec)[:, idx]]) if rec else np.array(rows)
+        out = np.vstack([rows0[0], np.asarray(rec)[:, idx]]) if rec else np.array(rows0)
     else:
         read = _row_reader(diagram, ctx)
         out = np.empty((len(times), len(diagram.columns)))
         read(out[0])
+        if rows is not None:
+            rows.put(0, times[0], out[0])
         for k in range(1, len(times)):
             sim.AdvanceTo(t0 + k * h)
             read(out[k])
+            if rows is not None:
+                rows.put(k, times[k], out[k])
     names = [name for name, _, _ in diagram.columns]
-    integer = set()
-    for name, comp, var in diagram.flat.columns:
-        md = diagram.flat.components[comp].md
-        v = {x.name: x for x in md.modelVariables}[var]
-        if v.type not in ("Real", "Float64", "Float32"):
-            integer.add(name)
-    return SspResult(times, {n: out[:, i] for i, n in enumerate(names)}, integer)
+    return SspResult(times, {n: out[:, i] for i, n in enumerate(names)}, integer_columns(diagram))

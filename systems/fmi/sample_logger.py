@@ -80,6 +80,11 @@ class SampleLogger(LeafSystem):
             self._times.append(t)
             self._rows.append(row)
 
+    def recorded(self) -> tuple[list[float], list[np.ndarray]]:
+        """The live lists of times and stacked rows (not copies: a row replaced at its time is
+        a new array), for reading rows while the simulation runs."""
+        return self._times, self._rows
+
     def sample_times(self) -> np.ndarray:
         """The recorded times, s."""
         return np.array(self._times, dtype=float)
