@@ -38,6 +38,7 @@ ROWS = [
     ("bench_startup.py", ["--repeat", "5"]),
     ("bench_analyze.py", ["--repeat", "3"]),
     ("bench_vdtg_design.py", []),
+    ("bench_supervise.py", ["--repeat", "5"]),
 ]
 #: Benchmarks with their own printed report (short settings), run with --all.
 REPORTS = [
