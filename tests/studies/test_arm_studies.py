@@ -64,7 +64,7 @@ def test_saturation_algorithms(cfg, T, tau, joint):
 def test_cubic_path_and_inverse_kinematics():
     x, xd, _ = cubic_path(np.array([0.0, 2.5, 5.0]), 1.0, 1.8, 5.0)  # (E.13)
     np.testing.assert_allclose(x, [1.0, 1.4, 1.8])
-    np.testing.assert_allclose(xd[[0, 2]], [0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(xd[[0, 2]], [0.0, 0.0], atol=1e-15)  # exact: s - s^2 at 0, 1
     np.testing.assert_allclose(
         np.degrees(inverse_kinematics(np.array([1.0, 0.0]), (1.0, 1.0))), [-60.0, 120.0]
     )
@@ -79,4 +79,9 @@ def test_nlpdc_single_runs_with_the_multibody_plant():
     cfg = NlpdcConfig(plant="multibody")
     a = _single("pdc", cfg.dist, 2.0, plant="native")[2]
     b = _single("pdc", cfg.dist, 2.0, plant=cfg.plant)[2]
-    np.testing.assert_allclose(a, b, atol=1e-9)
+    # issue #20 audit: two RK3 runs at accuracy 1e-8 whose right-hand sides differ in rounding
+    # only; a rounding can flip a step acceptance, after which the runs differ by up to the sum
+    # of their global errors, each within ~10x the accuracy (this project's measured rule for
+    # the higher-order integrators; here 2.6e-8 m against an accuracy-1e-11 run): 2e-7. The old
+    # 1e-9 held only while every step decision coincided (measured 2.9e-11)
+    np.testing.assert_allclose(a, b, atol=2e-7)

@@ -15,6 +15,8 @@ from powerassist.systems.arm.arm_kinematics import (
 def test_jacobian_hand_computed():
     # theta = (0, 90 deg), l = (1, 2): a = -2, b = -2, c = 1, d = 0 (eq. (5.12)).
     J = jacobian([0.0, np.pi / 2], (1.0, 2.0))
+    # d = 2 cos(fl(pi / 2)) = 1.2e-16 (the input's rounding, on any correctly rounded cos);
+    # the nonzero entries fall under the default rtol 1e-7
     np.testing.assert_allclose(J, [[-2.0, -2.0], [1.0, 0.0]], atol=1e-15)
 
 
@@ -32,6 +34,8 @@ def test_jacobian_is_derivative_of_forward_kinematics():
 
     h = 1e-6
     num = np.column_stack([(fk(q + h * e) - fk(q - h * e)) / (2 * h) for e in np.eye(2)])
+    # central differences: truncation h^2 |f'''| / 6 <= 1e-12 * 1.1 / 6 ~ 2e-13; rounding
+    # u |fk| / h ~ 1.1e-16 * 1.1 / 1e-6 = 1.2e-10; 1e-9 leaves 8x
     np.testing.assert_allclose(jacobian(q, lengths), num, atol=1e-9)
 
 
@@ -39,6 +43,8 @@ def test_statics_round_trip():
     q = np.radians([-45.0, 90.0])
     F = np.array([0.3, -1.2])
     T = jacobian(q).T @ F  # eq. (5.28)
+    # J^-T (J^T F) at cond(J) ~ 2.6, |F| <= 1.2: a few u * cond * |F| ~ 1.4e-15 (and the
+    # default rtol 1e-7 on top)
     np.testing.assert_allclose(end_effector_force(T, q), F, atol=1e-14)
     np.testing.assert_allclose(joint_torque_direction(0.0, q), jacobian(q).T @ [1.0, 0.0])
 
