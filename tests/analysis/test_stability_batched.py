@@ -17,6 +17,8 @@ def _reference_k_max(L, k_hi=1e6, n_scan=400, rtol=1e-6):
 
     ks = np.concatenate([[0.0], np.logspace(-4, np.log10(k_hi), n_scan)])
     ok = not unstable(0.0)
+    # a classification: a marginal L (a pole on the boundary) has growth 0 up to eigenvalue
+    # rounding (~1e-15); 1e-9 separates it from a really unstable one
     if not ok and (st.loop_growth(L, 0.0, fixed) > 1e-9 or unstable(ks[1])):
         return 0.0, False
     prev = 0.0

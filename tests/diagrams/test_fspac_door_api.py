@@ -64,6 +64,7 @@ def test_log_to_mcap_reads_back_with_units(tmp_path):
     back = read_mcap(path)
     assert set(back) == set(LOG_CHANNELS)
     for topic, fields in LOG_CHANNELS.items():
+        # MCAP stores integer nanoseconds: round(t * 1e9) * 1e-9 is within 5e-10 s of t
         np.testing.assert_allclose(back[topic]["time"], out["time"], atol=1e-9)
         for f in fields:
             np.testing.assert_array_equal(back[topic][f], out[f])

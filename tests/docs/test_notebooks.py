@@ -50,5 +50,7 @@ def test_fmu_plant_tutorial(tmp_path):
     s = _run("fmu_plant.ipynb", tmp_path)
     # central differences on a linear model: round-off only
     assert s["k_fmu"] == pytest.approx(s["k_native"], rel=1e-6)
-    # the same ODE under the same integrator
+    # the same ODE under the same integrator: steps end at the 1 ms samples (RK3's local
+    # error there, ~(h lambda)^4 / 24 ~ 2e-14, is far below its accuracy, so no step decision
+    # can differ); the right-hand sides differ in rounding only: ~1500 x a few u x |v| ~ 1e-12
     assert s["max_difference_m_s"] < 1e-9

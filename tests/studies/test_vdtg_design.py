@@ -56,6 +56,8 @@ def test_clopper_pearson_matches_the_beta_quantiles():
     from scipy.stats import beta
 
     lo, hi = vd.clopper_pearson(7, 20)
+    # scipy's exact interval is these beta quantiles (boost's inverse incomplete beta, a few
+    # ulp either way); rel 1e-9 far above that
     assert lo == pytest.approx(beta.ppf(0.025, 7, 14), rel=1e-9)
     assert hi == pytest.approx(beta.ppf(0.975, 8, 13), rel=1e-9)
     assert vd.clopper_pearson(20, 20)[1] == 1.0

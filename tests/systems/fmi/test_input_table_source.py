@@ -37,6 +37,7 @@ VALUES = np.array([[0.0], [2.0], [5.0], [1.0]])
 )
 def test_interpolate_follows_fmpy(t, continuous, after_event, want):
     got = interpolate(TIME, VALUES, t, continuous, after_event=after_event)
+    # exact: interpolation between small integers at integer and half times
     assert got[0] == pytest.approx(want, abs=1e-15)
 
 
@@ -69,7 +70,8 @@ def test_source_ports_breaks_and_an_error_controlled_run(tmp_path):
     assert times[0] == 0.0 and len(times) == 101
     k = int(np.flatnonzero(times == 0.25)[0])
     assert log.data("u")[0][k] == 3.0 and log.data("k")[0][k] == 2.0  # after the step
-    assert log.data("u")[0][k - 1] == pytest.approx(0.98, abs=1e-12)  # the ramp, 0.245 s
+    # the ramp at 49 x 0.005 = 0.245 s: a few ulp of t (and of 0.98)
+    assert log.data("u")[0][k - 1] == pytest.approx(0.98, abs=1e-12)
 
 
 def test_array_columns_and_refusals(tmp_path):

@@ -32,6 +32,7 @@ HIGH = HIGH_FRICTION.controller.vdtg  # Tab. 4.6: 4.1, 0.01, 0.08, 0.7
     ],
 )
 def test_vdtg_shape_low_friction(v, expected):
+    # the piecewise-linear law at these points: a few roundings of values <= 0.85 (~1e-16)
     assert vdtg_gain(v, LOW) == pytest.approx(expected, abs=1e-12)
 
 
