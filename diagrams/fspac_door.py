@@ -19,7 +19,7 @@ With ``T0 = T1`` one observer gives both the disturbance and the force to assist
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, PortDataType
 from pydrake.systems.primitives import FirstOrderLowPassFilter
 
 from powerassist.systems.door.door_apparatus import DoorApparatus
@@ -415,12 +415,21 @@ def simulate_fspac(
     ports = [diagram.get_output_port(i) for i in range(diagram.num_output_ports())]
     names = [p.get_name() for p in ports]
     rows, times = [], []
+    # element 0 of each output, read from the port's BasicVector (the same double as
+    # ``Eval(ctx)[0]``, without the array Eval copies out); a port of another kind is Eval'ed
+    vector = PortDataType.kVectorValued
+    readers = [
+        (lambda c, ev=p.EvalBasicVector: ev(c).GetAtIndex(0))
+        if p.get_data_type() == vector
+        else (lambda c, ev=p.Eval: ev(c)[0])
+        for p in ports
+    ]
 
     def sample():
         # what a log sink publishes at t_k: the outputs after the step to t_k, before the
         # discrete updates at t_k (the simulator handles those at the start of the next step)
         times.append(ctx.get_time())
-        rows.append([p.Eval(ctx)[0] for p in ports])
+        rows.append([read(ctx) for read in readers])
 
     n = int(np.floor(duration / log_period + 1e-9))
     while n > 0 and n * log_period > duration:  # the sinks' times: k * period <= duration

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+import math
 import sys
 import threading
 from contextlib import contextmanager
@@ -109,6 +110,20 @@ def system_label(system) -> str:
     return f"{name} ({cls})" if name else cls
 
 
+def _unconnected(system, port) -> ValueError:
+    return ValueError(f"{system_label(system)}: input port '{port.get_name()}' is not connected")
+
+
+def _not_finite(system, port, context, vals) -> ValueError:
+    return ValueError(
+        f"{system_label(system)}: input port '{port.get_name()}' is not finite at "
+        f"t = {values_of(context.get_time()):.6g} s: {vals}"
+    )
+
+
+_FLOAT64 = np.dtype(np.float64)
+
+
 def eval_input(system, port, context) -> np.ndarray:
     """Evaluate a vector input port and check that it is connected and finite.
 
@@ -118,15 +133,42 @@ def eval_input(system, port, context) -> np.ndarray:
         Naming the system, the port, the simulation time and the bad values.
     """
     if not port.HasValue(context):
-        raise ValueError(f"{system_label(system)}: input port '{port.get_name()}' is not connected")
+        raise _unconnected(system, port)
     value = port.Eval(context)
+    if type(value) is np.ndarray and value.dtype is _FLOAT64:
+        # float: the values are the array itself (values_of's astype(float, copy=False)); one
+        # element is checked by math.isfinite (np.all(np.isfinite(...)): 9 us a call, measured)
+        if value.size == 1:
+            if math.isfinite(value[0]):
+                return value
+        elif np.isfinite(value).all():
+            return value
+        raise _not_finite(system, port, context, value)
     vals = values_of(value)
     if not np.all(np.isfinite(vals)):
-        raise ValueError(
-            f"{system_label(system)}: input port '{port.get_name()}' is not finite at "
-            f"t = {values_of(context.get_time()):.6g} s: {vals}"
-        )
+        raise _not_finite(system, port, context, vals)
     return value
+
+
+def eval_scalar(system, port, context):
+    """Element 0 of a vector input port, checked as :func:`eval_input` checks the port.
+
+    ``eval_input(system, port, context)[0]`` for every port size and scalar type, with the same
+    errors; a float port is read through its ``BasicVector`` (no array copy), so the value is
+    a Python float (the same double ``eval_input(...)[0]`` gives as ``numpy.float64``). For a
+    port of size 1 (the door loop's ports) only that element is checked, as before; a longer
+    port is read and checked whole by :func:`eval_input`.
+    """
+    if port.size() == 1:
+        try:
+            x = port.EvalBasicVector(context).GetAtIndex(0)
+        except RuntimeError:
+            if not port.HasValue(context):
+                raise _unconnected(system, port) from None
+            raise
+        if type(x) is float and math.isfinite(x):
+            return x
+    return eval_input(system, port, context)[0]
 
 
 @contextmanager

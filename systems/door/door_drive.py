@@ -7,7 +7,7 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 
 from powerassist.systems.door.door_apparatus import DoorPlantParameters
-from powerassist.systems.ports import SystemTemplate, errors_named, eval_input
+from powerassist.systems.ports import SystemTemplate, errors_named, eval_scalar
 
 
 def drive_force(torque, h, limit):
@@ -58,8 +58,8 @@ def DoorDrive_(T):
             Impl._construct(self, other._p, converter=converter)
 
         def _calc(self, context, output):
-            tau = eval_input(self, self._torque, context)[0]
-            th = eval_input(self, self._angle, context)[0]
+            tau = eval_scalar(self, self._torque, context)
+            th = eval_scalar(self, self._angle, context)
             with errors_named(self, context, "converting torque_reference to actuator_force"):
                 h = self._p.linkage.transmission_ratio(th)
             output.SetAtIndex(0, drive_force(tau, h, self._p.force_limit))

@@ -9,7 +9,7 @@ from pydrake.systems.framework import LeafSystem_
 from powerassist.core.validation import values_of
 from powerassist.systems.door.door_apparatus import DoorPlantParameters
 from powerassist.systems.door.door_linkage import quantize_entry
-from powerassist.systems.ports import SystemTemplate, errors_named, eval_input
+from powerassist.systems.ports import SystemTemplate, errors_named, eval_scalar
 
 
 @SystemTemplate.define("DoorEncoder_", T_list=[float, AutoDiffXd])
@@ -45,9 +45,11 @@ def DoorEncoder_(T):
             Impl._construct(self, other._p, other._quantize, converter=converter)
 
         def _calc(self, context, output):
-            s = eval_input(self, self._slider, context)[0]
+            s = eval_scalar(self, self._slider, context)
             if self._quantize:
-                s = quantize_entry(float(values_of(s)), self._p.encoder_resolution)
+                s = quantize_entry(
+                    s if type(s) is float else float(values_of(s)), self._p.encoder_resolution
+                )
             with errors_named(self, context, "mapping slider_position to the door angle"):
                 output.SetAtIndex(0, self._p.linkage.door_angle(s, self._ref))
 

@@ -47,7 +47,9 @@ KERNEL_MODULES = (
 KERNELS = (
     door_linkage.closure_entries,
     door_linkage.slider_position_entry,
+    door_linkage.slider_of_closure,
     door_linkage.transmission_ratio_entry,
+    door_linkage.ratio_of_closure,
     door_linkage.transmission_ratio_derivative_entry,
     door_linkage.transmission_ratio_and_derivative_entry,
     door_linkage.slider_cosine_entries,
@@ -55,6 +57,7 @@ KERNELS = (
     door_linkage.quantize_entry,
     door_plant.friction_entry,
     door_plant.door_acceleration_entry,
+    door_plant.acceleration_of_ratio,
     door_drive.drive_force,
     door_drive.drive_lag_force,
     hanging_weight_input.wire_torque,

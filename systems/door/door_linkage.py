@@ -35,6 +35,9 @@ from powerassist.core.validation import in_range, values_of, whole_number
 #: Step of the central difference that gives ``dh/dtheta1``, rad.
 DH_STEP = 1e-6
 
+#: One float angle or value: the checks compare it directly (no arrays, no numpy reductions).
+_FLOATS = (float, np.float64)
+
 
 # ---- kernels: plain scalar functions (float, AutoDiffXd, numpy arrays; numba via door_jit) ----
 # ``g`` is the geometry tuple of :meth:`LinkageGeometry.kernel_args`:
@@ -51,14 +54,28 @@ def closure_entries(theta1, g):
 
 def slider_position_entry(theta1, g):
     """Slider position ``s = -d.a + branch sqrt(disc)`` (m) at door angle ``theta1`` (rad)."""
-    _, _, _, _, da, disc = closure_entries(theta1, g)
+    return slider_of_closure(closure_entries(theta1, g), g)
+
+
+def slider_of_closure(closure, g):
+    """:func:`slider_position_entry` from the terms of :func:`closure_entries` at the angle."""
+    da, disc = closure[4], closure[5]
     return -da + g[6] * np.sqrt(disc)
 
 
 def transmission_ratio_entry(theta1, g):
     """``h = ds/dtheta1`` (m/rad), the analytic derivative of :func:`slider_position_entry`."""
-    l1, _, ax, ay = g[0], g[1], g[2], g[3]
-    ux, uy, dx, dy, da, disc = closure_entries(theta1, g)
+    return ratio_of_closure(closure_entries(theta1, g), g)
+
+
+def ratio_of_closure(closure, g):
+    """:func:`transmission_ratio_entry` from the terms of :func:`closure_entries` at the angle.
+
+    The checked float paths (the Drake plant, :meth:`LinkageGeometry.transmission_ratio`)
+    compute one closure per angle, test its ``disc`` and pass it on here.
+    """
+    l1, ax, ay = g[0], g[2], g[3]
+    ux, uy, dx, dy, da, disc = closure
     ddx, ddy = l1 * uy, -l1 * ux  # d' = -l1 u'
     dda = ddx * ax + ddy * ay
     ddisc = 2 * da * dda - 2 * (dx * ddx + dy * ddy)
@@ -115,11 +132,6 @@ def quantize_entry(s, q):
 
 
 @lru_cache(maxsize=64)
-def _kernel_args(geometry: LinkageGeometry) -> tuple:
-    return geometry._kernel_args()
-
-
-@lru_cache(maxsize=64)
 def _assembly_sign(geometry: LinkageGeometry, reference_theta1: float) -> float:
     """The sign of :func:`door_angle_entry` whose solution gives back ``reference_theta1``."""
     ref = float(reference_theta1)
@@ -167,11 +179,14 @@ class LinkageGeometry:
                 f"LinkageGeometry.rail_axis must be 'x' or 'y'; got {self.rail_axis!r}"
             )
         whole_number(self.branch, "LinkageGeometry.branch", allowed=(1, -1))
+        # the kernels' tuple, made once: the door loop asks for it at every derivative (an
+        # lru_cache keyed by the geometry hashed the five fields at each call)
+        object.__setattr__(self, "_args", self._kernel_args())
 
     # ---- kernel arguments -------------------------------------------------------------------
     def kernel_args(self) -> tuple:
         """``(l1, l2, ax, ay, p0x, p0y, branch)``: the geometry tuple of the kernels above."""
-        return _kernel_args(self)
+        return self._args
 
     def _kernel_args(self) -> tuple:
         a, p0 = self._rail()
@@ -193,7 +208,9 @@ class LinkageGeometry:
 
     def check_reachable(self, theta1, where: str = "") -> None:
         """Raise ``ValueError`` if the link cannot reach the rail at ``theta1``."""
-        disc = closure_entries(theta1, self.kernel_args())[-1]
+        if type(theta1) in _FLOATS and closure_entries(theta1, self._args)[-1] > 0:
+            return  # one float angle inside the workspace (the door loop's case, every step)
+        disc = closure_entries(theta1, self._args)[-1]
         bad = values_of(disc) <= 0
         if np.any(bad):
             th = np.degrees(np.atleast_1d(values_of(theta1))[np.argmax(np.atleast_1d(bad))])
@@ -205,13 +222,21 @@ class LinkageGeometry:
     # ---- kinematics --------------------------------------------------------------------------
     def slider_position(self, theta1):
         """Slider position ``s`` (m) along the rail for door angle ``theta1`` (rad)."""
+        if type(theta1) in _FLOATS:  # one closure, checked and used
+            closure = closure_entries(theta1, self._args)
+            if closure[-1] > 0:
+                return slider_of_closure(closure, self._args)
         self.check_reachable(theta1, "slider_position")
-        return slider_position_entry(theta1, self.kernel_args())
+        return slider_position_entry(theta1, self._args)
 
     def transmission_ratio(self, theta1):
         """``h = ds/dtheta1`` in m/rad: the door torque per newton of rail force."""
+        if type(theta1) in _FLOATS:  # one closure, checked and used
+            closure = closure_entries(theta1, self._args)
+            if closure[-1] > 0:
+                return ratio_of_closure(closure, self._args)
         self.check_reachable(theta1, "transmission_ratio")
-        return transmission_ratio_entry(theta1, self.kernel_args())
+        return transmission_ratio_entry(theta1, self._args)
 
     def transmission_ratio_derivative(self, theta1, step: float = DH_STEP):
         """``dh/dtheta1`` in m/rad^2 (central difference of the analytic ``h``)."""
@@ -236,9 +261,9 @@ class LinkageGeometry:
 
         Of the two solutions, the one on the same side as ``reference_theta1`` is returned.
         """
-        g = self.kernel_args()
+        g = self._args
         _, c = slider_cosine_entries(s, g)
-        if np.any(np.abs(values_of(c)) > 1):
+        if (abs(c) > 1) if type(c) in _FLOATS else np.any(np.abs(values_of(c)) > 1):
             raise ValueError(
                 f"door_angle: slider position {values_of(s)} m is outside the drive's workspace"
             )

@@ -10,10 +10,12 @@ from powerassist.core.validation import values_of
 from powerassist.systems.door.door_apparatus import DoorPlantParameters, FrictionParameters
 from powerassist.systems.door.door_linkage import (
     DH_STEP,
+    closure_entries,
+    ratio_of_closure,
     transmission_ratio_derivative_entry,
     transmission_ratio_entry,
 )
-from powerassist.systems.ports import SystemTemplate, eval_input
+from powerassist.systems.ports import SystemTemplate, eval_scalar
 
 
 # ---- kernels: plain scalar functions (float, AutoDiffXd, numpy arrays; numba via door_jit) ----
@@ -41,8 +43,13 @@ def door_acceleration_entry(theta, omega, force, external_torque, plant, fr, g):
 
     ``M(theta) omega' + m h h' omega^2 = h (F - F_f(h omega)) + tau_ext - B_h omega``.
     """
-    door_inertia, moving_mass, hinge_damping = plant
     h, dh = transmission_and_derivative(theta, g)
+    return acceleration_of_ratio(h, dh, omega, force, external_torque, plant, fr)
+
+
+def acceleration_of_ratio(h, dh, omega, force, external_torque, plant, fr):
+    """:func:`door_acceleration_entry` given ``h`` and ``dh/dtheta`` at the angle."""
+    door_inertia, moving_mass, hinge_damping = plant
     M = door_inertia + moving_mass * h * h
     rhs = h * (force - friction_entry(h * omega, fr)) + external_torque - hinge_damping * omega
     return (rhs - moving_mass * h * dh * omega * omega) / M
@@ -81,18 +88,31 @@ def door_acceleration(theta, omega, force, external_torque, p: DoorPlantParamete
     ``M = J_door + m h^2`` and ``h = ds/dtheta`` (thesis eqs. (4.2)-(4.3), see door_linkage).
     """
     lk = p.linkage
-    for th in (theta, theta + DH_STEP, theta - DH_STEP):  # h and its central difference
+    return _checked_acceleration(
+        theta, omega, force, external_torque, lk, plant_args(p), friction_args(p.friction)
+    )
+
+
+def _checked_acceleration(theta, omega, force, external_torque, lk, plant, fr):
+    """:func:`door_acceleration` with its argument tuples made (the plant makes them once).
+
+    For a float angle each of the three angles' loop closure is computed once, checked and
+    used (the check and the kernel computed each twice before); the arithmetic is
+    :func:`door_acceleration_entry`'s, operation for operation.
+    """
+    g = lk.kernel_args()
+    thetas = (theta, theta + DH_STEP, theta - DH_STEP)  # h and its central difference
+    if type(theta) is float:
+        closures = [closure_entries(th, g) for th in thetas]
+        if all(c[-1] > 0 for c in closures):
+            h, hp, hm = (ratio_of_closure(c, g) for c in closures)
+            dh = (hp - hm) / (2 * DH_STEP)  # transmission_ratio_derivative_entry's
+            with np.errstate(over="ignore", under="ignore"):
+                return acceleration_of_ratio(h, dh, omega, force, external_torque, plant, fr)
+    for th in thetas:
         lk.check_reachable(th, "transmission_ratio")
     with np.errstate(over="ignore", under="ignore"):
-        return door_acceleration_entry(
-            theta,
-            omega,
-            force,
-            external_torque,
-            plant_args(p),
-            friction_args(p.friction),
-            lk.kernel_args(),
-        )
+        return door_acceleration_entry(theta, omega, force, external_torque, plant, fr, g)
 
 
 @SystemTemplate.define("DoorPlant_", T_list=[float, AutoDiffXd])
@@ -132,6 +152,10 @@ def DoorPlant_(T):
                 )
             self._p = params
             th0 = np.radians(np.mean(params.angle_range_deg))
+            lo, hi = np.radians(params.angle_range_deg)
+            self._workspace = (lo - 0.2, hi + 0.2)  # rad: the derivative's bounds on the angle
+            self._plant_args = plant_args(params)
+            self._friction_args = friction_args(params.friction)
             self._state_index = self.DeclareContinuousState(BasicVector_[T]([th0, 0.0]), 1, 1, 0)
             self._force = self.DeclareVectorInputPort("actuator_force", 1)
             self._torque = self.DeclareVectorInputPort("external_torque", 1)
@@ -139,13 +163,13 @@ def DoorPlant_(T):
             self.DeclareVectorOutputPort(
                 "door_angle",
                 1,
-                lambda c, o: o.SetAtIndex(0, self._x(c)[0]),
+                lambda c, o: o.SetAtIndex(0, c.get_continuous_state_vector().GetAtIndex(0)),
                 prerequisites_of_calc=state,
             )
             self.DeclareVectorOutputPort(
                 "door_velocity",
                 1,
-                lambda c, o: o.SetAtIndex(0, self._x(c)[1]),
+                lambda c, o: o.SetAtIndex(0, c.get_continuous_state_vector().GetAtIndex(1)),
                 prerequisites_of_calc=state,
             )
             self.DeclareVectorOutputPort(
@@ -161,15 +185,15 @@ def DoorPlant_(T):
         def params(self) -> DoorPlantParameters:
             return self._p
 
-        def _x(self, context):
-            return context.get_continuous_state_vector().CopyToVector()
+        def _angle(self, context):
+            return context.get_continuous_state_vector().GetAtIndex(0)
 
         def _calc_slider(self, context, output):
-            output.SetAtIndex(0, self._p.linkage.slider_position(self._x(context)[0]))
+            output.SetAtIndex(0, self._p.linkage.slider_position(self._angle(context)))
 
         def _calc_drive_torque(self, context, output):
-            F = eval_input(self, self._force, context)[0]
-            output.SetAtIndex(0, self._p.linkage.transmission_ratio(self._x(context)[0]) * F)
+            F = eval_scalar(self, self._force, context)
+            output.SetAtIndex(0, self._p.linkage.transmission_ratio(self._angle(context)) * F)
 
         def set_door_state(self, context, angle: float, velocity: float = 0.0) -> None:
             """Set the door angle (rad) and velocity (rad/s), checked inside the workspace."""
@@ -187,18 +211,23 @@ def DoorPlant_(T):
             context.get_mutable_continuous_state_vector().SetFromVector([angle, velocity])
 
         def DoCalcTimeDerivatives(self, context, derivatives):
-            theta, omega = self._x(context)
-            F = eval_input(self, self._force, context)[0]
-            tau = eval_input(self, self._torque, context)[0]
-            lo, hi = np.radians(self._p.angle_range_deg)
-            th = float(values_of(theta))
-            if not lo - 0.2 <= th <= hi + 0.2:
+            x = context.get_continuous_state_vector()
+            theta, omega = x.GetAtIndex(0), x.GetAtIndex(1)
+            F = eval_scalar(self, self._force, context)
+            tau = eval_scalar(self, self._torque, context)
+            lo, hi = self._workspace
+            th = theta if type(theta) is float else float(values_of(theta))
+            if not lo <= th <= hi:
                 raise ValueError(
                     f"DoorPlant at t = {float(values_of(context.get_time())):.4g} s: door angle "
                     f"{np.degrees(th):.4g} deg has left the drive's workspace {self._p.angle_range_deg} deg"
                 )
-            acc = door_acceleration(theta, omega, F, tau, self._p)
-            derivatives.get_mutable_vector().SetFromVector([omega, acc])
+            acc = _checked_acceleration(
+                theta, omega, F, tau, self._p.linkage, self._plant_args, self._friction_args
+            )
+            v = derivatives.get_mutable_vector()
+            v.SetAtIndex(0, omega)
+            v.SetAtIndex(1, acc)
 
     return Impl
 

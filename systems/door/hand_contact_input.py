@@ -8,7 +8,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from powerassist.core.validation import in_range, positive
-from powerassist.systems.ports import eval_input
+from powerassist.systems.ports import eval_scalar
 
 
 @dataclass(frozen=True)
@@ -124,6 +124,10 @@ class HandContactInput(LeafSystem):
         self._latch = self.DeclareDiscreteState(BasicVector([-1.0, 0.0]))
         self._starts = tuple(float(st.start) for st in params.strokes)
         self._ends = tuple(float(st.end) for st in params.strokes)
+        # per stroke: the arguments of hand_contact_entry that do not change (stroke in rad)
+        self._strokes = tuple(
+            (st.start, st.end, st.direction, np.radians(st.stroke_deg)) for st in params.strokes
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._update)
         self.DeclareVectorOutputPort(
             "external_torque", 1, lambda c, o: o.SetAtIndex(0, self._contact(c)[0])
@@ -145,8 +149,9 @@ class HandContactInput(LeafSystem):
 
     def _update(self, context, discrete_state):
         i = self._active(context.get_time())
-        latched, th0 = context.get_discrete_state(self._latch).CopyToVector()
-        th = eval_input(self, self._angle, context)[0]
+        latch = context.get_discrete_state(self._latch)
+        latched, th0 = latch.GetAtIndex(0), latch.GetAtIndex(1)
+        th = eval_scalar(self, self._angle, context)
         new = hand_latch(i, int(latched), th0, th)
         if new[0] != int(latched):
             discrete_state.get_mutable_vector(self._latch).SetFromVector([float(new[0]), new[1]])
@@ -155,15 +160,17 @@ class HandContactInput(LeafSystem):
     def _contact(self, context):
         t = context.get_time()
         i = self._active(t)
-        latched, th0 = context.get_discrete_state(self._latch).CopyToVector()
-        if i < 0 or int(latched) != i:
+        if i < 0:
             return 0.0, 0.0
-        s = self._p.strokes[i]
-        th = eval_input(self, self._angle, context)[0]
-        om = eval_input(self, self._velocity, context)[0]
+        latch = context.get_discrete_state(self._latch)
+        if int(latch.GetAtIndex(0)) != i:
+            return 0.0, 0.0
+        start, end, direction, stroke = self._strokes[i]
+        th = eval_scalar(self, self._angle, context)
+        om = eval_scalar(self, self._velocity, context)
         p = self._p
         return hand_contact_entry(
-            t, th0, s.start, s.end, s.direction, np.radians(s.stroke_deg), th, om,
+            t, latch.GetAtIndex(1), start, end, direction, stroke, th, om,
             p.lever, p.stiffness, p.damping,
         )  # fmt: skip
 

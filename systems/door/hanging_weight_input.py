@@ -6,7 +6,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from powerassist.core.validation import in_range, point, values_of
-from powerassist.systems.ports import eval_input
+from powerassist.systems.ports import eval_scalar
 
 GRAVITY = 9.80665  # m/s^2
 
@@ -69,5 +69,10 @@ class HangingWeightInput(LeafSystem):
         self.DeclareVectorOutputPort("external_torque", 1, self._calc)
 
     def _calc(self, context, output):
-        th = eval_input(self, self._angle, context)[0]
-        output.SetAtIndex(0, float(weight_torque(th, *self._args)))
+        th = eval_scalar(self, self._angle, context)
+        if type(th) is float:  # weight_torque of one float angle, without the arrays
+            mass, length, (px, py), home = self._args
+            tau = wire_torque(th, mass, length, px, py)
+            output.SetAtIndex(0, float(tau if th > home else 0.0 * tau))
+        else:
+            output.SetAtIndex(0, float(weight_torque(th, *self._args)))

@@ -12,7 +12,7 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, EventStatus, LeafSystem_
 
 from powerassist.core.validation import positive
-from powerassist.systems.ports import SystemTemplate, eval_input
+from powerassist.systems.ports import SystemTemplate, eval_scalar
 
 SCALARS = [float, AutoDiffXd]
 
@@ -89,13 +89,13 @@ def observer_template(name: str, output_name: str, doc: str):
                 Impl._construct(self, *other._args, converter=converter)
 
             def _calc(self, context, output):
-                v = eval_input(self, self._velocity, context)[0]
+                v = eval_scalar(self, self._velocity, context)
                 z = context.get_discrete_state(self._z).GetAtIndex(0)
                 output.SetAtIndex(0, observer_output(z, v, self._direct))
 
             def _update(self, context, discrete_state):
-                v = eval_input(self, self._velocity, context)[0]
-                tau = eval_input(self, self._torque, context)[0]
+                v = eval_scalar(self, self._velocity, context)
+                tau = eval_scalar(self, self._torque, context)
                 z = context.get_discrete_state(self._z).GetAtIndex(0)
                 discrete_state.get_mutable_vector(self._z).SetAtIndex(
                     0, observer_update(z, v, tau, self._a, self._gain)

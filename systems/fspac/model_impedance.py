@@ -10,7 +10,7 @@ from powerassist.systems.fspac.discrete_filters import (
     impedance_constants,
     impedance_update,
 )
-from powerassist.systems.ports import SystemTemplate, eval_input
+from powerassist.systems.ports import SystemTemplate, eval_scalar
 
 
 @SystemTemplate.define("ModelImpedance_", T_list=SCALARS)
@@ -56,7 +56,7 @@ def ModelImpedance_(T):
             Impl._construct(self, *other._args, converter=converter)
 
         def _update(self, context, discrete_state):
-            F = eval_input(self, self._force, context)[0]
+            F = eval_scalar(self, self._force, context)
             vm = context.get_discrete_state(self._vm).GetAtIndex(0)
             discrete_state.get_mutable_vector(self._vm).SetAtIndex(
                 0, impedance_update(vm, F, self._a, self._b)

@@ -15,7 +15,7 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 
 from powerassist.core.validation import as_array
-from powerassist.systems.ports import SystemTemplate, eval_input
+from powerassist.systems.ports import SystemTemplate, eval_input, eval_scalar
 
 
 @dataclass(frozen=True)
@@ -100,7 +100,10 @@ def vdtg_crossings(params: VdtgParameters, constant_gain: float) -> tuple[float,
     return params.v1 + r * (params.v2 - params.v1), params.v3 - r * (params.v3 - params.v2)
 
 
-def _gain_template(name: str, doc: str, gain_of):
+def _gain_template(name: str, doc: str, gain_of, scalar_gain_of):
+    """The gain system: ``gain_of(v, params)`` on the ports' arrays (AutoDiffXd), and for float
+    ``scalar_gain_of(v, params)``, the same arithmetic on the one float velocity (no arrays)."""
+
     def template(T):
         class Impl(LeafSystem_[T]):
             def _construct(self, params, converter=None):
@@ -123,12 +126,25 @@ def _gain_template(name: str, doc: str, gain_of):
                 v = eval_input(self, self._velocity, context)
                 return gain_of(v, self._params)
 
+            def _scalar_gain(self, context):
+                v = eval_scalar(self, self._velocity, context)
+                if type(v) is float:
+                    return scalar_gain_of(v, self._params)
+                return self._gain(context)[0]
+
             def _calc_gain(self, context, output):
-                output.SetFromVector(self._gain(context))
+                if T is float:
+                    output.SetAtIndex(0, self._scalar_gain(context))
+                else:
+                    output.SetFromVector(self._gain(context))
 
             def _calc_torque(self, context, output):
-                e = eval_input(self, self._error, context)
-                output.SetFromVector(self._gain(context) * e)
+                if T is float:
+                    e = eval_scalar(self, self._error, context)
+                    output.SetAtIndex(0, self._scalar_gain(context) * e)
+                else:
+                    e = eval_input(self, self._error, context)
+                    output.SetFromVector(self._gain(context) * e)
 
         return Impl
 
@@ -154,6 +170,7 @@ VelocityDependentTriangularGain_ = _gain_template(
         VD-TGmax, v1, v2, v3 (thesis Tabs. 4.4, 4.6); inconsistent values raise ``ValueError``.
     """,
     lambda v, p: vdtg_gain(v, p),
+    lambda v, p: triangle_gain(abs(v), p.vg_max, p.v1, p.v2, p.v3),
 )
 
 ConstantFeedbackGain_ = _gain_template(
@@ -168,6 +185,7 @@ ConstantFeedbackGain_ = _gain_template(
     params : float
         The gain K, N m s/rad (>= 0).
     """,
+    constant_gain_value,
     constant_gain_value,
 )
 

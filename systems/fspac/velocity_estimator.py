@@ -5,7 +5,7 @@ from __future__ import annotations
 from pydrake.systems.framework import BasicVector_, EventStatus, LeafSystem_
 
 from powerassist.systems.fspac.discrete_filters import SCALARS, lowpass_pole, velocity_estimate
-from powerassist.systems.ports import SystemTemplate, eval_input
+from powerassist.systems.ports import SystemTemplate, eval_scalar
 
 
 @SystemTemplate.define("VelocityEstimator_", T_list=SCALARS)
@@ -48,16 +48,18 @@ def VelocityEstimator_(T):
             )
 
         def _estimate(self, context):
-            th = eval_input(self, self._angle, context)[0]
-            x = context.get_discrete_state(self._x).CopyToVector()
-            return th, velocity_estimate(th, x[0], x[1], self._a, self._Ts)
+            th = eval_scalar(self, self._angle, context)
+            x = context.get_discrete_state(self._x)
+            return th, velocity_estimate(th, x.GetAtIndex(0), x.GetAtIndex(1), self._a, self._Ts)
 
         def _calc(self, context, output):
             output.SetAtIndex(0, self._estimate(context)[1])
 
         def _update(self, context, discrete_state):
             th, v = self._estimate(context)
-            discrete_state.get_mutable_vector(self._x).SetFromVector([th, v])
+            x = discrete_state.get_mutable_vector(self._x)
+            x.SetAtIndex(0, th)  # element by element: SetFromVector of a list costs 6 us
+            x.SetAtIndex(1, v)
             return EventStatus.Succeeded()
 
     return Impl
