@@ -15,10 +15,13 @@ What it reports
   estimated by the observer against the true one, and how long an actuator is saturated;
 - a stability certificate: the loop linearised (``powerassist.open_loop``, the generic
   linearisation) at postures over the workspace and end-effector velocities, cut at the gain
-  (a 2 x 2 loop: the gain acts on both task axes), and ``K_max`` for the gain ``K I``: the
-  smallest over the grid and where it binds. The constant gain and the VD-TG's peak are
-  certified when below it (a frozen-gain certificate: the VD-TG varies slowly against the
-  loop);
+  (a 2 x 2 loop: the gain acts on both task axes), through
+  :func:`~powerassist.analysis.design.robust_gain_limit`: ``K_max`` for the gain ``K I``
+  (the top of the stable range from 0) and the MIMO circle criterion's sector for a
+  time-varying ``k(t) I``, the smallest over the grid and where each binds. The constant gain
+  and the VD-TG's peak are certified when below ``K_max`` at rest (a frozen-gain
+  certificate: the VD-TG varies slowly against the loop; the circle sector covers any
+  variation);
 - the certificate checked: at the binding point a gain 10 % above ``K_max`` grows in
   simulation and one 10 % below settles;
 - the distributions compared: the largest assist force the actuators give in every direction
@@ -41,6 +44,8 @@ thesis Sec. 3.1 (observer)         force_estimate_residual...     ~0          0.
 thesis Sec. 3.1 (steady state)     force_estimate_error_hold_rel  ~0          0.039          < 0.05
 purpose of power assist            hand effort, assisted/unass.   < 1         0.22           --
 ours: certificate at rest          k_max_at_rest_min_N_s_m        --          694.8 N s/m    --
+ours: circle criterion at rest     circle_sector_at_rest_min...   --          340.9 N s/m    --
+ours: K_max, postures x speeds     k_max_workspace_min_N_s_m      --          0 (moving)     --
 ours: certificate not vacuous      probes at 1.1 / 0.9 K_max      grow/decay  x132 / x0.005  >2 / <0.5
 ours: bi-articular pair            effort mono / NLPDC            --          1.93           --
 =================================  =============================  ==========  =============  =========
@@ -193,18 +198,6 @@ def arm_open_loop(p: ArmFspacParameters, q, velocity):
     return open_loop(d, CUT, operating_point=at, hold=HOLD, freeze_states=FREEZE)
 
 
-def gain_ranges(L) -> list:
-    """The stable ranges of the gain ``K`` in ``u = -K I y`` around the square MIMO ``L``.
-
-    :func:`powerassist.analysis.loops.stable_gain_ranges` (closed-loop spectrum, fixed modes
-    left out; MIMO like SISO). ``robust_gain_limit`` takes SISO loops only; this is the same
-    limit for the 2 x 2 loop, whose gain acts on both task axes.
-    """
-    from powerassist.analysis.loops import stable_gain_ranges
-
-    return [(float(lo), float(hi)) for lo, hi in stable_gain_ranges(L)]
-
-
 def range_holding(ranges, k: float):
     """The range holding ``k`` (``None`` if ``k`` is unstable)."""
     for lo, hi in ranges:
@@ -213,21 +206,57 @@ def range_holding(ranges, k: float):
     return None
 
 
+def _limits_row(lim) -> dict:
+    """A :class:`~powerassist.analysis.design.LoopLimits` as JSON (``inf`` as None)."""
+
+    def f(x):
+        return float(x) if np.isfinite(x) else None
+
+    return {
+        "k_max": f(lim.k_max),
+        "open_loop_stable": bool(lim.open_loop_stable),
+        "circle_sector": f(lim.circle_sector),
+        "circle_frequency": float(lim.circle_frequency),
+        "ranges": [[float(lo), f(hi)] for lo, hi in lim.gain_ranges],
+    }
+
+
+def _limits_of(row: dict):
+    from powerassist.analysis.design import LoopLimits
+
+    def g(x):
+        return np.inf if x is None else float(x)
+
+    return LoopLimits(
+        g(row["k_max"]),
+        bool(row["open_loop_stable"]),
+        g(row["circle_sector"]),
+        float(row["circle_frequency"]),
+        tuple((float(lo), g(hi)) for lo, hi in row["ranges"]),
+    )
+
+
 def _loop_case(args) -> dict:
     """The certificate at one posture: ``(params dict, q deg, [(speed, direction deg), ...])``.
 
     One case per posture, its velocities together: the loop diagram is built (and converted to
-    AutoDiffXd) once per worker process, so the posture's loops share it.
+    AutoDiffXd) once per worker process, so the posture's loops share it. Each loop's limits
+    come from :func:`powerassist.analysis.design.robust_gain_limit` (the 2 x 2 loop, gain
+    ``K I``: ``K_max``, every stable range, the MIMO circle sector).
     """
+    from powerassist.analysis.design import robust_gain_limit
+
     pdict, q_deg, velocities = args
     p = _params(pdict)
-    out = []
-    for speed, direction in velocities:
+    q = np.radians(q_deg)
+
+    def loop_of(sv):
+        speed, direction = sv
         v = speed * np.array([np.cos(np.radians(direction)), np.sin(np.radians(direction))])
-        lp = arm_open_loop(p, np.radians(q_deg), v)
-        ranges = gain_ranges(lp.L)
-        out.append([[lo, hi if np.isfinite(hi) else None] for lo, hi in ranges])
-    return {"ranges": out}
+        return arm_open_loop(p, q, v)
+
+    res = robust_gain_limit(loop_of, [tuple(sv) for sv in velocities])
+    return {"limits": [_limits_row(lim) for lim in res.limits]}
 
 
 def _probe_case(args) -> dict:
@@ -405,6 +434,22 @@ CHECKS: dict[str, Check] = {
     "k_max_at_rest_min_N_s_m": Check(
         None, "report", "ours: the certificate over the postures at rest (N s/m)"
     ),
+    "circle_sector_at_rest_min_N_s_m": Check(
+        None,
+        "report",
+        "ours: the MIMO circle criterion over the postures at rest (N s/m)",
+        None,
+        "robust_gain_limit: -1 / min_w lambda_min((L + L^H)/2), the largest time-varying "
+        "k(t) I certified at every posture at rest (frozen posture)",
+    ),
+    "k_max_workspace_min_N_s_m": Check(
+        None,
+        "report",
+        "ours: K_max over every posture and speed (N s/m)",
+        None,
+        "robust_gain_limit over the whole grid; the moving points are frozen-posture loops "
+        "(see the notes), so reported, not certified",
+    ),
 }
 
 
@@ -490,28 +535,42 @@ def compute(cfg: FspacArmConfig, options: RunOptions) -> Computed:
         per[("vdtg", "nlpdc")]["hand_effort_N2s"] < un
     )
     # the certificate: at each point the stable gain ranges; the design's gain (constant, or
-    # the VD-TG's value at that speed) must lie in one; K_max = the top of the range holding it
+    # the VD-TG's value at that speed) must lie in one; K_max = the top of the range holding it.
+    # Each point's LoopLimits were computed by robust_gain_limit in the sweep's loop cases;
+    # here robust_gain_limit takes them from its cache (no loop is linearised again) and gives
+    # the limits over the set: at rest, and over every posture and speed.
+    from powerassist.analysis.design import robust_gain_limit
     from powerassist.systems.fspac.multi_dof import speed_gain
 
-    point_ranges = [
-        [(lo, np.inf if hi is None else hi) for lo, hi in r]
-        for key in loops
-        for r in res[key]["ranges"]
-    ]
+    cache = dict(
+        zip(
+            [tuple(pt) for pt in points],
+            [_limits_of(row) for key in loops for row in res[key]["limits"]],
+            strict=True,
+        )
+    )
 
-    top, inside, vd_in, k_rest = [], [], [], []
+    def not_swept(pt):
+        raise RuntimeError(f"fspac_arm: no loop limits for {pt} from the sweep")
+
+    rest = [pt for pt in points if pt[2] == 0.0]
+    at_rest = robust_gain_limit(not_swept, rest, cache=cache)
+    overall = robust_gain_limit(not_swept, points, cache=cache)
+    point_ranges = [list(cache[pt].gain_ranges) for pt in points]
+
+    top, inside, vd_in = [], [], []
     for r, pt in zip(point_ranges, points, strict=True):
         hold = range_holding(r, p.constant_gain)
         inside.append(hold is not None)
         top.append(hold[1] if hold is not None else 0.0)
         g = float(speed_gain(pt[2], p.vdtg))
         vd_in.append(range_holding(r, g) is not None)
-        if pt[2] == 0.0:
-            k_rest.append(r[0][1] if r and r[0][0] == 0.0 else 0.0)
+    # K_max at rest: the top of the stable range from 0 (LoopLimits.k_max), the smallest over
+    # the postures where robust_gain_limit says it binds
+    k_rest = [lim.k_max for lim in at_rest.limits]
+    j = at_rest.worst_k_max
     top = np.asarray(top)
     moving = np.array([pt[2] > 0 for pt in points])
-    rest = [pt for pt in points if pt[2] == 0.0]
-    j = int(np.argmin(k_rest))
     metrics["k_max_at_rest_min_N_s_m"] = float(k_rest[j])
     metrics["k_max_at_rest_max_N_s_m"] = float(np.max(k_rest))
     metrics["k_max_at_rest_binding_theta_deg"] = [rest[j][0], rest[j][1]]
@@ -529,6 +588,22 @@ def compute(cfg: FspacArmConfig, options: RunOptions) -> Computed:
         metrics["constant_gain_stable_moving_fraction"] = float(np.mean(np.asarray(inside)[moving]))
         metrics["vdtg_stable_moving_fraction"] = float(np.mean(np.asarray(vd_in)[moving]))
     metrics["certificate_points"] = len(points)
+    # robust_gain_limit over the whole grid (postures x speeds): K_max of the gain K I and the
+    # MIMO circle criterion's sector (any time-varying k(t) I in [0, sector)), where they bind
+    metrics["circle_sector_at_rest_min_N_s_m"] = at_rest.sector
+    metrics["circle_sector_at_rest_binding_theta_deg"] = list(rest[at_rest.worst_sector][:2])
+    metrics["circle_sector_at_rest_frequency_rad_s"] = at_rest.limits[
+        at_rest.worst_sector
+    ].circle_frequency
+    metrics["vdtg_peak_circle_certified_at_rest"] = bool(p.vdtg.vg_max < at_rest.sector)
+
+    def where(pt):
+        return {"theta_deg": [pt[0], pt[1]], "speed_m_s": pt[2], "direction_deg": pt[3]}
+
+    metrics["k_max_workspace_min_N_s_m"] = overall.k_max
+    metrics["k_max_workspace_binding_point"] = where(points[overall.worst_k_max])
+    metrics["circle_sector_workspace_min_N_s_m"] = overall.sector
+    metrics["circle_sector_workspace_binding_point"] = where(points[overall.worst_sector])
     series["certificate"] = {
         "theta1_deg": np.array([pt[0] for pt in points]),
         "theta2_deg": np.array([pt[1] for pt in points]),
@@ -588,7 +663,11 @@ def compute(cfg: FspacArmConfig, options: RunOptions) -> Computed:
         "impedance set it, the posture hardly (the observer's model is the arm's own, ours). "
         f"The constant gain {p.constant_gain:g} and the VD-TG peak {p.vdtg.vg_max:g} N s/m lie "
         f"{metrics['k_max_at_rest_min_N_s_m'] / max(p.constant_gain, p.vdtg.vg_max):.3g}x below; "
-        "1.1 K_max grows in simulation, 0.9 K_max settles (the probes).",
+        "1.1 K_max grows in simulation, 0.9 K_max settles (the probes). The circle criterion "
+        "(robust_gain_limit's MIMO sector, any time-varying k(t) I) certifies up to "
+        f"{metrics['circle_sector_at_rest_min_N_s_m']:.4g} N s/m at rest, binding at theta = "
+        f"{tuple(metrics['circle_sector_at_rest_binding_theta_deg'])} deg near "
+        f"{metrics['circle_sector_at_rest_frequency_rad_s']:.3g} rad/s.",
         "Moving, some frozen-posture loops (the free arm, no hand) are unstable or stable only "
         "for small gains (e.g. [0, 2.1) N s/m at theta = (-30, 60) deg moving along x at "
         "0.05 m/s): the linearised Coriolis terms grow at about speed / link length, as fast "
@@ -597,10 +676,14 @@ def compute(cfg: FspacArmConfig, options: RunOptions) -> Computed:
         "from theta = (-30, 60) deg along -x (peak 0.11 m/s) and +x (0.04 m/s), K = 20 N s/m "
         "tracks to 1 mm and settles (measured 2026-12-24), where the frozen-posture loop "
         "allows K < 2.1 only (constant_gain_stable_moving_fraction).",
-        "robust_gain_limit takes SISO loops; the gain here acts on both task axes (a 2 x 2 "
-        "loop), so the stable gain ranges come from powerassist.analysis.loops."
-        "stable_gain_ranges on the MIMO closed-loop spectrum, from the loops "
-        "powerassist.open_loop gives.",
+        "The certificate goes through powerassist.analysis.design.robust_gain_limit on the "
+        "loops powerassist.open_loop gives: the gain acts on both task axes (a 2 x 2 loop, "
+        "u = -K I y), so K_max is the top of the stable range from 0 of the MIMO closed-loop "
+        "spectrum (every range is kept: loops.stable_gain_ranges) and the circle sector is "
+        "-1 / min_w lambda_min((L + L^H)/2), the multivariable circle criterion for a "
+        "time-varying k(t) I in [0, sector) (Khalil Thm. 7.1). Over the moving points it "
+        "carries the frozen-posture caveat below (k_max_workspace_*, circle_sector_workspace_*: "
+        "reported).",
         "The certificate is a frozen-gain, frozen-posture one: the VD-TG and the posture vary "
         "slowly against the loop's modes. Saturation is outside it.",
     ]

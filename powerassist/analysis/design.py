@@ -388,7 +388,7 @@ def _loop_L(got):
 
 @dataclass(frozen=True)
 class LoopLimits:
-    """The gain limits of one loop ``L`` (negative feedback ``u = -K y``).
+    """The gain limits of one loop ``L`` (negative feedback ``u = -K y``; MIMO: ``u = -K I y``).
 
     Attributes
     ----------
@@ -398,28 +398,79 @@ class LoopLimits:
         ``L`` itself (gain 0) stable, its fixed modes left out.
     circle_sector : float
         The largest ``k`` the circle criterion certifies for any time-varying gain in
-        ``[0, k]`` (``-1 / min Re L``; 0 if ``L`` is unstable).
+        ``[0, k]`` (SISO: ``-1 / min Re L``; MIMO: ``-1 / min lambda_min((L + L^H) / 2)``; 0 if
+        ``L`` is unstable).
     circle_frequency : float
-        rad/s where ``Re L`` is smallest (what binds the sector: a low frequency for a slow
+        rad/s where that minimum is (what binds the sector: a low frequency for a slow
         mechanism, near Nyquist for a delay or lag).
+    gain_ranges : tuple of (float, float)
+        MIMO only (empty for SISO): every stable interval of the common gain ``K``
+        (:func:`powerassist.analysis.loops.stable_gain_ranges`); ``k_max`` is the top of the
+        one from 0. A conditionally stable loop has more than one; the ones that do not start
+        at 0 are not part of ``k_max`` (a gain rising from 0 passes through instability).
     """
 
     k_max: float
     open_loop_stable: bool
     circle_sector: float
     circle_frequency: float
+    gain_ranges: tuple = ()
+
+
+def _mimo_response(L, omega: np.ndarray) -> np.ndarray:
+    """``L(e^{j w dt})`` (or ``L(j w)``) at every frequency, ``(len(omega), p, m)``, one batched
+    solve (the MIMO form of :func:`stability.frequency_response`)."""
+    A, B, C, D = st._abcd(L)
+    z = np.exp(1j * omega * L.dt) if st._is_discrete(L) else 1j * omega
+    if not A.size:
+        return np.broadcast_to(D.astype(complex), (len(z), *D.shape)).copy()
+    M = z[:, None, None] * np.eye(A.shape[0]) - A
+    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (len(z), *B.shape)))
+    return C @ X + D
 
 
 def loop_limits(L, n_frequencies: int = 4000) -> LoopLimits:
-    """:class:`LoopLimits` of one SISO loop: :func:`stability.stable_gain_limit` and the circle
-    criterion's largest sector (:func:`stability.circle_criterion`, the frequency of its bound)."""
-    k, ok = st.stable_gain_limit(L)
+    """:class:`LoopLimits` of one loop ``L``, SISO or square MIMO with the gain ``K I``.
+
+    SISO: :func:`stability.stable_gain_limit` and the circle criterion's largest sector
+    (:func:`stability.circle_criterion`, the frequency of its bound).
+
+    MIMO (``p = m`` channels, ``u = -K y`` with one scalar ``K`` on every channel): ``k_max``
+    from the closed-loop spectrum without the fixed modes, the top of the stable interval
+    holding 0 (:func:`powerassist.analysis.loops.stable_gain_ranges`; all intervals in
+    ``gain_ranges``). The circle criterion for a time-varying scalar gain ``k(t)`` in
+    ``[0, kbar]`` (``u = -k(t) I y``, a sector ``[0, kbar I]``; Khalil Thm. 7.1, multivariable
+    form): absolutely stable if ``L`` is stable and ``I + kbar L`` is strictly positive real,
+    i.e. the Hermitian part of ``I + kbar L(jw)`` positive definite at every frequency:
+    ``1 + kbar lambda_min((L + L^H)/2) > 0``, so the sector is
+    ``-1 / min_w lambda_min((L + L^H)/2)`` (``inf`` if that minimum is >= 0). For 1 x 1 it is
+    ``-1 / min Re L``; the SISO path is kept as it was.
+    """
+    p, m = L.noutputs, L.ninputs
+    if p == 1 and m == 1:
+        k, ok = st.stable_gain_limit(L)
+        w = st.loop_frequencies(L, n_frequencies)
+        H = st.frequency_response(L, w)
+        i = int(np.argmin(H.real))
+        mn = float(H.real[i])
+        sector = (float("inf") if mn >= 0 else -1.0 / mn) if ok else 0.0
+        return LoopLimits(float(k), bool(ok), float(sector), float(w[i]))
+    if p != m:
+        raise ValueError(
+            f"loop_limits: a gain K I on every channel needs a square L; got {p} x {m}"
+        )
+    from powerassist.analysis.loops import stable_gain_ranges
+
+    ranges = tuple((float(lo), float(hi)) for lo, hi in stable_gain_ranges(L))
+    k = next((hi for lo, hi in ranges if lo == 0.0), 0.0)
+    ok = bool(st.is_stable(L))
     w = st.loop_frequencies(L, n_frequencies)
-    H = st.frequency_response(L, w)
-    i = int(np.argmin(H.real))
-    mn = float(H.real[i])
+    H = _mimo_response(L, w)
+    lam = np.linalg.eigvalsh(0.5 * (H + np.conj(np.swapaxes(H, 1, 2))))[:, 0]
+    i = int(np.argmin(lam))
+    mn = float(lam[i])
     sector = (float("inf") if mn >= 0 else -1.0 / mn) if ok else 0.0
-    return LoopLimits(float(k), bool(ok), float(sector), float(w[i]))
+    return LoopLimits(float(k), ok, float(sector), float(w[i]), ranges)
 
 
 @dataclass
@@ -475,9 +526,10 @@ def robust_gain_limit(
     Parameters
     ----------
     loop_of : callable
-        ``loop_of(point)`` returns the loop at ``point``: a SISO ``control.StateSpace`` ``L``
-        in the convention ``y = L u, u = -K y`` (e.g. ``powerassist.open_loop(...).L``), or an
-        object with ``.L`` (:class:`~powerassist.analysis.loops.OpenLoop`). Build your diagram
+        ``loop_of(point)`` returns the loop at ``point``: a ``control.StateSpace`` ``L`` in the
+        convention ``y = L u, u = -K y`` (e.g. ``powerassist.open_loop(...).L``), or an
+        object with ``.L`` (:class:`~powerassist.analysis.loops.OpenLoop`). SISO, or square
+        MIMO with one scalar gain on every channel (``u = -K I y``; :func:`loop_limits`). Build your diagram
         once per distinct plant and reuse it: pydrake never frees Python systems.
     points : sequence
         The set, as any objects ``loop_of`` understands (plants, operating points, pairs).

@@ -82,6 +82,71 @@ def test_robust_gain_limit_accepts_state_space_and_refuses_others(toy_loops):
         D.robust_gain_limit(lambda g: toy_loops[g], [])
 
 
+def _mimo_toy(a: float, g: float, theta: float):
+    """``L = g R(theta) / (z - a)`` (2 x 2, R a rotation): A = a I, B = g R, C = I."""
+    import control
+
+    c, s = np.cos(theta), np.sin(theta)
+    return control.ss(
+        a * np.eye(2), g * np.array([[c, -s], [s, c]]), np.eye(2), np.zeros((2, 2)), DT
+    )
+
+
+def test_loop_limits_mimo_diagonal_closed_form():
+    # theta = 0: two decoupled loops g / (z - a); the common gain K I is limited by the
+    # channel with the largest g: K_max = (1 + a) / g, and Re L >= -g / (1 + a) (at z = -1)
+    # makes the MIMO circle sector the same bound, at Nyquist (on the grid: no grid error)
+    a, g = 0.5, 2.0
+    lim = D.loop_limits(_mimo_toy(a, g, 0.0))
+    # K_max by bisection to rtol 1e-6 (loops.stable_gain_ranges): 2e-6 relative
+    assert lim.k_max == pytest.approx((1 + a) / g, rel=2e-6)
+    assert lim.open_loop_stable and lim.gain_ranges[0][0] == 0.0
+    # the sector from the exact Nyquist point: a batched 2 x 2 solve, a few u: 1e-12 relative
+    assert lim.circle_sector == pytest.approx((1 + a) / g, rel=1e-12)
+    assert lim.circle_frequency == pytest.approx(np.pi / DT)
+
+
+def test_loop_limits_mimo_rotation_coupled_closed_form():
+    # theta = 30 deg: det(I + K L) = 0 at z = a - K g e^{+-j theta}; |z| = 1 when
+    # K g = a cos(theta) + sqrt(1 - a^2 sin^2(theta)). The Hermitian part of l(z) R is
+    # [[c Re l, -j s Im l], [j s Im l, c Re l]]: lambda_min = c Re l - s |Im l|, so the sector
+    # is -1 / min_w (c Re l - s |Im l|), with l = g / (e^{jw} - a) (not the Nyquist point now).
+    a, g, th = 0.5, 1.0, np.radians(30.0)
+    L = _mimo_toy(a, g, th)
+    lim = D.loop_limits(L)
+    k_exact = (a * np.cos(th) + np.sqrt(1 - a**2 * np.sin(th) ** 2)) / g
+    assert lim.k_max == pytest.approx(k_exact, rel=2e-6)  # bisection to rtol 1e-6
+
+    def lam_min(w):
+        ell = g / (np.exp(1j * w * DT) - a)
+        return np.cos(th) * ell.real - np.sin(th) * np.abs(ell.imag)
+
+    # on loop_limits' own grid the formula and the batched MIMO response agree to rounding
+    w = st.loop_frequencies(L, 4000)
+    i = int(np.argmin(lam_min(w)))
+    assert lim.circle_sector == pytest.approx(-1.0 / lam_min(w[i]), rel=1e-12)
+    assert lim.circle_frequency == w[i]
+    # against the true minimum (a 10^6-point grid of the formula): the 4000-point log grid
+    # steps by a factor (w_ny / 1e-3)^(1/4000) = 1.0039 and lambda_min is smooth at its
+    # minimum, so the grid's minimum is high by <= f'' dw^2 / 8 ~ 1e-5 relative (measured
+    # 6.5e-7); 1e-4 leaves 10x on the bound
+    fine = np.linspace(1.0, np.pi / DT, 1_000_000)
+    assert lim.circle_sector == pytest.approx(-1.0 / np.min(lam_min(fine)), rel=1e-4)
+    # the circle sector (any time-varying k(t) I) is below the constant-gain K_max
+    assert lim.circle_sector <= lim.k_max
+
+
+def test_robust_gain_limit_over_mimo_loops_and_its_errors():
+    # over two rotation angles the coupled one binds; a non-square L is refused
+    import control
+
+    res = D.robust_gain_limit(lambda th: _mimo_toy(0.5, 1.0, np.radians(th)), [0.0, 30.0])
+    assert res.worst_k_max == 1 and res.worst_sector == 1
+    assert res.k_max == pytest.approx(res.limits[1].k_max)
+    with pytest.raises(ValueError, match="square L"):
+        D.loop_limits(control.ss(np.eye(2) * 0.5, np.ones((2, 1)), np.eye(2), np.zeros((2, 1)), DT))
+
+
 # ---------------------------------------------------------------------------------------------
 # (c) the uncertainty set: validation, apply(), off axes
 # ---------------------------------------------------------------------------------------------

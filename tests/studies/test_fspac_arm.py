@@ -15,7 +15,7 @@ from powerassist.diagrams.fspac_arm import (
     make_fspac_arm_diagram,
     minimum_jerk,
 )
-from powerassist.studies.fspac_arm import range_holding, run_metrics
+from powerassist.studies.fspac_arm import _limits_of, _limits_row, range_holding, run_metrics
 from powerassist.systems.arm.arm_dynamics import bias_torque, mass_matrix
 from powerassist.systems.arm.arm_kinematics import TRANSMISSION, jacobian
 
@@ -97,6 +97,17 @@ def test_range_holding():
     assert range_holding(r, 3.0) is None
     assert range_holding(r, 20.0) == (5.0, 700.0)
     assert range_holding([(0.0, 9.0)], 0.0) == (0.0, 9.0)
+
+
+def test_loop_limits_survive_the_sweep_store():
+    # the loop cases return robust_gain_limit's LoopLimits as JSON (inf as None) and the
+    # study rebuilds them for robust_gain_limit's cache: the same values, exactly
+    from powerassist.analysis.design import LoopLimits
+
+    lim = LoopLimits(694.8, True, np.inf, 3141.6, ((0.0, 694.8), (900.0, np.inf)))
+    row = _limits_row(lim)
+    assert row["circle_sector"] is None and row["ranges"][1][1] is None
+    assert _limits_of(row) == lim
 
 
 def test_run_metrics_on_a_hand_made_run():
