@@ -14,11 +14,21 @@ failure (strict: it fails loudly once the leak is fixed, so the marker goes).
 """
 
 import gc
+from importlib.metadata import version
 
 import numpy as np
 import pytest
 
 WARMUP, N = 20, 200
+#: drake 1.51.1 (the Python 3.11 fallback) never frees Python leaf systems (drake#22515; fixed
+#: for vector outputs by PR #24852, in 1.58): every fresh diagram stays, ~1.0 MB native and
+#: 1.1 MB with the FMU plant (measured on 3.11 / drake 1.51.1), so the bound cannot hold there
+LEAF_SYSTEMS_IMMORTAL = tuple(map(int, version("drake").split(".")[:2])) < (1, 58)
+_IMMORTAL = pytest.mark.xfail(
+    LEAF_SYSTEMS_IMMORTAL,
+    strict=True,
+    reason="drake < 1.58 never frees Python leaf systems (drake#22515)",
+)
 BOUND_MB = 0.1  # per diagram: the issue's bound
 
 
@@ -47,14 +57,15 @@ def _one(kind, app, fmu):
 @pytest.mark.parametrize(
     "kind",
     [
-        "native",
-        "fmu_cs",
+        pytest.param("native", marks=_IMMORTAL),
+        pytest.param("fmu_cs", marks=_IMMORTAL),
         pytest.param(
             "fmu_me",
             marks=pytest.mark.xfail(
                 strict=True,
                 reason="FmuModelExchangeSystem leaks ~1.1 MB per instance on drake 1.58 "
-                "(abstract ports, cache entries, witness functions immortal: drake#24162)",
+                "(abstract ports, cache entries, witness functions immortal: drake#24162; "
+                "on drake < 1.58 every Python leaf system: drake#22515)",
             ),
         ),
     ],

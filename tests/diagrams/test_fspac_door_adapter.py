@@ -1,6 +1,7 @@
 """The door's FSPAC controller is the generic controller behind a thin adapter (issue #19)."""
 
 import gc
+from importlib.metadata import version
 
 import numpy as np
 import pytest
@@ -85,5 +86,10 @@ def test_fresh_diagrams_simulated_and_dropped_are_freed():
         simulate_fspac(make_fspac_door_diagram(LOW_FRICTION, "vdtg", "weight"), 0.002)
     gc.collect()
     grown = _rss_mb() - before
-    # 20 x 3.4 MB = 68 MB with the cache; allocator noise here is a few MB
-    assert grown < 20.0, f"RSS grew by {grown:.1f} MB over 20 fresh diagrams"
+    # 20 x 3.4 MB = 68 MB with the cache; allocator noise here is a few MB. drake 1.51.1 (the
+    # Python 3.11 fallback) never frees Python leaf systems (drake#22515): 1.0 MB a diagram of
+    # its own (measured there: 20.1 MB over 20), so the bound there is 20 x (1.0 + 1.0) MB,
+    # still far below the cache's 68 MB
+    immortal = tuple(map(int, version("drake").split(".")[:2])) < (1, 58)
+    bound = 40.0 if immortal else 20.0
+    assert grown < bound, f"RSS grew by {grown:.1f} MB over 20 fresh diagrams"

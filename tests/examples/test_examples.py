@@ -20,7 +20,10 @@ import pytest
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 SCRIPTS = sorted(EXAMPLES.glob("*.py"))
 SKIP = 77
-TIMEOUT = 180  # s, for all of them; each example is meant to take < 15 s
+# s, for each example from its start: each takes < 15 s alone (measured 2-16 s), so this only
+# catches a hang, also at a load of 8 on two cores (a fixed budget for all of them ran out
+# there, with every example still progressing)
+TIMEOUT = 300
 AT_ONCE = max(1, min(2, os.cpu_count() or 1))
 
 
@@ -28,8 +31,7 @@ AT_ONCE = max(1, min(2, os.cpu_count() or 1))
 def finished(tmp_path_factory):
     """``{script: CompletedProcess}``: every example run, at most AT_ONCE at a time."""
     env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONWARNINGS": "error::DeprecationWarning"}
-    waiting, running, done, files = list(SCRIPTS), {}, {}, {}
-    deadline = time.monotonic() + TIMEOUT
+    waiting, running, done, files, started = list(SCRIPTS), {}, {}, {}, {}
     try:
         while waiting or running:
             while waiting and len(running) < AT_ONCE:
@@ -41,13 +43,15 @@ def finished(tmp_path_factory):
                     running[script] = subprocess.Popen(
                         [sys.executable, str(script)], cwd=cwd, env=env, stdout=out, stderr=err
                     )
+                started[script] = time.monotonic()
             for script, proc in list(running.items()):
                 if proc.poll() is not None:
                     out, err = (f.read_text() for f in files[script])
                     done[script] = subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
                     del running[script]
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"examples still running after {TIMEOUT} s: {list(running)}")
+            late = [s.name for s in running if time.monotonic() - started[s] > TIMEOUT]
+            if late:
+                raise TimeoutError(f"examples still running {TIMEOUT} s after their start: {late}")
             time.sleep(0.05)
     finally:
         for proc in running.values():

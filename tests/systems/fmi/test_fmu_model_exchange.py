@@ -380,8 +380,10 @@ def test_no_leak_over_500_instantiate_free_cycles(ball, tmp_path):
         m = libc.mallinfo2()
         return m.uordblks + m.hblkhd
 
-    def mapped_copies():  # the FMU's shared library, still mapped after freeLibrary
-        return Path("/proc/self/maps").read_text().count("bouncing_ball.so")
+    def mapped_copies():  # this test's copy of the library, still mapped after freeLibrary
+        # (only this folder's: other tests' FMU systems may hold their own copies, which on
+        # drake 1.51 are never freed with their immortal leaf systems)
+        return Path("/proc/self/maps").read_text().count(str(tmp_path))
 
     for _ in range(100):  # fmpy's and ctypes' caches fill on the first cycles
         cycle()
