@@ -482,7 +482,8 @@ class OpenLoop:
         if not (np.isfinite(gain) and gain > 0):
             raise ValueError(f"stability: the gain factor must be positive; got {gain}")
         L = self.L
-        # fixed modes: those removed from L, and any L kept (complex ones are not removed)
+        # fixed modes: those removed from L, and any L still has (none once removed: the
+        # projection takes real and complex ones; kept for an L built with remove_fixed=False)
         eig_L = np.linalg.eigvals(np.asarray(L.A)) if L.nstates else np.zeros(0)
         full = np.linalg.eigvals(np.asarray(self.L_full.A)) if self.L_full.nstates else []
         kept = st.fixed_modes(L)
@@ -692,13 +693,14 @@ def open_loop(
     return OpenLoop(L, L_full, names, list(after))
 
 
-def remove_fixed_modes_named(L, tol: float = 1e-9):
+def remove_fixed_modes_named(L, tol: float | None = None):
     """:func:`~powerassist.analysis.stability.remove_fixed_modes`, keeping the states' names.
 
-    The same projection, one real fixed mode at a time, with the basis kept: a state that
-    survives as itself (a column of the basis that is a coordinate vector, the usual case of a
-    position integrator cut away) keeps its name; a combination is named ``mix[i]~NAME`` after
-    the state it weighs most.
+    The same projection (every fixed mode, real or complex:
+    :func:`~powerassist.analysis.stability.fixed_mode_structure`), with the basis kept: a state
+    that survives as itself (a column of the basis that is a coordinate vector, the usual case
+    of a position integrator or a delay the cut never sees removed) keeps its name; a
+    combination is named ``mix[i]~NAME`` after the state it weighs most.
     """
     sys = control.ss(L)
     A, B, C, Q_all = st.project_fixed_modes(sys.A, sys.B, sys.C, tol)

@@ -87,35 +87,259 @@ def spectral_radius(A: np.ndarray) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
 
 
-def fixed_modes(L, tol: float = 1e-9) -> np.ndarray:
+#: Threshold of the fixed-mode test (:func:`fixed_mode_structure`): a mode is fixed when the
+#: PBH matrix ``[A - lam I; C]`` (or ``[A - lam I, B]``) has a singular value at most this, in
+#: the balanced, normalised data (``|A|_F = |B|_F = |C|_F = 1``). Why 2.6e-13:
+#:
+#: - the test measures a backward error: ``sigma_min([A - lam I; C])`` is the distance from
+#:   ``(A, C)`` to a pair for which ``lam`` is an unobservable eigenvalue (Paige 1981), and an
+#:   SVD computes it to ``~ n u |M|`` absolute (``u`` = 2.2e-16, ``n <= 30``: < 1e-14) whatever
+#:   the conditioning of the eigenvectors. The eigenvector test it replaces (``|C v|`` for the
+#:   computed eigenvector ``v``) carries the eigenvector's error ``u |A| / gap`` instead: 9.5e-11
+#:   to 3.4e-10 on the high-friction VD-TG loops against its threshold 1e-9, and it missed
+#:   defective fixed modes (the delay chains' Jordan blocks at z = 0) altogether;
+#: - measured (2026-12-24) on every loop of ``fspac_stability`` (both apparatus, 12 and 40
+#:   velocities, ``L`` and the VD-TG closed loops: 320 loops), ``vdtg_design --quick``'s
+#:   certificate (260), ``fspac_arm``'s quick and full grids (106) and the loops of the
+#:   ``tests/analysis`` files (321): the singular values classified fixed are <= 1.1e-14
+#:   (vdtg_design 9.4e-15, arm 7.1e-16, the toy loops 3.6e-16), the smallest classified not
+#:   fixed >= 6.3e-12 (a movable slow mode 3.7e-4 from the door angle's z = 1 in a
+#:   ``tests/analysis/test_design`` certificate loop; fspac_stability 1.1e-11, vdtg_design
+#:   3.9e-11, arm 3.5e-11): a gap of 570. The threshold is its geometric mean, 24x from each
+#:   class, where rounding on another CPU or BLAS moves each value by ~1e-15 (``n u``) and a
+#:   balancing factor flipped by rounding by at most 2x.
+FIXED_MODE_TOL = 2.6e-13
+#: The largest radius of an eigenvalue's error disc in the cluster test (normalised by
+#: ``|A|_F``): ``u^(1/3)``, the spread of a three-sample Jordan block (a delay chain) perturbed
+#: by rounding. Eigenvalue ``i``'s disc has radius ``min(kappa_i n u, this)`` (``kappa_i`` its
+#: condition number); eigenvalues whose discs overlap are one cluster, tested at its mean,
+#: which is accurate to ``~ u |A|`` where a defective cluster's members are not. Distinct
+#: well-conditioned eigenvalues stay apart however close (the door angle's z = 1 and a slow
+#: mode 1.7e-7 from it, normalised, in the door loops).
+FIXED_MODE_CLUSTER = float(np.finfo(float).eps ** (1 / 3))
+#: A mode both uncontrollable and unobservable: the cosine between its left-uncontrollable and
+#: right-unobservable subspaces (measured on the loops above: >= 1.4e-4 for such modes, <= 3.7e-13
+#: otherwise).
+_BOTH_COSINE = 1e-6
+
+
+def _balance(A, B, C, sweeps: int = 30) -> np.ndarray:
+    """Diagonal state scaling ``d`` (powers of 2: exact) that balances the rows of ``[A B]``
+    against the columns of ``[A; C]`` (Osborne's iteration, with ``B`` and ``C`` first scaled to
+    ``|A|_F``): the PBH singular values then weigh every state alike, not by its units."""
+    n = A.shape[0]
+    nA = np.linalg.norm(A) or 1.0
+    nb, nc = np.linalg.norm(B), np.linalg.norm(C)
+    M = np.abs(A) ** 2
+    np.fill_diagonal(M, 0.0)
+    rb = np.sum(np.abs(B) ** 2, axis=1) * ((nA / nb) ** 2 if nb else 0.0)
+    cc = np.sum(np.abs(C) ** 2, axis=0) * ((nA / nc) ** 2 if nc else 0.0)
+    d = np.ones(n)
+    for _ in range(sweeps):
+        changed = False
+        for i in range(n):
+            # row i of D^-1 A D scales by 1/d_i, column i by d_i (squared norms)
+            r = (M[i] @ (d * d)) / d[i] ** 2 + rb[i] / d[i] ** 2
+            c = (M[:, i] @ (1.0 / (d * d))) * d[i] ** 2 + cc[i] * d[i] ** 2
+            if r == 0.0 or c == 0.0:
+                continue
+            f = 2.0 ** np.round(0.25 * np.log2(r / c))
+            if f != 1.0 and r / f**2 + c * f**2 < 0.95 * (r + c):
+                d[i] *= f
+                changed = True
+        if not changed:
+            break
+    return d
+
+
+def _clusters(lam: np.ndarray, radius: np.ndarray) -> list[np.ndarray]:
+    """Index groups of ``lam`` whose error discs (``radius``) overlap (single linkage)."""
+    n = len(lam)
+    lab = np.arange(n)
+    for i in range(n):
+        near = np.abs(lam[i + 1 :] - lam[i]) <= radius[i] + radius[i + 1 :]
+        for j in np.nonzero(near)[0] + i + 1:
+            lab[lab == lab[j]] = lab[i]
+    return [np.nonzero(lab == g)[0] for g in np.unique(lab)]
+
+
+def _eigen_radii(a: np.ndarray):
+    """Eigenvalues of ``a`` and the radii of their error discs: ``min(kappa n u, cap)``."""
+    import scipy.linalg
+
+    n = a.shape[0]
+    lam, W, V = scipy.linalg.eig(a, left=True, right=True)
+    cos = np.abs(np.sum(W.conj() * V, axis=0)) / (
+        np.linalg.norm(W, axis=0) * np.linalg.norm(V, axis=0)
+    )
+    u = np.finfo(float).eps
+    with np.errstate(divide="ignore"):
+        radius = np.minimum(n * u / cos, FIXED_MODE_CLUSTER)
+    return lam, radius
+
+
+def _null_chain(a, c, lam, m: int, tol: float, seen: list) -> np.ndarray:
+    """Orthonormal basis of the unobservable generalised eigenspace of ``(a, c)`` at ``lam``.
+
+    ``V_1 = null [c; a - lam I]`` (the unobservable eigenvectors), ``V_k+1 = null [c; (I - V_k
+    V_k^H)(a - lam I)]`` (``c x = 0`` and ``(a - lam I) x`` in ``V_k``: a Jordan chain that the
+    output never sees), until it stops growing or reaches the cluster's size ``m``; each null
+    space from an SVD, its singular values against ``tol``. ``seen`` collects ``(largest value
+    classified null, smallest not)`` of every decision.
+    """
+    n = a.shape[0]
+    S = a - lam * np.eye(n)
+    V = np.zeros((n, 0), dtype=S.dtype)
+    while True:
+        M = np.vstack([c.astype(S.dtype), S - V @ (V.conj().T @ S)])
+        _, sv, Vh = np.linalg.svd(M)
+        sv = sv[:n]
+        k = int(np.sum(sv <= tol))
+        seen.append((float(sv[n - k]) if k else 0.0, float(sv[n - k - 1]) if k < n else np.inf))
+        if k <= V.shape[1] or k > m:
+            return V
+        V = Vh[n - k :].conj().T
+        if k == m:
+            return V
+
+
+@dataclass(frozen=True)
+class FixedModeStructure:
+    """The modes of ``(A, B, C)`` that no output feedback moves, and the subspaces that hold them.
+
+    Attributes
+    ----------
+    modes : numpy.ndarray
+        The fixed modes (complex; each cluster's mean, repeated by its count): unobservable or
+        uncontrollable.
+    unobservable : numpy.ndarray
+        ``n x k`` real orthonormal basis of the unobservable subspace (A-invariant, in ker C).
+    uncontrollable : numpy.ndarray
+        ``n x j`` real basis of the left-uncontrollable vectors orthogonal to ``unobservable``
+        (``w^T B = 0``, A^T-invariant): the uncontrollable but observable modes.
+    largest_fixed, smallest_free : float
+        The largest PBH singular value classified fixed (0 if none) and the smallest classified
+        not fixed (``inf`` if none), in the balanced normalised data, against the threshold.
+    cosines : tuple of float
+        The cosines between each cluster's left-uncontrollable and right-unobservable
+        subspaces (those above ``_BOTH_COSINE`` count modes that are both).
+    """
+
+    modes: np.ndarray
+    unobservable: np.ndarray
+    uncontrollable: np.ndarray
+    largest_fixed: float
+    smallest_free: float
+    cosines: tuple = ()
+
+
+def _orth_real(X: np.ndarray) -> np.ndarray:
+    """Real orthonormal basis of the span of ``X``'s columns (real and imaginary parts)."""
+    if not X.size:
+        return np.zeros((X.shape[0], 0))
+    R = np.column_stack([X.real, X.imag]) if np.iscomplexobj(X) else X
+    U, sv, _ = np.linalg.svd(R, full_matrices=False)
+    return U[:, : int(np.sum(sv > 1e-8 * max(sv[0], 1e-300)))]
+
+
+def fixed_mode_structure(A, B, C, tol: float | None = None) -> FixedModeStructure:
+    """The fixed modes of ``(A, B, C)`` by the PBH rank test, cluster by cluster (Kalman).
+
+    For each cluster of eigenvalues (:func:`_eigen_radii`, tested at its mean) the
+    unobservable and the left-uncontrollable generalised eigenspaces are found by SVD rank
+    decisions against ``tol`` (:data:`FIXED_MODE_TOL`, with its reasons) on the balanced,
+    normalised data; the cluster's fixed count is their dimensions' sum less the modes that are
+    both (the rank of the cosines between the two). One pass over the given matrices: no
+    eigenvector enters a decision, and nothing already removed perturbs the next test.
+    """
+    tol = FIXED_MODE_TOL if tol is None else float(tol)
+    A, B, C = (np.asarray(m, dtype=float) for m in (A, B, C))
+    n = A.shape[0]
+    if not n:
+        z = np.zeros((0, 0))
+        return FixedModeStructure(np.zeros(0, dtype=complex), z, z, 0.0, float("inf"))
+    d = _balance(A, B, C)
+    Ab, Bb, Cb = A * d[None, :] / d[:, None], B / d[:, None], C * d[None, :]
+    nA = np.linalg.norm(Ab) or 1.0
+    nb, nc = np.linalg.norm(Bb), np.linalg.norm(Cb)
+    a = Ab / nA
+    b = Bb / nb if nb else Bb
+    c = Cb / nc if nc else Cb
+    lam, radius = _eigen_radii(a)
+    modes, Ns, Ls, nboth, seen, cosines = [], [], [], 0, [], []
+    for idx in _clusters(lam, radius):
+        mean = complex(np.mean(lam[idx]))
+        real = abs(mean.imag) <= np.max(radius[idx])
+        if not real and mean.imag < 0:
+            continue  # its conjugate cluster stands for it
+        at = mean.real if real else mean
+        N = _null_chain(a, c, at, len(idx), tol, seen)  # right, unobservable (balanced)
+        W = _null_chain(a.T, b.T, at, len(idx), tol, seen)  # left, uncontrollable (balanced)
+        both = 0
+        if N.shape[1] and W.shape[1]:
+            cos = np.linalg.svd(_unit_columns(W).conj().T @ _unit_columns(N), compute_uv=False)
+            both = int(np.sum(cos > _BOTH_COSINE))
+            cosines += [float(x) for x in cos]
+        k = N.shape[1] + W.shape[1] - both
+        modes += [mean * nA] * k + ([np.conj(mean) * nA] * k if not real else [])
+        if N.shape[1]:
+            Ns.append(d[:, None] * N)  # back to the given coordinates: x = D x_b
+        if W.shape[1]:
+            Ls.append((W / d[:, None], both))  # left vectors: w = D^-1 w_b
+        nboth += both
+    No = _orth_real(np.column_stack(Ns)) if Ns else np.zeros((n, 0))
+    Wo = np.zeros((n, 0))
+    if Ls:
+        Lo = _orth_real(np.column_stack([w for w, _ in Ls]))
+        # the left-uncontrollable vectors orthogonal to the unobservable subspace: the null
+        # space of No^T Lo, of the dimension the cosines above gave (conjugates counted twice)
+        want = Lo.shape[1] - _real_dim(Ls)
+        if No.shape[1] and want < Lo.shape[1]:
+            _, _, Vh = np.linalg.svd(No.T @ Lo)
+            Wo = Lo @ Vh[Lo.shape[1] - want :].T if want > 0 else np.zeros((n, 0))
+        else:
+            Wo = Lo
+    fixed_vals = [f for f, _ in seen if f > 0]
+    free_vals = [g for _, g in seen]
+    return FixedModeStructure(
+        np.asarray(modes, dtype=complex),
+        No,
+        Wo,
+        float(max(fixed_vals, default=0.0)),
+        float(min(free_vals, default=float("inf"))),
+        tuple(cosines),
+    )
+
+
+def _unit_columns(X: np.ndarray) -> np.ndarray:
+    return X / np.linalg.norm(X, axis=0, keepdims=True)
+
+
+def _real_dim(Ls) -> int:
+    """The real dimension of the 'both' parts: a complex cluster's count stands for two."""
+    return sum(both * (2 if np.iscomplexobj(w) else 1) for w, both in Ls)
+
+
+def fixed_modes(L, tol: float | None = None) -> np.ndarray:
     """Eigenvalues of ``L`` that no output feedback moves: unobservable or uncontrollable (PBH).
 
-    A mode with right eigenvector ``v`` and ``C v = 0``, or left eigenvector ``w`` and
-    ``w^H B = 0``, stays an eigenvalue of ``A - K B C`` for every ``K``. The door angle in a
-    velocity loop is one (a pure integrator at z = 1).
+    A mode ``lam`` with ``[A - lam I; C]`` or ``[A - lam I, B]`` rank deficient stays an
+    eigenvalue of ``A - K B C`` for every ``K``. The door angle in a velocity loop is one (a
+    pure integrator at z = 1); delay chains that the cut never sees are others (Jordan blocks
+    at z = 0). :func:`fixed_mode_structure` finds them, against :data:`FIXED_MODE_TOL`.
     """
     A, B, C, _ = _abcd(L)
     if not A.size:
         return np.zeros(0, dtype=complex)
-    lam, V = np.linalg.eig(A)
-    lamw, W = np.linalg.eig(A.T.conj())
-    fixed = []
-    for i, li in enumerate(lam):
-        v = V[:, i] / np.linalg.norm(V[:, i])
-        j = int(np.argmin(np.abs(lamw.conj() - li)))
-        w = W[:, j] / np.linalg.norm(W[:, j])
-        if np.linalg.norm(C @ v) <= tol * max(np.linalg.norm(C), 1.0) or np.linalg.norm(
-            w.conj() @ B
-        ) <= tol * max(np.linalg.norm(B), 1.0):
-            fixed.append(li)
-    return np.asarray(fixed, dtype=complex)
+    return fixed_mode_structure(A, B, C, tol).modes
 
 
 def _complement(v: np.ndarray) -> np.ndarray:
     """Orthonormal basis of the complement of unit ``v``: a Householder reflector's columns.
 
     Continuous in ``v`` (unlike an SVD of the projector, whose basis of a repeated singular value
-    may rotate under rounding), so equal inputs to rounding give equal reduced models.
+    may rotate under rounding), so equal inputs to rounding give equal reduced models; for a
+    coordinate vector ``e_k`` it deletes the coordinate exactly.
     """
     k = int(np.argmax(np.abs(v)))
     w = v.copy()
@@ -124,48 +348,65 @@ def _complement(v: np.ndarray) -> np.ndarray:
     return np.delete(H, k, axis=1)
 
 
-def project_fixed_modes(A, B, C, tol: float = 1e-9):
-    """``(A, B, C, Q)`` with the real fixed modes projected out, one at a time; ``Q`` the basis.
+def _snap(v: np.ndarray) -> np.ndarray:
+    """``v`` as the coordinate vector it is to rounding (entries <= 1e-13 |v| elsewhere), so that
+    removing it deletes that state exactly and the other states keep their values."""
+    k = int(np.argmax(np.abs(v)))
+    rest = np.delete(np.abs(v), k)
+    if rest.size == 0 or np.max(rest) <= 1e-13 * abs(v[k]):
+        e = np.zeros_like(v)
+        e[k] = 1.0
+        return e
+    return v / np.linalg.norm(v)
 
-    An unobservable mode with eigenvector ``v`` spans an A-invariant subspace; restricting to
-    its orthogonal complement keeps every output. An uncontrollable mode with left eigenvector
-    ``w`` leaves ``w^perp`` invariant and holds ``B``; restricting to it keeps every response
-    from rest. Complex fixed modes are kept. The new state is ``Q^T x`` (``Q`` has orthonormal
-    columns), which :func:`remove_fixed_modes` and the named variant in
-    :mod:`powerassist.analysis.loops` both use.
-    """
-    A, B, C = (np.asarray(m, dtype=float) for m in (A, B, C))
-    Q_all = np.eye(A.shape[0])
-    changed = True
-    while changed and A.shape[0]:
-        changed = False
-        lam, V = np.linalg.eig(A)
-        lamw, W = np.linalg.eig(A.T)
-        for i, li in enumerate(lam):
-            if abs(li.imag) > 1e-12:
-                continue
-            v = np.real(V[:, i])
-            v /= np.linalg.norm(v)
-            j = int(np.argmin(np.abs(lamw - li)))
-            w = np.real(W[:, j])
-            w /= np.linalg.norm(w)
-            basis = None
-            if np.linalg.norm(C @ v) <= tol * max(np.linalg.norm(C), 1.0):
-                basis = v
-            elif np.linalg.norm(w @ B) <= tol * max(np.linalg.norm(B), 1.0):
-                basis = w
-            if basis is None:
-                continue
-            Q = _complement(basis)
-            A, B, C = Q.T @ A @ Q, Q.T @ B, C @ Q
-            Q_all = Q_all @ Q
-            changed = True
-            break
+
+def _project_out(A, B, C, Q_all, X):
+    """Restrict to the orthogonal complement of the columns of ``X`` (given coordinates), one
+    Householder complement per basis vector, each vector first snapped to a coordinate."""
+    cur = [X[:, i] for i in range(X.shape[1])]
+    while cur:
+        v = _snap(cur.pop(0))
+        Q = _complement(v)
+        A, B, C = Q.T @ A @ Q, Q.T @ B, C @ Q
+        Q_all = Q_all @ Q
+        rest = []
+        for x in cur:  # re-expressed in the new coordinates, orthogonalised against what went
+            y = Q.T @ x
+            if np.linalg.norm(y) > 1e-8 * np.linalg.norm(x):
+                rest.append(y)
+        if rest:
+            rest = list(_orth_real(np.column_stack(rest)).T)
+        cur = rest
     return A, B, C, Q_all
 
 
-def remove_fixed_modes(L, tol: float = 1e-9):
-    """``L`` with its real :func:`fixed_modes` projected out (same input-output map).
+def project_fixed_modes(A, B, C, tol: float | None = None):
+    """``(A, B, C, Q)`` with the fixed modes projected out; ``Q`` the basis (``Q^T x`` the state).
+
+    The unobservable subspace (:func:`fixed_mode_structure`) is A-invariant and in ker C:
+    restricting to its orthogonal complement keeps every output. Then the uncontrollable but
+    observable part: its left vectors ``w`` (``w^T B = 0``, orthogonal to the first subspace)
+    span an A^T-invariant subspace whose complement holds ``B``: restricting to it keeps every
+    response from rest. Real and complex fixed modes alike (a complex pair as the real span of
+    its vectors). Each basis vector is removed with a Householder complement, snapped to the
+    coordinate vector it is to rounding first, so a state that is a fixed mode by itself is
+    deleted exactly and the others keep their coordinates (and names, in
+    :func:`powerassist.analysis.loops.remove_fixed_modes_named`).
+    """
+    A, B, C = (np.asarray(m, dtype=float) for m in (A, B, C))
+    Q_all = np.eye(A.shape[0])
+    if not A.shape[0]:
+        return A, B, C, Q_all
+    fs = fixed_mode_structure(A, B, C, tol)
+    A, B, C, Q_all = _project_out(A, B, C, Q_all, fs.unobservable)
+    if fs.uncontrollable.shape[1]:
+        A, B, C, Q_all = _project_out(A, B, C, Q_all, Q_all.T @ fs.uncontrollable)
+        # (the vectors lie in the kept complement; Q_all^T maps them to the current state)
+    return A, B, C, Q_all
+
+
+def remove_fixed_modes(L, tol: float | None = None):
+    """``L`` with its :func:`fixed_modes` projected out (same input-output map).
 
     See :func:`project_fixed_modes` for the projection.
     """

@@ -60,6 +60,76 @@ def test_remove_fixed_modes_keeps_the_response():
     np.testing.assert_allclose(st.frequency_response(R, w), st.frequency_response(L, w), rtol=1e-10)
 
 
+def _chain_loop(eps: float):
+    """A loop with fixed modes of every hard kind, in a rotated basis (no structural zeros).
+
+    States before the rotation: a plant p (z = 0.5, seen and driven), the door-angle-like
+    integrator theta+ = theta + p (z = 1, unseen), a three-sample delay chain of the input
+    that the output never sees (a Jordan block at z = 0: its computed eigenvalues spread to
+    ~u^(1/3) = 6e-6 and its eigenvectors are nearly parallel) and a slow mode s at z = 1 - 1e-6
+    (1e-6 from the integrator), seen with weight ``eps``.
+    """
+    A = np.zeros((6, 6))
+    B = np.zeros((6, 1))
+    C = np.zeros((1, 6))
+    A[0, 0], B[0, 0], C[0, 0] = 0.5, 1.0, 1.0
+    A[1, 1], A[1, 0] = 1.0, 1.0
+    A[2, 3], A[3, 4], B[4, 0] = 1.0, 1.0, 1.0
+    A[5, 5], A[5, 0], C[0, 5] = 1 - 1e-6, 1.0, eps
+    Q, _ = np.linalg.qr(np.random.default_rng(1).standard_normal((6, 6)))
+    return control.ss(Q.T @ A @ Q, Q.T @ B, C @ Q, [[0.0]], DT)
+
+
+@pytest.mark.parametrize(
+    ("eps", "n_fixed"),
+    [(0.0, 5), (1e-14, 5), (1e-9, 4), (1e-3, 4)],
+    ids=["slow-mode-unseen", "seen-below-resolution", "seen-weakly", "seen"],
+)
+def test_fixed_modes_of_a_delay_chain_beside_an_integrator(eps, n_fixed):
+    L = _chain_loop(eps)
+    A, B, C, _ = st._abcd(L)
+    fs = st.fixed_mode_structure(A, B, C)
+    z = np.sort_complex(fs.modes)
+    assert len(z) == n_fixed
+    # the delay chain's three (perturbed by rounding: |z| ~ u^(1/3)) and the integrator
+    assert np.all(np.abs(z[:3]) < 1e-4) and np.isclose(z[-1], 1.0, atol=1e-9)
+    # the gap the threshold sits in: an exactly fixed mode's PBH value is the SVD's own error
+    # (~n u = 1e-15; measured <= 3.4e-16), >= 100x below FIXED_MODE_TOL; the smallest value of
+    # a mode it calls movable is the weight eps = 1e-9 itself, scaled (measured 4.1e-10: 1500x
+    # above), or the plant's own (2.8e-7). A weight eps = 1e-14 is below the test's resolution:
+    # its PBH value is ~0.4 eps (measured 4.2e-15, 60x below the threshold), so it is fixed.
+    # (the eigenvector test this replaced, |C v| <= 1e-9 |C|, called the eps = 1e-9 mode fixed)
+    exact = eps == 0.0 or eps >= 1e-9
+    assert fs.largest_fixed <= st.FIXED_MODE_TOL / (100 if exact else 10)
+    assert fs.smallest_free >= 100 * st.FIXED_MODE_TOL
+    # removing them keeps the response: p, and s where it is seen
+    R = st.remove_fixed_modes(L)
+    assert R.nstates == 6 - n_fixed
+    w = np.logspace(-1, 3, 50)
+    # R is L in an orthonormal basis minus what the output cannot see: both evaluate the same
+    # response to ~n u cond(e^jwT I - A) (poles 0.5 and 1 - 1e-6: cond <= ~1e6 at 0.1 rad/s
+    # for the slow one): 1e-8 relative holds with ~100x to spare on any machine
+    np.testing.assert_allclose(st.frequency_response(R, w), st.frequency_response(L, w), rtol=1e-8)
+
+
+def test_high_friction_vdtg_closed_loop_drops_the_door_angle():
+    # fspac_stability --quick's second velocity of the high-friction door: the eigenvector test
+    # left the door angle's z = 1 (unseen by the closed loop) in the VD-TG closed loop here, on
+    # this machine, so vdtg_linearised_stable_all_high read False (spectral radius 1.0); the
+    # PBH test removes it with the margins of FIXED_MODE_TOL's note
+    from powerassist.analysis.fspac_analysis import _velocity_grid
+
+    p = HIGH_FRICTION.controller.vdtg
+    grid = _velocity_grid(p.v1, p.v3, 12)
+    lp = fspac_loop(HIGH_FRICTION, float(grid[np.searchsorted(grid, p.v1) + 1]))  # 0.01346 rad/s
+    assert st.spectral_radius(np.asarray(lp.closed_loop_vdtg.A)) < 1 - 1e-3  # measured 0.99613
+    A, B, C, _ = st._abcd(lp.L_full)
+    fs = st.fixed_mode_structure(A, B, C)
+    assert np.any(np.abs(fs.modes - 1.0) < 1e-9)  # the door angle, in L too
+    # measured: largest fixed 5.4e-17, smallest not fixed 8.0e-9
+    assert fs.largest_fixed <= st.FIXED_MODE_TOL / 10 and fs.smallest_free >= 10 * st.FIXED_MODE_TOL
+
+
 def test_margins_from_response():
     # L = b / (z (z - a)): z^2 - a z + K b = 0 reaches |z| = 1 (complex pair) at K b = 1
     a, b = 0.9, 0.05
