@@ -245,11 +245,11 @@ def _orth_real(X: np.ndarray) -> np.ndarray:
 def fixed_mode_structure(A, B, C, tol: float | None = None) -> FixedModeStructure:
     """The fixed modes of ``(A, B, C)`` by the PBH rank test, cluster by cluster (Kalman).
 
-    For each cluster of eigenvalues (:func:`_eigen_radii`, tested at its mean) the
-    unobservable and the left-uncontrollable generalised eigenspaces are found by SVD rank
-    decisions against ``tol`` (:data:`FIXED_MODE_TOL`, with its reasons) on the balanced,
-    normalised data; the cluster's fixed count is their dimensions' sum less the modes that are
-    both (the rank of the cosines between the two). One pass over the given matrices: no
+    For each cluster of eigenvalues (overlapping error discs, :data:`FIXED_MODE_CLUSTER`;
+    tested at its mean) the unobservable and the left-uncontrollable generalised eigenspaces
+    are found by SVD rank decisions against ``tol`` (:data:`FIXED_MODE_TOL`, with its reasons)
+    on the balanced, normalised data; the cluster's fixed count is their dimensions' sum less
+    the modes that are both (the rank of the cosines between the two). One pass over the given matrices: no
     eigenvector enters a decision, and nothing already removed perturbs the next test.
     """
     tol = FIXED_MODE_TOL if tol is None else float(tol)
