@@ -133,15 +133,46 @@ class ArmRun:
         """Plant states at time ``t`` (s), shape ``(N, 4)``."""
         return np.asarray(self.trajectory.value(t)).reshape(-1, 4)
 
+    def states_at(self, times) -> np.ndarray:
+        """Plant states at each of ``times`` (s), shape ``(len(times), N, 4)``.
+
+        :meth:`states` of every time in one call (the trajectory's ``vector_values``: the same
+        values as ``value(t)`` one by one).
+        """
+        times = np.asarray(times, dtype=float)
+        values = np.asarray(self.trajectory.vector_values(times))
+        return values.T.reshape(len(times), -1, 4)
+
+
+def time_chunks(n_times: int, n_arms: int, rows: int = 1 << 16):
+    """``(j0, j1)`` slices of ``range(n_times)`` with at most ``rows`` (time, arm) pairs each.
+
+    For evaluating a run's dense output vectorised over time without holding every
+    intermediate of a large ensemble at once (results do not depend on the chunks).
+    """
+    step = max(1, rows // max(n_arms, 1))
+    for j0 in range(0, n_times, step):
+        yield j0, min(n_times, j0 + step)
+
 
 def _arm_logger(diagram: Diagram, log, params: TwoLinkArmParameters, X_des: np.ndarray):
     """A Simulator monitor writing every step's signals of every arm to ``log`` (an McapLog)."""
     from pydrake.systems.framework import EventStatus
 
-    from powerassist.systems.arm.arm_kinematics import end_effector_force
+    from powerassist.systems.arm.arm_control import nonsingular_or_raise
+    from powerassist.systems.arm.arm_kinematics import (
+        SINGULAR_SIN_TOL,
+        check_lengths,
+        jacobian_entries,
+        solve_2x2_transpose,
+    )
 
     n = X_des.shape[0]
     has_act = diagram.HasOutputPort("muscle_activation")
+    names = ("state", "end_effector_position", "joint_torque", "actuator_torque")
+    ports = [diagram.GetOutputPort(name) for name in names]
+    act_port = diagram.GetOutputPort("muscle_activation") if has_act else None
+    l1, l2 = check_lengths(params.lengths)
     for k in range(n):
         log.channel(
             f"/arm{k}/joint",
@@ -164,24 +195,17 @@ def _arm_logger(diagram: Diagram, log, params: TwoLinkArmParameters, X_des: np.n
 
     def monitor(context):
         t = context.get_time()
-        x = diagram.GetOutputPort("state").Eval(context).reshape(n, 4)
-        X = diagram.GetOutputPort("end_effector_position").Eval(context).reshape(n, 2)
-        T = diagram.GetOutputPort("joint_torque").Eval(context).reshape(n, 2)
-        tau = diagram.GetOutputPort("actuator_torque").Eval(context).reshape(n, 3)
-        act = (
-            diagram.GetOutputPort("muscle_activation").Eval(context).reshape(n, 6)
-            if has_act
-            else None
+        x, X, T, tau = (
+            port.Eval(context).reshape(n, k) for port, k in zip(ports, (4, 2, 2, 3), strict=True)
         )
-        for name, v in (
-            ("state", x),
-            ("end_effector_position", X),
-            ("joint_torque", T),
-            ("actuator_torque", tau),
-        ):
+        act = act_port.Eval(context).reshape(n, 6) if has_act else None
+        for name, v in zip(names, (x, X, T, tau), strict=True):
             if not np.all(np.isfinite(v)):
                 return EventStatus.Failed(None, f"signal {name} is not finite at t = {t:.6g} s")
-        F = end_effector_force(T, x[:, Q], params.lengths)
+        # end_effector_force(T, x[:, Q], lengths) of the finite signals: its check, J^-T T
+        nonsingular_or_raise(x, params.lengths, "end_effector_force", SINGULAR_SIN_TOL)
+        a, b, c, d = jacobian_entries(x[:, 0], x[:, 1], l1, l2)
+        F = np.stack(solve_2x2_transpose(a, b, c, d, T[:, 0], T[:, 1]), axis=-1)
         for k in range(n):
             log.write(f"/arm{k}/joint", t, x[k])
             err = float(np.hypot(*(X_des[k] - X[k])))
@@ -318,10 +342,13 @@ def settling(run: ArmRun, dist: float, band: float = 0.02, dt: float = 1e-3):
     """
     dist, band, dt = positive([dist, band, dt], "settling: (dist [m], band, dt [s])", 3)
     n_t = int(np.floor((run.t_final + 0.5 * dt) / dt)) + 1
-    err = np.empty((run.desired_position.shape[0], n_t))
-    for j in range(n_t):
-        X = forward_kinematics(run.states(j * dt)[:, Q], run.params.lengths)
-        err[:, j] = np.hypot(*(run.desired_position - X).T)
+    n = run.desired_position.shape[0]
+    err = np.empty((n, n_t))
+    ts = np.arange(n_t) * dt  # j dt
+    for j0, j1 in time_chunks(n_t, n):
+        X = forward_kinematics(run.states_at(ts[j0:j1])[..., Q], run.params.lengths)
+        d = run.desired_position - X
+        err[:, j0:j1] = np.hypot(d[..., 0], d[..., 1]).T
     from powerassist.diagrams.arm_batch import settling_rows  # compiled settling_of_samples
 
     out = settling_rows(err, dt, band * dist)

@@ -26,7 +26,7 @@ import numpy as np
 from powerassist.core.progress import progress
 from powerassist.core.results import Check, Results
 from powerassist.core.study import Computed, RunOptions, Study, option
-from powerassist.diagrams.arm_closed_loop import make_arm_diagram, simulate_arms
+from powerassist.diagrams.arm_closed_loop import make_arm_diagram, simulate_arms, time_chunks
 from powerassist.systems.arm.arm_control import operational_space_pd, resolve_with_limit
 from powerassist.systems.arm.arm_controllers import PAPER_GAINS, desired_positions
 from powerassist.systems.arm.arm_dynamics import (
@@ -68,23 +68,28 @@ class InfnormConfig:
 
 
 def _signals(run, method, tau_max, mode, p, dt):
-    """Actuator torques and |acc| along a run, from the dense output (arms x time)."""
+    """Actuator torques and |acc| along a run, from the dense output (arms x time).
+
+    Vectorised over the evaluation times (in chunks): each time's values are those of the
+    functions applied to that time's states alone.
+    """
     ts = np.arange(0.0, run.t_final + 0.5 * dt, dt)
-    taus, accs, Xs = [], [], []
-    for t in ts:
-        x = run.states(t)
+    n = run.desired_position.shape[0]
+    taus, accs, Xs = np.empty((n, len(ts), 3)), np.empty((n, len(ts))), np.empty((n, len(ts), 2))
+    for j0, j1 in time_chunks(len(ts), n):
+        x = run.states_at(ts[j0:j1])  # (times, arms, 4)
         tau = resolve_with_limit(
             operational_space_pd(x, run.desired_position, p, *PAPER_GAINS), method, tau_max, mode
         )
-        q, qd = x[:, Q], x[:, QD]
+        q, qd = x[..., Q], x[..., QD]
         qdd = forward_dynamics(q, qd, tau @ TRANSMISSION.T, p)
-        acc = np.einsum("nij,nj->ni", jacobian(q, p.lengths), qdd) + jacobian_dot_qdot(
-            q, qd, p.lengths
-        )
-        taus.append(tau)
-        accs.append(np.hypot(acc[:, 0], acc[:, 1]))
-        Xs.append(forward_kinematics(q, p.lengths))
-    return ts, np.stack(taus, 1), np.stack(accs, 1), np.stack(Xs, 1)
+        J = jacobian(q, p.lengths).reshape(-1, 2, 2)
+        acc = np.einsum("nij,nj->ni", J, qdd.reshape(-1, 2)).reshape(qdd.shape)
+        acc = acc + jacobian_dot_qdot(q, qd, p.lengths)
+        taus[:, j0:j1] = tau.transpose(1, 0, 2)
+        accs[:, j0:j1] = np.hypot(acc[..., 0], acc[..., 1]).T
+        Xs[:, j0:j1] = forward_kinematics(q, p.lengths).transpose(1, 0, 2)
+    return ts, taus, accs, Xs
 
 
 def special_directions(q0, p: TwoLinkArmParameters, dist: float) -> tuple[np.ndarray, np.ndarray]:

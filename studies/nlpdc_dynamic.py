@@ -91,7 +91,7 @@ def _single(method, dist, duration, log=None, plant="native"):
         make_arm_diagram(method, 1, plant=make_plant("arm", plant)), q0, Xd, duration, 1e-8, log=log
     )
     ts = np.arange(0.0, duration + 5e-4, 1e-3)
-    X = np.array([forward_kinematics(run.states(t)[:, Q], run.params.lengths)[0] for t in ts])
+    X = forward_kinematics(run.states_at(ts)[:, 0, Q], run.params.lengths)
     return run, ts, X, Xd[0]
 
 

@@ -20,6 +20,7 @@ from powerassist.systems.arm.arm_dynamics import (
     mass_matrix_entries,
 )
 from powerassist.systems.arm.arm_kinematics import (
+    MAX_JOINT_ANGLE,
     NEAR_SINGULAR_SIN_TOL,
     check_nonsingular,
     end_effector_force,
@@ -134,28 +135,68 @@ def resolve_with_limit(T, method: str, tau_max: float, mode: str) -> np.ndarray:
     tau = resolver(T, w)
     if mode == "none":
         return tau
-    tau_max = np.asarray(tau_max, dtype=float)
+    if mode not in ("loop", "exact"):
+        raise ValueError(
+            f"resolve_with_limit: mode must be 'none', 'loop' or 'exact'; got {mode!r}"
+        )
+    return limit_torques(tau, np.asarray(tau_max, dtype=float), mode)
+
+
+def limit_torques(tau, tau_max: np.ndarray, mode: str) -> np.ndarray:
+    """The limit of :func:`resolve_with_limit` (``mode`` ``"loop"`` or ``"exact"``) on resolved ``tau``.
+
+    ``tau`` (..., 3) float or AutoDiffXd, ``tau_max`` a float array (Nm) broadcasting with
+    ``tau[..., 0]``.
+    """
+    tv = tau if tau.dtype != object else values_of(tau)
     if mode == "exact":
         # float or AutoDiffXd: the largest |tau_i| (by value) carries the derivative
-        k = np.argmax(np.abs(values_of(tau)), axis=-1)
+        k = np.argmax(np.abs(tv), axis=-1)
         peak = np.abs(np.take_along_axis(tau, k[..., None], axis=-1)[..., 0])
-        peak_v = values_of(peak)
+        peak_v = peak if peak.dtype != object else values_of(peak)
         s = np.where(tau_max < peak_v, tau_max / np.where(peak_v > 0, peak, 1.0), 1.0)
-    elif mode == "loop":
+    else:
         # smallest j with peak (1 - 0.001 j) <= tau_max (the loop tests the resolved torques);
         # j is a step count, piecewise constant in T
-        peak = np.max(np.abs(values_of(tau)), axis=-1)
+        peak = np.max(np.abs(tv), axis=-1)
         j = np.where(
             peak > tau_max,
             np.ceil((1.0 - tau_max / np.maximum(peak, 1e-300)) / SCALING_STEP - 1e-9),
             0.0,
         )
         s = np.maximum(1.0 - SCALING_STEP * j, 0.0)
-    else:
-        raise ValueError(
-            f"resolve_with_limit: mode must be 'none', 'loop' or 'exact'; got {mode!r}"
-        )
     return tau * s[..., None]
+
+
+def limit_torques_one(t1, t2, t3, tau_max: float, mode: str):
+    """:func:`limit_torques` of one arm's float torques: ``(tau1, tau2, tau3)``, the same operations."""
+    if mode == "none":
+        return t1, t2, t3
+    peak = max(abs(t1), abs(t2), abs(t3))  # the largest |tau_i|: argmax then abs in limit_torques
+    if mode == "exact":
+        s = tau_max / peak if tau_max < peak else 1.0
+    else:
+        j = (
+            np.ceil((1.0 - tau_max / max(peak, 1e-300)) / SCALING_STEP - 1e-9)
+            if peak > tau_max
+            else 0.0
+        )
+        s = max(1.0 - SCALING_STEP * j, 0.0)
+    return t1 * s, t2 * s, t3 * s
+
+
+def nonsingular_or_raise(x, lengths, where: str, tol: float) -> None:
+    """:func:`~powerassist.systems.arm.arm_kinematics.check_nonsingular` of ``x[..., Q]`` for finite
+    float states ``x`` (..., 4) that need no conversion: the same tests, its error when one fails."""
+    q = x[..., Q]
+    if (np.abs(q) > MAX_JOINT_ANGLE).any() or (np.abs(np.sin(q[..., 1])) < tol).any():
+        check_nonsingular(q, lengths, where=where, tol=tol)
+
+
+def nonsingular_one_or_raise(q1: float, q2: float, lengths, where: str, tol: float) -> None:
+    """:func:`nonsingular_or_raise` of one arm's float joint angles (rad)."""
+    if abs(q1) > MAX_JOINT_ANGLE or abs(q2) > MAX_JOINT_ANGLE or abs(np.sin(q2)) < tol:
+        check_nonsingular(np.array([q1, q2]), lengths, where=where, tol=tol)
 
 
 def max_force_activations(

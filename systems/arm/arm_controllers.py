@@ -8,8 +8,14 @@ from pydrake.systems.framework import LeafSystem_
 
 from powerassist.core.validation import as_array, positive
 from powerassist.systems.arm.arm_control import (
+    SINGULAR_MARGIN,
+    limit_torques,
+    limit_torques_one,
     max_force_activations,
+    nonsingular_one_or_raise,
+    nonsingular_or_raise,
     operational_space_pd,
+    operational_space_torque,
     resolve_with_limit,
 )
 from powerassist.systems.arm.arm_dynamics import TwoLinkArmParameters
@@ -96,6 +102,15 @@ def OperationalSpacePdController_(T):
             self._xd = self.DeclareVectorInputPort("desired_position", 2 * self._n)
             self.DeclareVectorOutputPort("actuator_torque", 3 * self._n, self._calc_tau)
             self.DeclareVectorOutputPort("desired_joint_torque", 2 * self._n, self._calc_T)
+            # the float path: constants of eq. (17) and of the resolver computed once, inputs
+            # already checked finite by eval_input (the same operations as the functions)
+            self._float = T is float
+            self._l2 = float(self._p.lengths[1])
+            self._dyn = self._p.dynamics_constants()
+            self._resolve, self._resolve_one = resolver_method(
+                method, "OperationalSpacePdController", arm_controller="operational_space"
+            ).prepared((1.0, 1.0, 1.0))
+            self._tau_max_one = float(self._tau_max[0])
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(
@@ -113,13 +128,48 @@ def OperationalSpacePdController_(T):
             x = eval_input(self, self._x, context).reshape(self._n, 4)
             Xd = eval_input(self, self._xd, context).reshape(self._n, 2)
             with errors_named(self, context, "computing eq. (17)"):
-                return operational_space_pd(x, Xd, self._p, self._P, self._D)
+                if not self._float:
+                    return operational_space_pd(x, Xd, self._p, self._P, self._D)
+                # operational_space_pd of checked float inputs
+                nonsingular_or_raise(
+                    x, self._p.lengths, "operational-space controller", SINGULAR_MARGIN
+                )
+                T1, T2, *_ = operational_space_torque(
+                    x[:, 0], x[:, 1], x[:, 2], x[:, 3], Xd[:, 0], Xd[:, 1],
+                    self._l2, self._dyn, self._P, self._D,
+                )  # fmt: skip
+                out = np.empty((self._n, 2))
+                out[:, 0], out[:, 1] = T1, T2
+                return out
+
+        def _T_one(self, context):
+            """``(T1, T2)`` of one float arm: :meth:`_T` on scalars, the same operations."""
+            q1, q2, w1, w2 = eval_input(self, self._x, context).tolist()
+            xd0, xd1 = eval_input(self, self._xd, context).tolist()
+            with errors_named(self, context, "computing eq. (17)"):
+                nonsingular_one_or_raise(
+                    q1, q2, self._p.lengths, "operational-space controller", SINGULAR_MARGIN
+                )
+                return operational_space_torque(
+                    q1, q2, w1, w2, xd0, xd1, self._l2, self._dyn, self._P, self._D
+                )[:2]
 
         def _calc_T(self, context, output):
             output.SetFromVector(self._T(context).ravel())
 
         def _calc_tau(self, context, output):
-            tau = resolve_with_limit(self._T(context), self._method, self._tau_max, self._mode)
+            if self._float and self._n == 1:
+                tau = limit_torques_one(
+                    *self._resolve_one(*self._T_one(context)), self._tau_max_one, self._mode
+                )
+                output.SetFromVector(np.array(tau))
+                return
+            if not self._float:
+                tau = resolve_with_limit(self._T(context), self._method, self._tau_max, self._mode)
+            else:
+                tau = self._resolve(self._T(context))
+                if self._mode != "none":
+                    tau = limit_torques(tau, self._tau_max, self._mode)
             output.SetFromVector(tau.ravel())
 
     return Impl
@@ -170,6 +220,13 @@ def MaxForceArmController_(T):
             self._n = check_num_arms(num_arms, "MaxForceArmController")
             self._x = self.DeclareVectorInputPort("state", 4 * self._n)
             self._xd = self.DeclareVectorInputPort("desired_position", 2 * self._n)
+            self._packed = None
+            if T is float:  # the compiled kernels' method code and constants, packed once
+                from powerassist.systems.arm import arm_jit
+
+                self._code = arm_jit.method_code(method, "MaxForceArmController")
+                self._packed = arm_jit.pack(self._p, (self._P, self._D), self._limits, 0.0)
+                self._activations = arm_jit.max_force_activations_packed
             self.DeclareVectorOutputPort(
                 "muscle_activation",
                 6 * self._n,
@@ -196,9 +253,15 @@ def MaxForceArmController_(T):
             x = eval_input(self, self._x, context).reshape(self._n, 4)
             Xd = eval_input(self, self._xd, context).reshape(self._n, 2)
             with errors_named(self, context, f"computing the {self._method} activations"):
-                return max_force_activations(
-                    x, Xd, self._p, self._P, self._D, self._method, self._limits
+                if self._packed is None:
+                    return max_force_activations(
+                        x, Xd, self._p, self._P, self._D, self._method, self._limits
+                    )
+                # max_force_activations of checked float inputs, with the constants packed once
+                nonsingular_or_raise(
+                    x, self._p.lengths, f"{self._method} arm controller", SINGULAR_MARGIN
                 )
+                return self._activations(self._code, x, Xd, *self._packed)
 
     return Impl
 

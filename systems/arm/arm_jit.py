@@ -238,7 +238,14 @@ def max_force_activations(method: str, x, X_des, params, gains, limits):
     No validation here (the callers check configurations and shapes).
     """
     m = method_code(method, "max_force_activations")
-    par, Tv, V = pack(params, gains, limits, 0.0)
+    return max_force_activations_packed(m, x, X_des, *pack(params, gains, limits, 0.0))
+
+
+def max_force_activations_packed(m: int, x, X_des, par, Tv, V):
+    """:func:`max_force_activations` with the method's code ``m`` and ``pack(...)`` given.
+
+    For a caller that evaluates many times with the same constants (the controller packs once).
+    """
     x = np.ascontiguousarray(x, dtype=float)
     X_des = np.ascontiguousarray(X_des, dtype=float)
     act = np.empty((len(x), 6))

@@ -256,10 +256,18 @@ def inverse_kinematics(X, lengths=(1.0, 1.0), elbow: float = 1.0):
     if elbow not in (1, -1):
         raise ValueError(f"inverse_kinematics: elbow must be +1 or -1; got {elbow!r}")
     l1, l2 = check_lengths(lengths)
-    x, y = X[..., 0], X[..., 1]
+    return np.stack(inverse_kinematics_entries(X, X[..., 0], X[..., 1], l1, l2, elbow), -1)
+
+
+def inverse_kinematics_entries(X, x, y, l1, l2, elbow):
+    """Kernel of :func:`inverse_kinematics`: ``(theta1, theta2)`` (rad) of checked inputs.
+
+    ``(x, y)`` the target ``X`` (m; ``X`` only names it in the error), ``l1, l2`` checked
+    lengths (m), ``elbow`` +1 or -1. ``ValueError`` if the target is outside the workspace.
+    """
     c2 = (x * x + y * y - l1 * l1 - l2 * l2) / (2 * l1 * l2)
     if np.any(np.abs(c2) > 1):
         raise ValueError(f"inverse_kinematics: target {X} is outside the workspace")
     t2 = elbow * np.arccos(c2)
     t1 = np.arctan2(y, x) - np.arctan2(l2 * np.sin(t2), l1 + l2 * np.cos(t2))
-    return np.stack([t1, t2], -1)
+    return t1, t2

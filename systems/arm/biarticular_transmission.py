@@ -37,8 +37,9 @@ def BiarticularTransmission_(T):
 
         def _calc(self, context, output):
             tau = eval_input(self, self._tau, context).reshape(self._n, 3)
-            T1, T2 = actuator_to_joint_torque_entries(tau[:, 0], tau[:, 1], tau[:, 2])
-            output.SetFromVector(np.column_stack([T1, T2]).ravel())
+            out = np.empty((self._n, 2), dtype=tau.dtype)
+            out[:, 0], out[:, 1] = actuator_to_joint_torque_entries(tau[:, 0], tau[:, 1], tau[:, 2])
+            output.SetFromVector(out.ravel())
 
     return Impl
 

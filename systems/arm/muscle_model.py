@@ -12,6 +12,7 @@ from powerassist.systems.ports import SystemTemplate, eval_input
 from powerassist.systems.redundancy.resolution import (
     MuscleLimits,
     activations_to_torques,
+    actuator_torque_entries,
     saturate_activation,
 )
 
@@ -40,6 +41,7 @@ def MuscleModel_(T):
             self._n = check_num_arms(num_arms, "MuscleModel")
             self._upper = np.tile(np.ravel(np.column_stack([limits.e, limits.f])), (self._n, 1))
             self._act = self.DeclareVectorInputPort("muscle_activation", 6 * self._n)
+            self._float = T is float
             self.DeclareVectorOutputPort("actuator_torque", 3 * self._n, self._calc)
             self.DeclareVectorOutputPort("saturated", self._n, self._calc_sat)
 
@@ -51,6 +53,13 @@ def MuscleModel_(T):
 
         def _calc(self, context, output):
             a = saturate_activation(self._activations(context), self._upper)
+            if self._float:  # activations_to_torques of the checked, clipped float activations
+                tau = np.empty((self._n, 3))
+                tau[:, 0], tau[:, 1], tau[:, 2] = actuator_torque_entries(
+                    *(a[:, i] for i in range(6)), self._limits.moment_arm
+                )
+                output.SetFromVector(tau.ravel())
+                return
             output.SetFromVector(activations_to_torques(a, self._limits.moment_arm).ravel())
 
         def _calc_sat(self, context, output):

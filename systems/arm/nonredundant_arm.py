@@ -7,8 +7,10 @@ from pydrake.systems.framework import LeafSystem
 
 from powerassist.core.validation import as_array, positive
 from powerassist.systems.arm.arm_kinematics import (
+    check_lengths,
     inverse_kinematics,
-    jacobian,
+    inverse_kinematics_entries,
+    jacobian_entries,
     joint_torque_direction,
 )
 from powerassist.systems.ports import eval_input
@@ -74,6 +76,7 @@ class NonRedundantSaturation(LeafSystem):
         super().__init__()
         saturate(np.zeros(2), configuration, tau_max)  # validates the configuration
         self._cfg, self._lim = configuration, tuple(float(v) for v in tau_max)
+        self._m = positive(self._lim, "saturate: tau_max (two actuator limits) [Nm]", 2)
         self._T = self.DeclareVectorInputPort("desired_joint_torque", 2)
         self.DeclareVectorOutputPort(
             "actuator_torque", 2, lambda c, o: o.SetFromVector(self._sat(c)[0])
@@ -83,12 +86,25 @@ class NonRedundantSaturation(LeafSystem):
         )
 
     def _sat(self, context):
-        return saturate(eval_input(self, self._T, context), self._cfg, self._lim)
+        # saturate() of the checked input, its limits checked once; the clips on floats
+        # (min/max of finite values: np.clip's results)
+        T1, T2 = eval_input(self, self._T, context).tolist()
+        m_a, m_b = self._m
+        if self._cfg == "mono-mono":
+            tau = np.array([min(max(T1, -m_a), m_a), min(max(T2, -m_b), m_b)])
+            return tau, tau
+        t3 = min(max(T2, -m_b), m_b)
+        t1 = min(max(T1 - t3, -m_a), m_a)
+        return np.array([t1, t3]), np.array([t1 + t3, t3])
 
 
 def cubic_path(t, x0, xf, tf):
     """Thesis eq. (E.13): position, velocity and acceleration along x (m, m/s, m/s^2)."""
-    tf = positive([tf], "cubic_path: tf [s]", 1)[0]
+    return cubic_path_entries(t, x0, xf, positive([tf], "cubic_path: tf [s]", 1)[0])
+
+
+def cubic_path_entries(t, x0, xf, tf):
+    """Kernel of :func:`cubic_path` for a checked duration ``tf`` (s, > 0)."""
     t = np.clip(t, 0.0, tf)
     d = xf - x0
     return (
@@ -121,14 +137,20 @@ class CartesianCubicPathSource(LeafSystem):
         super().__init__()
         self._args = (x0, xf, tf)
         self._lengths, self._elbow = tuple(lengths), elbow
+        if elbow not in (1, -1):
+            raise ValueError(f"inverse_kinematics: elbow must be +1 or -1; got {elbow!r}")
+        # checked once: what cubic_path, inverse_kinematics and jacobian check at every call
+        self._checked = (x0, xf, positive([tf], "cubic_path: tf [s]", 1)[0])
+        self._l1, self._l2 = check_lengths(lengths)
         self.DeclareVectorOutputPort("desired_state", 4, self._calc)
 
     def _calc(self, context, output):
-        x, xd, _ = cubic_path(context.get_time(), *self._args)
-        q = inverse_kinematics(np.array([x, 0.0]), self._lengths, self._elbow)
-        J = jacobian(q, self._lengths)
-        qd = np.linalg.solve(J, [xd, 0.0])
-        output.SetFromVector(np.r_[q, qd])
+        x, xd, _ = cubic_path_entries(context.get_time(), *self._checked)
+        X = np.array([x, 0.0])  # inverse_kinematics, jacobian and solve as before, unchecked
+        q1, q2 = inverse_kinematics_entries(X, X[0], X[1], self._l1, self._l2, self._elbow)
+        a, b, c, d = jacobian_entries(q1, q2, self._l1, self._l2)
+        qd = np.linalg.solve(np.array([[a, b], [c, d]]), [xd, 0.0])
+        output.SetFromVector(np.array([q1, q2, qd[0], qd[1]]))
 
 
 class TipForceDisturbance(LeafSystem):
@@ -148,13 +170,15 @@ class TipForceDisturbance(LeafSystem):
             raise ValueError(f"TipForceDisturbance: t_on {t_on} s must be <= t_off {t_off} s")
         self._t = (float(t_on), float(t_off))
         self._lengths = tuple(lengths)
+        self._l1, self._l2 = check_lengths(lengths)
         self._x = self.DeclareVectorInputPort("state", 4)
         self.DeclareVectorOutputPort("joint_torque", 2, self._calc)
 
     def _calc(self, context, output):
         t = context.get_time()
         if self._t[0] <= t < self._t[1]:
-            q = eval_input(self, self._x, context)[:2]
-            output.SetFromVector(jacobian(q, self._lengths).T @ self._F)
+            q1, q2 = eval_input(self, self._x, context)[:2].tolist()
+            a, b, c, d = jacobian_entries(q1, q2, self._l1, self._l2)  # jacobian(q), unchecked
+            output.SetFromVector(np.array([[a, b], [c, d]]).T @ self._F)
         else:
             output.SetFromVector(np.zeros(2))

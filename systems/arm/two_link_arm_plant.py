@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from math import isfinite
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, LeafSystem_
@@ -67,6 +69,8 @@ def TwoLinkArmPlant_(T):
             self.DeclareVectorOutputPort(
                 "end_effector_velocity", 2 * n, self._calc_velocity, prerequisites_of_calc=ticket
             )
+            self._float = T is float
+            self._dyn = self._p.dynamics_constants()
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._p, other._n, converter=converter)
@@ -111,6 +115,23 @@ def TwoLinkArmPlant_(T):
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = self.arm_states(context)
             Tq = eval_input(self, self._torque, context).reshape(self._n, 2)
+            if self._float and self._n == 1:
+                # one float arm: the same kernel on Python floats, its constants computed once
+                q1, q2, w1, w2 = x[0].tolist()
+                if isfinite(q1) and isfinite(q2) and isfinite(w1) and isfinite(w2):
+                    T1, T2 = Tq[0].tolist()
+                    a1, a2 = joint_accelerations(q2, w1, w2, T1, T2, self._dyn)
+                    derivatives.get_mutable_vector().SetFromVector(np.array([w1, w2, a1, a2]))
+                    return
+            elif self._float and np.isfinite(x).all():
+                # float arms: the same kernel, its constants computed once
+                xdot = np.empty((self._n, 4))
+                xdot[:, :2] = x[:, 2:]
+                xdot[:, 2], xdot[:, 3] = joint_accelerations(
+                    x[:, 1], x[:, 2], x[:, 3], Tq[:, 0], Tq[:, 1], self._dyn
+                )
+                derivatives.get_mutable_vector().SetFromVector(xdot.ravel())
+                return
             finite = np.all(np.isfinite(values_of(x)), axis=1)
             if not finite.all():
                 k = int(np.argmax(~finite))
@@ -119,9 +140,7 @@ def TwoLinkArmPlant_(T):
                     f"TwoLinkArmPlant: state of arm {k} is not finite at t = {t:.6g} s: "
                     f"{values_of(x[k])}"
                 )
-            a1, a2 = joint_accelerations(
-                x[:, 1], x[:, 2], x[:, 3], Tq[:, 0], Tq[:, 1], self._p.dynamics_constants()
-            )
+            a1, a2 = joint_accelerations(x[:, 1], x[:, 2], x[:, 3], Tq[:, 0], Tq[:, 1], self._dyn)
             xdot = np.column_stack([x[:, 2], x[:, 3], a1, a2])
             derivatives.get_mutable_vector().SetFromVector(xdot.ravel())
 

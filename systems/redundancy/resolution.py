@@ -29,7 +29,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linprog
 
 from powerassist.core.validation import as_array, positive, values_of
 from powerassist.systems.arm.arm_kinematics import (
@@ -43,6 +42,7 @@ from powerassist.systems.arm.arm_kinematics import (
     joint_torque_direction,
     solve_2x2_transpose,
 )
+from powerassist.systems.redundancy.highs_lp import HighsLp
 
 #: Order of the muscle activation vector.
 MUSCLES = ("e1", "f1", "e2", "f2", "e3", "f3")
@@ -72,7 +72,6 @@ _VERTEX_SIGNS = np.array(
         [-1, -1, -1],  # Z
     ]
 )
-
 
 
 # --------------------------------------------------------------------------------------------
@@ -281,6 +280,27 @@ def _joint_torque(T) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 # 2-norm (pseudo-inverse), eqs. (5.21)-(5.24), appendix A
 # --------------------------------------------------------------------------------------------
+def two_norm_weights(tau_max) -> tuple:
+    """``(m1, m2, m3, den)`` of eqs. (5.22)-(5.24) for checked limits ``tau_max`` (Nm, (3,)).
+
+    Only the ratios of the weights matter: they are scaled to max 1 so that squaring neither
+    overflows (limits above ~1e77 Nm) nor underflows (below ~1e-82 Nm).
+    """
+    m1, m2, m3 = (tau_max / np.max(tau_max)) ** 2
+    return m1, m2, m3, m1 * m2 + m1 * m3 + m2 * m3
+
+
+def two_norm_entries(T1, T2, m1, m2, m3, den):
+    """Kernel of eqs. (5.22)-(5.24): ``(tau1, tau2, tau3)`` (Nm) from :func:`two_norm_weights`.
+
+    Scalars or arrays elementwise, float or AutoDiffXd.
+    """
+    tau1 = ((T1 - T2) * m1 * m3 + T1 * m1 * m2) / den
+    tau2 = (T2 * m1 * m2 + (T2 - T1) * m2 * m3) / den
+    tau3 = (T1 * m2 * m3 + T2 * m1 * m3) / den
+    return tau1, tau2, tau3
+
+
 def two_norm_torques(joint_torque, tau_max=(1.0, 1.0, 1.0)) -> np.ndarray:
     """Weighted minimum-2-norm actuator torques, eqs. (5.22)-(5.24).
 
@@ -300,26 +320,63 @@ def two_norm_torques(joint_torque, tau_max=(1.0, 1.0, 1.0)) -> np.ndarray:
         Actuator torques ``(tau1, tau2, tau3)`` in Nm.
     """
     T = _joint_torque(joint_torque)
-    m = _tau_max(tau_max)
-    # only the ratios of the weights matter: scale them to max 1 so that squaring neither
-    # overflows (limits above ~1e77 Nm) nor underflows (below ~1e-82 Nm)
-    m1, m2, m3 = (m / np.max(m)) ** 2
-    T1, T2 = T[..., 0], T[..., 1]
-    den = m1 * m2 + m1 * m3 + m2 * m3
-    tau1 = ((T1 - T2) * m1 * m3 + T1 * m1 * m2) / den
-    tau2 = (T2 * m1 * m2 + (T2 - T1) * m2 * m3) / den
-    tau3 = (T1 * m2 * m3 + T2 * m1 * m3) / den
-    return np.stack([tau1, tau2, tau3], axis=-1)
+    w = two_norm_weights(_tau_max(tau_max))
+    return np.stack(two_norm_entries(T[..., 0], T[..., 1], *w), axis=-1)
 
 
 # --------------------------------------------------------------------------------------------
 # Infinity norm, eqs. (5.40)-(5.49), appendix B
 # --------------------------------------------------------------------------------------------
+def infinity_norm_weights(tau_max) -> tuple:
+    """``((m1, m2, m3), (c1, c2, c3))`` for checked limits ``tau_max`` (Nm, (3,)).
+
+    The limits scaled to max 1 (only the ratios matter; sums of huge limits cannot overflow)
+    and the constants of eqs. (5.41)-(5.43).
+    """
+    m1, m2, m3 = tau_max / np.max(tau_max)
+    c = (m3 - m1) / (m3 + m2), (m3 + m2) / (m3 + m1), (m3 - m2) / (m3 + m1)
+    return (m1, m2, m3), tuple(float(v) for v in values_of(c))  # the cases use values
+
+
 def infinity_norm_coefficients(tau_max=(1.0, 1.0, 1.0)) -> tuple[float, float, float]:
     """The constants ``c1, c2, c3`` of eqs. (5.41)-(5.43)."""
-    m = _tau_max(tau_max)
-    m1, m2, m3 = m / np.max(m)  # only the ratios matter
-    return (m3 - m1) / (m3 + m2), (m3 + m2) / (m3 + m1), (m3 - m2) / (m3 + m1)
+    return infinity_norm_weights(_tau_max(tau_max))[1]
+
+
+def infinity_norm_case_flags(T1, T2, c1, c2, c3):
+    """Kernel of eqs. (5.47)-(5.48): ``(case1, case2)`` for the values of ``T`` (Nm).
+
+    Non-strict comparisons (ERRATA 5): the strict ones of the thesis leave rays uncovered; the
+    three pieces are continuous, so either choice on a boundary gives the same torques. Case 3
+    is where neither holds. Scalars or arrays elementwise.
+    """
+    case1 = ((T1 <= c1 * T2) & (T2 >= c3 * T1)) | ((T1 >= c1 * T2) & (T2 <= c3 * T1))
+    case2 = ((T1 >= c1 * T2) & (T2 >= c2 * T1)) | ((T1 <= c1 * T2) & (T2 <= c2 * T1))
+    return case1, case2
+
+
+def infinity_norm_candidates(T1, T2, m1, m2, m3):
+    """Kernel of (5.44)-(5.46): the three cases' ``(tau1, tau2, tau3)`` (Nm).
+
+    Case 1 of ``tau2`` uses the denominator ``tau1^m + tau2^m`` (ERRATA 3, appendix (B.2)).
+    Scalars or arrays elementwise, float or AutoDiffXd.
+    """
+    # (B.2): tau1/m1 = -tau2/m2;  (B.3): tau2/m2 = tau3/m3;  (B.4): tau1/m1 = tau3/m3
+    return (
+        ((T1 - T2) * m1 / (m1 + m2), (T2 - T1) * m2 / (m1 + m2), (T1 * m2 + T2 * m1) / (m1 + m2)),
+        (T1 - T2 * m3 / (m2 + m3), T2 * m2 / (m2 + m3), T2 * m3 / (m2 + m3)),
+        (T1 * m1 / (m1 + m3), T2 - T1 * m3 / (m1 + m3), T1 * m3 / (m1 + m3)),
+    )
+
+
+def infinity_norm_entry(T1, T2, m, c):
+    """:func:`infinity_norm_torques` of one float ``(T1, T2)`` (Nm): ``(tau1, tau2, tau3)``.
+
+    ``(m, c)`` from :func:`infinity_norm_weights`; the same expressions, branching instead of
+    selecting.
+    """
+    case1, case2 = infinity_norm_case_flags(T1, T2, *c)
+    return infinity_norm_candidates(T1, T2, *m)[0 if case1 else 1 if case2 else 2]
 
 
 def infinity_norm_cases(joint_torque, tau_max=(1.0, 1.0, 1.0)) -> np.ndarray:
@@ -329,18 +386,28 @@ def infinity_norm_cases(joint_torque, tau_max=(1.0, 1.0, 1.0)) -> np.ndarray:
     three pieces are continuous, so either choice on a boundary gives the same torques.
     """
     T = values_of(_joint_torque(joint_torque))
-    c1, c2, c3 = (float(c) for c in values_of(infinity_norm_coefficients(tau_max)))
-    T1, T2 = T[..., 0], T[..., 1]
-    case1 = ((T1 <= c1 * T2) & (T2 >= c3 * T1)) | ((T1 >= c1 * T2) & (T2 <= c3 * T1))
-    case2 = ((T1 >= c1 * T2) & (T2 >= c2 * T1)) | ((T1 <= c1 * T2) & (T2 <= c2 * T1))
+    case1, case2 = infinity_norm_case_flags(
+        T[..., 0], T[..., 1], *infinity_norm_coefficients(tau_max)
+    )
     return np.where(case1, 1, np.where(case2, 2, 3))
+
+
+def infinity_norm_resolve(T, m, c) -> np.ndarray:
+    """:func:`infinity_norm_torques` of checked ``T`` (..., 2) with ``(m, c)`` of
+    :func:`infinity_norm_weights` (float or AutoDiffXd; the case from the values)."""
+    Tv = T if T.dtype != object else values_of(T)
+    case1, case2 = infinity_norm_case_flags(Tv[..., 0], Tv[..., 1], *c)
+    cand = infinity_norm_candidates(T[..., 0], T[..., 1], *m)
+    out = [np.where(case1, cand[0][i], np.where(case2, cand[1][i], cand[2][i])) for i in range(3)]
+    return np.stack(out, axis=-1)
 
 
 def infinity_norm_torques(joint_torque, tau_max=(1.0, 1.0, 1.0)) -> np.ndarray:
     """Weighted minimum-infinity-norm actuator torques, closed form (5.44)-(5.46).
 
     Minimises ``max_i |tau_i| / tau_i^m`` subject to ``T = A tau`` (eq. (5.40)). Case 1 of
-    ``tau2`` uses the denominator ``tau1^m + tau2^m`` (ERRATA 3, appendix (B.2)).
+    ``tau2`` uses the denominator ``tau1^m + tau2^m`` (ERRATA 3, appendix (B.2)); the case is
+    :func:`infinity_norm_cases`.
 
     Parameters
     ----------
@@ -354,22 +421,26 @@ def infinity_norm_torques(joint_torque, tau_max=(1.0, 1.0, 1.0)) -> np.ndarray:
     numpy.ndarray, shape (..., 3)
         Actuator torques in Nm.
     """
-    T = _joint_torque(joint_torque)
-    m = _tau_max(tau_max)
-    m1, m2, m3 = m / np.max(m)  # only the ratios matter; sums of huge limits cannot overflow
-    case = infinity_norm_cases(T, tau_max)
-    T1, T2 = T[..., 0], T[..., 1]
-    # (B.2): tau1/m1 = -tau2/m2;  (B.3): tau2/m2 = tau3/m3;  (B.4): tau1/m1 = tau3/m3
-    cand = [
-        ((T1 - T2) * m1 / (m1 + m2), (T2 - T1) * m2 / (m1 + m2), (T1 * m2 + T2 * m1) / (m1 + m2)),
-        (T1 - T2 * m3 / (m2 + m3), T2 * m2 / (m2 + m3), T2 * m3 / (m2 + m3)),
-        (T1 * m1 / (m1 + m3), T2 - T1 * m3 / (m1 + m3), T1 * m3 / (m1 + m3)),
-    ]
-    out = [
-        np.where(case == 1, cand[0][i], np.where(case == 2, cand[1][i], cand[2][i]))
-        for i in range(3)
-    ]
-    return np.stack(out, axis=-1)
+    return infinity_norm_resolve(
+        _joint_torque(joint_torque), *infinity_norm_weights(_tau_max(tau_max))
+    )
+
+
+def _two_norm_prepared(tau_max):
+    w = two_norm_weights(_tau_max(tau_max))
+
+    def resolve(T):
+        return np.stack(two_norm_entries(T[..., 0], T[..., 1], *w), axis=-1)
+
+    return resolve, lambda T1, T2: two_norm_entries(T1, T2, *w)
+
+
+def _infinity_norm_prepared(tau_max):
+    m, c = infinity_norm_weights(_tau_max(tau_max))
+    return (
+        lambda T: infinity_norm_resolve(T, m, c),
+        lambda T1, T2: infinity_norm_entry(T1, T2, m, c),
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -742,15 +813,14 @@ def lp_max_force(theta_f, q, limits: MuscleLimits, lengths=(1.0, 1.0)):
     tau = np.empty((len(bf), 3))
     bounds = [*zip(limits.torque_lower, limits.torque_upper, strict=True), (0.0, None)]
     c = np.array([0.0, 0.0, 0.0, -1.0])
+    lp = HighsLp(c, bounds, _HIGHS_OPTIONS)  # linprog(method="highs"), set up once
     for n, bn in enumerate(bf):
         A_eq = np.hstack([TRANSMISSION, -bn[:, None]])
-        res = linprog(
-            c, A_eq=A_eq, b_eq=np.zeros(2), bounds=bounds, method="highs", options=_HIGHS_OPTIONS
-        )
-        if res.status != 0:
-            raise RuntimeError(f"LP (5.39) failed for direction b = {bn}: {res.message}")
-        tau[n] = res.x[:3]
-        F[n] = res.x[3]
+        status, x, message = lp.solve(A_eq, np.zeros(2))
+        if status != 0:
+            raise RuntimeError(f"LP (5.39) failed for direction b = {bn}: {message}")
+        tau[n] = x[:3]
+        F[n] = x[3]
     return F.reshape(shape), tau.reshape((*shape, 3))
 
 
@@ -769,24 +839,16 @@ def lp_min_infinity_norm(joint_torque, tau_max=(1.0, 1.0, 1.0)) -> np.ndarray:
     A_eq = np.hstack([TRANSMISSION, np.zeros((2, 1))])
     c = np.array([0.0, 0.0, 0.0, 1.0])
     bounds = [(None, None)] * 3 + [(0.0, None)]
+    lp = HighsLp(c, bounds, _HIGHS_OPTIONS, A_ub=A_ub, b_ub=np.zeros(6))  # linprog, set up once
     for n, Tn in enumerate(Tf):
         scale = float(np.max(np.abs(Tn)))  # the problem is homogeneous: solve it for T / |T|
         if scale == 0.0:
             out[n] = 0.0
             continue
-        res = linprog(
-            c,
-            A_ub=A_ub,
-            b_ub=np.zeros(6),
-            A_eq=A_eq,
-            b_eq=Tn / scale,
-            bounds=bounds,
-            method="highs",
-            options=_HIGHS_OPTIONS,
-        )
-        if res.status != 0:
-            raise RuntimeError(f"infinity-norm LP failed for T = {Tn}: {res.message}")
-        out[n] = res.x[:3] * scale
+        status, x, message = lp.solve(A_eq, Tn / scale)
+        if status != 0:
+            raise RuntimeError(f"infinity-norm LP failed for T = {Tn}: {message}")
+        out[n] = x[:3] * scale
     return out.reshape((*shape, 3))
 
 
@@ -883,6 +945,11 @@ class ResolverMethod:
     activations : callable or None
         ``(theta_f, q, limits, lengths) -> activations`` (N) for the ``"max_force"`` kinds with a
         closed form (PDC, NLPDC; float or AutoDiffXd).
+    prepared : callable or None
+        ``tau_max -> (resolve, resolve_one)`` for the ``"joint_torque"`` kind: ``joint_torques``
+        with its constants computed once, ``resolve(T)`` of checked float or AutoDiffXd ``T``
+        (..., 2) and ``resolve_one(T1, T2)`` of one float pair (a tuple of three), the same
+        operations (the closed-loop controllers call them at every evaluation).
     """
 
     name: str
@@ -894,6 +961,7 @@ class ResolverMethod:
     arm_controller: str = ""
     kernel: int | None = None
     activations: Callable | None = None
+    prepared: Callable | None = None
 
     def drake_system(self):
         """The Drake system class (float instantiation) of the method."""
@@ -927,6 +995,7 @@ RESOLVERS: dict[str, ResolverMethod] = {
             _SYSTEMS + "two_norm_resolver:TwoNormResolver",
             joint_torques=two_norm_torques,
             arm_controller="operational_space",
+            prepared=_two_norm_prepared,
         ),
         ResolverMethod(
             "lp",
@@ -943,6 +1012,7 @@ RESOLVERS: dict[str, ResolverMethod] = {
             _SYSTEMS + "infinity_norm_resolver:InfinityNormResolver",
             joint_torques=infinity_norm_torques,
             arm_controller="operational_space",
+            prepared=_infinity_norm_prepared,
         ),
         ResolverMethod(
             "nlpdc",

@@ -19,7 +19,7 @@ from powerassist.systems.arm.arm_dynamics import (
     forward_dynamics,
     forward_kinematics,
 )
-from powerassist.systems.arm.arm_jit import closed_loop_rhs
+from powerassist.systems.arm.arm_jit import closed_loop_rhs_into
 from powerassist.systems.arm.arm_kinematics import end_effector_force
 from powerassist.systems.redundancy.resolution import (
     TRANSMISSION,
@@ -108,22 +108,39 @@ def test_batch_equals_drake_when_the_muscle_limits_bind(method):
 
 @njit(cache=True)
 def _rk4_samples(y0, Xd, par, Tv, V, method, h, n_steps, per_sample):
-    """Classical RK4 at a fixed step ``h`` on the compiled right-hand side; every per_sample-th state."""
+    """Classical RK4 at a fixed step ``h`` on the compiled right-hand side; every per_sample-th state.
+
+    The right-hand side's scratch space and the stages are allocated once (the 4 x 150,000
+    evaluations per arm allocated two arrays each before, and every stage's sum another).
+    """
     n = y0.shape[0]
     out = np.empty((n_steps // per_sample + 1, n, 4))
-    k1, k2, k3, k4, yt = np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4)
+    k1, k2, k3, k4, yt, y = (
+        np.empty(4),
+        np.empty(4),
+        np.empty(4),
+        np.empty(4),
+        np.empty(4),
+        np.empty(4),
+    )
+    work, act = np.empty((3, 6)), np.empty(6)
     for a in range(n):
-        y = y0[a].copy()
+        y[:] = y0[a]
         out[0, a] = y
+        xd0, xd1 = Xd[a, 0], Xd[a, 1]
         for k in range(n_steps):
-            closed_loop_rhs(y, Xd[a, 0], Xd[a, 1], par, Tv, V, method, k1)
-            yt[:] = y + 0.5 * h * k1
-            closed_loop_rhs(yt, Xd[a, 0], Xd[a, 1], par, Tv, V, method, k2)
-            yt[:] = y + 0.5 * h * k2
-            closed_loop_rhs(yt, Xd[a, 0], Xd[a, 1], par, Tv, V, method, k3)
-            yt[:] = y + h * k3
-            closed_loop_rhs(yt, Xd[a, 0], Xd[a, 1], par, Tv, V, method, k4)
-            y += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            closed_loop_rhs_into(y, xd0, xd1, par, Tv, V, method, k1, work, act)
+            for i in range(4):
+                yt[i] = y[i] + 0.5 * h * k1[i]
+            closed_loop_rhs_into(yt, xd0, xd1, par, Tv, V, method, k2, work, act)
+            for i in range(4):
+                yt[i] = y[i] + 0.5 * h * k2[i]
+            closed_loop_rhs_into(yt, xd0, xd1, par, Tv, V, method, k3, work, act)
+            for i in range(4):
+                yt[i] = y[i] + h * k3[i]
+            closed_loop_rhs_into(yt, xd0, xd1, par, Tv, V, method, k4, work, act)
+            for i in range(4):
+                y[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
             if (k + 1) % per_sample == 0:
                 out[(k + 1) // per_sample, a] = y
     return out
