@@ -226,7 +226,23 @@ def compute(cfg: NlpdcConfig, options: RunOptions) -> Computed:
     ``options.log`` (an open McapLog) records the two step runs.
     """
     metrics, series = step_runs(cfg, options.log)
-    got = grid(cfg, options)
+    grid_m, grid_s = grid_metrics(cfg, grid(cfg, options))
+    metrics |= grid_m
+    series |= grid_s
+    if "pdc_st_max_15" in metrics:
+        metrics["pdc_st_max_15_vs_errata"] = metrics["pdc_st_max_15"]
+        metrics["nlpdc_st_max_15_vs_pd"] = metrics["nlpdc_st_max_15"]
+    metrics["nlpdc_st_max_all_configurations_spread"] = float(np.ptp(metrics["st_max_nlpdc"]))
+    metrics["pdc_slower_than_nlpdc_everywhere"] = bool(
+        np.all(np.array(metrics["st_max_pdc"]) >= np.array(metrics["st_max_nlpdc"]))
+    )
+    params = {"config": cfg.__dict__, "units": "s, m, m s"}
+    return Computed(metrics, series, params, list(NOTES))
+
+
+def grid_metrics(cfg: NlpdcConfig, got: dict) -> tuple[dict, dict]:
+    """Figs. 8-9 metrics and series of the grid :func:`grid` returned (``(method, theta2) -> (st, errtot)``)."""
+    metrics, series = {}, {}
     th2 = list(cfg.theta2_deg)
     for m in ("pdc", "nlpdc"):
         metrics[f"st_max_{m}"] = [float(np.nanmax(got[(m, t)][0])) for t in th2]
@@ -242,15 +258,7 @@ def compute(cfg: NlpdcConfig, options: RunOptions) -> Computed:
                 "errtot_m_s": et15,
             }
     metrics["theta2_deg"] = th2
-    if "pdc_st_max_15" in metrics:
-        metrics["pdc_st_max_15_vs_errata"] = metrics["pdc_st_max_15"]
-        metrics["nlpdc_st_max_15_vs_pd"] = metrics["nlpdc_st_max_15"]
-    metrics["nlpdc_st_max_all_configurations_spread"] = float(np.ptp(metrics["st_max_nlpdc"]))
-    metrics["pdc_slower_than_nlpdc_everywhere"] = bool(
-        np.all(np.array(metrics["st_max_pdc"]) >= np.array(metrics["st_max_nlpdc"]))
-    )
-    params = {"config": cfg.__dict__, "units": "s, m, m s"}
-    return Computed(metrics, series, params, list(NOTES))
+    return metrics, series
 
 
 def plot(results: Results, out_dir: Path) -> list[str]:

@@ -31,13 +31,22 @@ def test_nlpdc_full_theta2_15_sweep(full_15, name):
 
 @pytest.mark.slow  # one Drake ensemble diagram per theta2: ~6-9 s
 def test_nlpdc_grid_engines_agree():
-    # the compiled per-arm batch (default) and one Drake ensemble diagram per theta2
+    # the compiled per-arm batch (default) and one Drake ensemble diagram per theta2: the
+    # study's grid and its metrics (the Fig. 7 step runs, the same for both engines and not
+    # compared here, are run by full_15 and the FMU tests)
+    from powerassist.core.study import RunOptions
+
     cfg = dict(theta2_deg=(30,), theta_des_step_deg=45.0)
-    a = nlpdc_dynamic.run(nlpdc_dynamic.NlpdcConfig(**cfg))
-    b = nlpdc_dynamic.run(nlpdc_dynamic.NlpdcConfig(**cfg, engine="drake", accuracy=1e-8))
+    a, b = (
+        nlpdc_dynamic.grid_metrics(c, nlpdc_dynamic.grid(c, RunOptions()))[0]
+        for c in (
+            nlpdc_dynamic.NlpdcConfig(**cfg),
+            nlpdc_dynamic.NlpdcConfig(**cfg, engine="drake", accuracy=1e-8),
+        )
+    )
     for m in ("pdc", "nlpdc"):
-        assert a.metrics[f"st_max_{m}"] == pytest.approx(b.metrics[f"st_max_{m}"], abs=1e-3)
-        assert a.metrics[f"errconf_{m}"] == pytest.approx(b.metrics[f"errconf_{m}"], rel=1e-3)
+        assert a[f"st_max_{m}"] == pytest.approx(b[f"st_max_{m}"], abs=1e-3)
+        assert a[f"errconf_{m}"] == pytest.approx(b[f"errconf_{m}"], rel=1e-3)
     with pytest.raises(ValueError, match="engine must be"):
         nlpdc_dynamic.sweep_case(("pdc", 30, 90.0, 0.01, 3.0, 1e-6, "gpu"))
 
