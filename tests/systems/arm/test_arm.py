@@ -1,5 +1,7 @@
 """The closed-loop arm: plant vs MultibodyPlant, controllers, ensembles, settling (both papers)."""
 
+import functools
+
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
@@ -123,6 +125,17 @@ def test_limit_modes_respect_the_limit(mode):
         assert np.max(np.abs(tau[0])) == pytest.approx(0.576)
 
 
+@functools.cache
+def _fig7_native_settling(method):
+    """Settling of the NLPDC paper's Fig. 7 step on the native plant (one run per method, shared
+    by test_nlpdc_paper_fig7 and test_multibody_plant_selectable_for_a_single_run)."""
+    q0 = np.radians([0.0, 15.0])
+    r = simulate_arms(
+        make_arm_diagram(method, 1), q0, desired_positions(q0, np.radians(90.0), 0.01), 3.0
+    )
+    return settling(r, 0.01)
+
+
 @pytest.mark.parametrize(
     ("method", "st", "errtot"),
     [
@@ -131,11 +144,7 @@ def test_limit_modes_respect_the_limit(mode):
     ],  # NLPDC paper Fig. 7 (theta_des = 90 deg, ERRATA 9)
 )
 def test_nlpdc_paper_fig7(method, st, errtot):
-    q0 = np.radians([0.0, 15.0])
-    r = simulate_arms(
-        make_arm_diagram(method, 1), q0, desired_positions(q0, np.radians(90.0), 0.01), 3.0
-    )
-    s, e = settling(r, 0.01)
+    s, e = _fig7_native_settling(method)
     assert s[0] == pytest.approx(st, abs=5e-3)
     assert e[0] == pytest.approx(errtot, abs=5e-5)
 
@@ -206,7 +215,7 @@ def test_path_through_singularity_stops_clearly(tmp_path):
 def test_multibody_plant_selectable_for_a_single_run():
     q0 = np.radians([0.0, 15.0])
     Xd = desired_positions(q0, np.radians(90.0), 0.01)
-    a = settling(simulate_arms(make_arm_diagram("nlpdc", 1), q0, Xd, 3.0), 0.01)[0][0]
+    a = _fig7_native_settling("nlpdc")[0][0]  # the same run as test_nlpdc_paper_fig7's
     b = settling(
         simulate_arms(make_arm_diagram("nlpdc", 1, plant=MultibodyArmPlant(P)), q0, Xd, 3.0), 0.01
     )[0][0]
