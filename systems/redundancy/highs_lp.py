@@ -7,7 +7,7 @@ it re-validates and converts the arguments, builds a sparse matrix and sets ever
 through a new HiGHS option manager per option (measured 2.3 ms a call, 1.5 ms of it in scipy's
 ``_highs_wrapper``, of which the solve ~0.3 ms).
 
-:func:`solve` hands HiGHS what ``linprog`` hands it (the converted bounds, the CSC matrix of the
+:meth:`HighsLp.solve` hands HiGHS what ``linprog`` hands it (the converted bounds, the CSC matrix of the
 stacked constraints, the same option values, a fresh solver per LP), so the solution is the one
 ``linprog`` returns, to the bit (``tests/systems/redundancy/test_highs_lp.py`` compares them).
 It uses scipy's private HiGHS bindings; where they are missing or the solve is not optimal it
