@@ -148,6 +148,12 @@ NOTES = [
 ]
 
 
+#: The analyses of the last compute() in this process, by (apparatus, n_velocities): plot()
+#: draws these instead of linearising every loop again, and drops each once drawn (one entry
+#: per apparatus at most; a plot from results alone, in another process, recomputes them).
+_ANALYSES: dict = {}
+
+
 def compute(cfg: FspacStabilityConfig, options: RunOptions) -> Computed:
     """Analyse both apparatus; the metrics state the margins and verdicts."""
     n = cfg.n_velocities
@@ -155,6 +161,7 @@ def compute(cfg: FspacStabilityConfig, options: RunOptions) -> Computed:
     params = {"n_velocities": n, "units": "gains N m s/rad, velocities rad/s"}
     for a in APPARATUS:
         r = analyze(a, n_velocities=n, validate=True)
+        _ANALYSES[(a, n)] = r
         active = r.velocities >= r.v1
         metrics[f"k_max_min_vdtg_region_{a}"] = float(np.min(r.k_max[active]))
         metrics[f"vdtg_max_over_k_max_{a}"] = r.vg_max / float(np.min(r.k_max[active]))
@@ -190,11 +197,13 @@ def compute(cfg: FspacStabilityConfig, options: RunOptions) -> Computed:
 
 
 def plot(results: Results, out_dir: Path) -> list[str]:
-    """Re-runs the quick linear analysis (no simulation) for the figures of both apparatus."""
+    """The figures of both apparatus: from this process's compute() when it ran here, else from
+    the linear analysis run again (no simulation)."""
     files = []
     n = int(results.parameters.get("n_velocities", 12))
     for a in APPARATUS:
-        files += write_analysis(analyze(a, n_velocities=n, validate=False), out_dir, suffix=f"_{a}")
+        r = _ANALYSES.pop((a, n), None) or analyze(a, n_velocities=n, validate=False)
+        files += write_analysis(r, out_dir, suffix=f"_{a}")
     return files
 
 
