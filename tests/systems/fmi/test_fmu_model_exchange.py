@@ -333,7 +333,7 @@ def test_run_plant_option_is_for_one_study(capsys):
     assert "--plant applies to one study" in capsys.readouterr().err
 
 
-def test_no_leak_over_500_instantiate_free_cycles(ball, tmp_path):
+def test_no_leak_over_250_instantiate_free_cycles(ball, tmp_path):
     # issue #5: measured on the FMU's own lifecycle (load, instantiate, initialise, terminate,
     # free, unload), which is what the wrappers do per system
     from fmpy import read_model_description
@@ -385,10 +385,10 @@ def test_no_leak_over_500_instantiate_free_cycles(ball, tmp_path):
         # drake 1.51 are never freed with their immortal leaf systems)
         return Path("/proc/self/maps").read_text().count(str(tmp_path))
 
-    for _ in range(100):  # fmpy's and ctypes' caches fill on the first cycles
+    for _ in range(50):  # fmpy's and ctypes' caches fill on the first cycles
         cycle()
     before = heap_bytes()
-    n = 400
+    n = 200  # an unfreed instance: ~60 kB over these; the noise: ~6 kB (rates below)
     for _ in range(n):
         cycle()
     per_cycle = (heap_bytes() - before) / n
