@@ -51,3 +51,32 @@ def test_module_of_caller_is_pydrakes_lookup(frame):
 
     got, expected = inner()
     assert got is expected
+
+
+@pytest.mark.parametrize("n", [1, 2, 4, 16, 17])  # each branch: one element, a few, many
+@pytest.mark.parametrize("bad", [None, float("nan"), float("inf"), -float("inf")])
+def test_eval_input_checks_every_element_of_any_size(n, bad):
+    import numpy as np
+    from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from powerassist.systems.ports import eval_input
+
+    class Sink(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.u = self.DeclareVectorInputPort("u", BasicVector(n))
+
+    values = np.arange(1.0, n + 1.0)
+    if bad is not None:
+        values[-1] = bad  # the last element: a check of element 0 alone would miss it
+    b = DiagramBuilder()
+    src, sink = b.AddSystem(ConstantVectorSource(values)), b.AddSystem(Sink())
+    b.Connect(src.get_output_port(), sink.u)
+    d = b.Build()
+    ctx = sink.GetMyContextFromRoot(d.CreateDefaultContext())
+    if bad is None:
+        np.testing.assert_array_equal(eval_input(sink, sink.u, ctx), values)  # same values
+    else:
+        with pytest.raises(ValueError, match=r"input port 'u' is not finite at t = 0 s"):
+            eval_input(sink, sink.u, ctx)
