@@ -19,6 +19,7 @@ Each FMU and interface is one test id. Compared with ``fmpy.simulate_fmu`` at th
 from __future__ import annotations
 
 import csv
+import functools
 import zipfile
 
 import fmpy
@@ -146,6 +147,18 @@ def _fmpy(path, interface, stop, h, inputs, **kw):
     )
 
 
+@functools.cache
+def _fmpy_reference(path, interface):
+    """fmpy's run of ``path`` at :func:`_settings` (ME with CVODE at rtol 1e-10), once per FMU and
+    interface: the wrapper test and the CLI test of that interface compare against the same run.
+    Read-only, so that no test can change what another one compares against."""
+    _md, stop, h, inputs = _settings(path)
+    kw = {"relative_tolerance": 1e-10} if interface == "me" else {}
+    ref = _fmpy(path, interface, stop, h, inputs, **kw)
+    ref.flags.writeable = False
+    return ref
+
+
 def _as_matrix(col) -> np.ndarray:
     a = np.asarray(col, dtype=float)
     return a.reshape(len(a), -1)
@@ -156,7 +169,7 @@ def test_co_simulation_wrapper_matches_fmpy(path):
     path = _need(path)
     _md, stop, h, inputs = _settings(path)
     ours = _run_wrapper(path, "cs", stop, h, inputs)
-    ref = _fmpy(path, "cs", stop, h, inputs)
+    ref = _fmpy_reference(path, "cs")
     n_ours = len(ours["time"])
     # times: t0 + k h here and fmpy's, each within n u t <= 100 * 1.1e-16 * 10 = 1.1e-13 of
     # k h (measured equal); 1e-12 leaves 10x and is far below h
@@ -192,7 +205,7 @@ def test_model_exchange_wrapper_matches_fmpy(path):
     path = _need(path)
     _md, stop, h, inputs = _settings(path)
     ours = _run_wrapper(path, "me", stop, h, inputs)
-    ref = _fmpy(path, "me", stop, h, inputs, relative_tolerance=1e-10)
+    ref = _fmpy_reference(path, "me")
     keep, ref_events = _regular(ref, h)
     ev_ours = np.array(ours["events"], dtype=float)
     ev_ours = ev_ours[ev_ours > 0]  # the initial event iteration is not an event row in fmpy
@@ -273,14 +286,7 @@ def test_cli_simulate_matches_fmpy(path, interface, tmp_path, capsys):
     assert main(args) == 0
     said = capsys.readouterr().out
     data = np.genfromtxt(tmp_path / "out.csv", delimiter=",", names=True)
-    ref = _fmpy(
-        path,
-        interface,
-        stop,
-        h,
-        inputs,
-        **({"relative_tolerance": 1e-10} if interface == "me" else {}),
-    )
+    ref = _fmpy_reference(path, interface)
     if path.stem == "Stair":
         assert "stopped by the FMU at t = 9 s" in said
         assert data["time"][-1] == pytest.approx(9.0)
