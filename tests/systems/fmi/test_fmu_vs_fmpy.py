@@ -21,6 +21,7 @@ skip, unless ``POWERASSIST_REQUIRE_REFERENCE_FMUS=1`` (CI), which makes that a f
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 
@@ -397,9 +398,10 @@ DRAKE_INTEGRATORS = {
 }
 
 
-@pytest.mark.parametrize("integrator", list(DRAKE_INTEGRATORS))
-def test_drake_integrators_agree_with_fmpy_within_their_accuracy(integrator):
-    path = reference.need("3.0", "VanDerPol.fmu")
+@functools.cache
+def _vanderpol_cvode_reference(path):
+    """fmpy's CVode run of VanDerPol at rtol 1e-10, once for every integrator compared with it
+    (the same call each time); read-only, so that no case can change another's reference."""
     ref = fmpy.simulate_fmu(
         str(path),
         fmi_type="ModelExchange",
@@ -409,6 +411,14 @@ def test_drake_integrators_agree_with_fmpy_within_their_accuracy(integrator):
         validate=False,
         record_events=False,
     )
+    ref.flags.writeable = False
+    return ref
+
+
+@pytest.mark.parametrize("integrator", list(DRAKE_INTEGRATORS))
+def test_drake_integrators_agree_with_fmpy_within_their_accuracy(integrator):
+    path = reference.need("3.0", "VanDerPol.fmu")
+    ref = _vanderpol_cvode_reference(path)
     ours = fmu_simulate(path, stop_time=2.0, step=0.01, integrator=integrator, tolerance=1e-6)
     assert ours["_info"]["integrator"] == integrator
     _compare(ours, ref, DRAKE_INTEGRATORS[integrator])
