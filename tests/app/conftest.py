@@ -37,11 +37,20 @@ def screenshot():
     def take(page, png, width: int, height: int, *flags) -> np.ndarray:
         from PIL import Image
 
-        profile = tempfile.mkdtemp(prefix="powerassist_chromium_")  # a fresh, unshared profile
-        try:
-            _run_chromium(exe, profile, png, width, height, page, flags)
-        finally:
-            shutil.rmtree(profile, ignore_errors=True)
+        # Headless Chromium with --virtual-time-budget on a page that animates (a Meshcat
+        # replay) now and then never exits: seen once in 120 s at load ~5, where the same call
+        # takes 2-8 s. That is the browser's scheduler, not the page: one more try with a fresh
+        # profile; a page that really cannot draw fails both.
+        for attempt in range(2):
+            profile = tempfile.mkdtemp(prefix="powerassist_chromium_")  # fresh, unshared
+            try:
+                _run_chromium(exe, profile, png, width, height, page, flags)
+                break
+            except subprocess.TimeoutExpired:
+                if attempt:
+                    raise
+            finally:
+                shutil.rmtree(profile, ignore_errors=True)
         return np.asarray(Image.open(png).convert("RGB"), dtype=float)
 
     return take
@@ -59,6 +68,6 @@ def _run_chromium(exe, profile, png, width, height, page, flags):
             page.as_uri(),
         ],
         capture_output=True,
-        timeout=120,
+        timeout=90,
         check=True,
     )
