@@ -296,8 +296,12 @@ def _simulate(app, unc, cfg: VdtgDesignConfig, cases, traces=()):
     from powerassist.diagrams.door_ensemble import classify, simulate_door_ensemble
 
     apps, gains, users, tags = [], [], [], []
+    plants: dict = {}  # each distinct point's plant built once (the cases repeat their points)
     for tag, point, spec in cases:
-        a, g = _with_law(unc.apply(app, point), spec)
+        plant = plants.get(point)
+        if plant is None:
+            plant = plants[point] = unc.apply(app, point)
+        a, g = _with_law(plant, spec)
         for u in USERS:
             apps.append(a)
             gains.append(g)
@@ -330,32 +334,53 @@ def _probe(app, unc, des, cfg: VdtgDesignConfig) -> tuple[dict, float | None, in
     return fails, next((f for f in cfg.probe_factors if fails[f] > 0), None), len(runs)
 
 
-def _robustness(app, unc, des, points, cfg: VdtgDesignConfig) -> tuple[dict, int]:
+def _robustness(app, unc, des, points, cfg: VdtgDesignConfig, known=()) -> tuple[dict, int, int]:
     """Failure-free fraction of ``points`` under a constant gain K = g and under the designed
     VD-TG shape with VGmax = g, for g = each of ``robust_factors`` x the margin-free bound
-    (weight and hand runs; a plant fails when either run diverges or oscillates), and the runs
-    simulated."""
+    (weight and hand runs; a plant fails when either run diverges or oscillates), the runs
+    simulated and the runs taken from ``known``.
+
+    ``known``: ``[(law spec, {user: outcomes})]``, runs already simulated on the first plants
+    of ``points`` (the Monte Carlo's, same plants, law, inputs and duration): a (g, law) whose
+    spec equals one of them with an outcome for every point reuses those outcomes (the lanes
+    of the ensemble are independent, so the outcome is the same) instead of simulating again.
+    """
     from powerassist.systems.fspac.velocity_dependent_triangular_gain import VdtgParameters
 
     bound = des.vg_max * cfg.margin
+    n = len(points)
     cases = []
+    failed = {(f, law): set() for f in cfg.robust_factors for law in ("constant", "vdtg")}
+    reused = 0
     for f in cfg.robust_factors:
         g = bound * f
         for law, spec in (
             ("constant", {"constant": g}),
             ("vdtg", _law_spec(VdtgParameters(vg_max=g, v1=des.v1, v2=des.v2, v3=des.v3))),
         ):
-            cases += [((f, law, i), pt, spec) for i, pt in enumerate(points)]
-    failed = {(f, law): set() for f in cfg.robust_factors for law in ("constant", "vdtg")}
-    runs = _simulate(app, unc, cfg, cases)[0]
+            done = next(
+                (by_user for s, by_user in known
+                 if s == spec and all(len(by_user[u]) >= n for u in USERS)),
+                None,
+            )  # fmt: skip
+            if done is None:
+                cases += [((f, law, i), pt, spec) for i, pt in enumerate(points)]
+                continue
+            for u in USERS:
+                failed[(f, law)].update(i for i, o in enumerate(done[u][:n]) if o in FAILURES)
+            reused += len(USERS) * n
+    runs = _simulate(app, unc, cfg, cases)[0] if cases else []
     for (f, law, i), _, o in runs:
         if o in FAILURES:
             failed[(f, law)].add(i)
-    n = len(points)
-    return {
-        law: [1.0 - len(failed[(f, law)]) / n for f in cfg.robust_factors]
-        for law in ("constant", "vdtg")
-    }, len(runs)
+    return (
+        {
+            law: [1.0 - len(failed[(f, law)]) / n for f in cfg.robust_factors]
+            for law in ("constant", "vdtg")
+        },
+        len(runs),
+        reused,
+    )
 
 
 def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
@@ -522,6 +547,7 @@ def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
     metrics["mc_runs_per_second"] = n_runs / max(timings["monte_carlo"], 1e-9)
 
     # 5: outcomes, the certificate against the simulations, the thesis' claim
+    mc_runs: dict = {a: [] for a in APPARATUS}  # [(law spec, {user: outcomes per plant})]
     for a in APPARATUS:
         app, unc, des = designs[a]
         pts = samples[a]
@@ -541,6 +567,8 @@ def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
                     if key.startswith(f"{a}/{law}/{u}/"):
                         col += res[key]["outcome"]
                 by_user.append(col)
+            # the runs of this law, per input, for the robustness test on the same plants
+            mc_runs[a].append((params[f"laws_{a}"][law], dict(zip(USERS, by_user, strict=True))))
             outcome = _plant_outcome(by_user)
             inside = in_certified_region(pts[:n], certs[a][law])
             failed = np.asarray([o in FAILURES for o in outcome])
@@ -578,6 +606,7 @@ def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
         )
 
     t0 = time.perf_counter()
+    reused_runs = 0  # robustness runs the Monte Carlo had simulated already
     for a in APPARATUS:
         app, unc, des = designs[a]
         worst = sorted(des.certificate.plants, key=lambda p: p.limit)
@@ -598,8 +627,11 @@ def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
                 "actuator_force_N": tr["actuator_force"],
             }
         t1 = time.perf_counter()
-        rob, n_rob = _robustness(app, unc, des, samples[a][: cfg.robust_plants], cfg)
+        rob, n_rob, n_reused = _robustness(
+            app, unc, des, samples[a][: cfg.robust_plants], cfg, mc_runs[a]
+        )
         simulated["robustness"] += n_rob
+        reused_runs += n_reused
         timings[f"robustness_{a}"] = time.perf_counter() - t1
         gains_nms = [des.vg_max * cfg.margin * f for f in cfg.robust_factors]
         series[f"robustness_{a}"] = {
@@ -626,6 +658,7 @@ def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
     metrics["study_seconds"] = timings["total"]
     params["timings_s"] = timings
     params["simulated_runs"] = simulated
+    params["robustness_runs_from_monte_carlo"] = reused_runs
     params["simulated_seconds"] = (
         cfg.duration * (sum(simulated.values()) - simulated["design_objective"])
         + EnsembleHandEffort().duration * simulated["design_objective"]

@@ -625,7 +625,7 @@ class PlantLoops:
         self._apps: dict = {}
         self._loops: dict = {}
         self._limits: dict = {}
-        self._stable: dict = {}  # (point, v) -> L stable, from a pool (_limits_on_pool)
+        self._stable: dict = {}  # (point, v) -> L stable (certify, or a pool: _limits_on_pool)
 
     def plant(self, point: UncertaintyPoint) -> DoorApparatus:
         app = self._apps.get(point)
@@ -1029,7 +1029,9 @@ def certify(
         return (p, float(v)) if th is None else (p, float(v), th)
 
     pairs = [key(p, v, th) for p in points for v in vs for th in ths]
-    below_cache = {}
+    # L's stability below v1 per (plant, velocity), kept with the loops: the certificates of
+    # other laws with the same v1 on these loops read it instead of testing it again
+    below_cache = loops._stable
     if executor is not None and ths != [None]:
         raise ValueError(
             "certify: executor= linearises at the middle of the angle range only; pass "
@@ -1037,7 +1039,6 @@ def certify(
         )
     if executor is not None:
         _limits_on_pool(apparatus, unc, points, vs, [f * v1 for f in below_v1], loops, executor)
-        below_cache = loops._stable
     robust = robust_gain_limit(lambda pv: loops.loop(*pv), pairs, m, cache=loops._limits)
     lim_of = dict(zip(pairs, robust.limits, strict=True))
     gain = law.vg_max if isinstance(law, VdtgParameters) else float(law)
@@ -1066,7 +1067,9 @@ def certify(
         for frac in below_v1:
             v = float(frac) * v1
             got = below_cache.get((p, v))
-            below[v] = bool(st.is_stable(loops.loop(p, v))) if got is None else got
+            if got is None:
+                got = below_cache[(p, v)] = bool(st.is_stable(loops.loop(p, v)))
+            below[v] = got
         limit = float(np.min(cs) if isinstance(law, VdtgParameters) else np.min(k))
         plants.append(
             PlantCertificate(
