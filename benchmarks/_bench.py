@@ -32,6 +32,56 @@ ROOT = Path(__file__).resolve().parent.parent
 #: The revision issue #22's figures were measured against (its "today's code").
 BASELINE_REV = "e7da65a"
 
+#: The relative change of a float result that the comparison with the baseline accepts. Since
+#: the baseline, commit 7b58470 (issue #19) replaced the fixed-mode test by the PBH rank test,
+#: whose more accurate reduced loop moved analysis results by up to 3.9e-7 relative (measured:
+#: vdtg_design; analyze fspac: 8.1e-9). A speed change must still change nothing: every
+#: difference is counted and shown, and one beyond this bound, or of any other kind (a verdict,
+#: a count, a missing key), fails the benchmark.
+BASELINE_REL = 1e-6
+
+
+def compare_with_baseline(x, y, skip=(), path=""):
+    """``(close, different)``: the paths where two JSON results differ, those within
+    :data:`BASELINE_REL` (floats) and the others; keys containing a ``skip`` string are left
+    out (timing fields)."""
+    close, different = [], []
+
+    def walk(u, v, at):
+        if isinstance(u, dict) and isinstance(v, dict):
+            for k in sorted(set(u) | set(v), key=str):
+                if not any(s in str(k) for s in skip):
+                    walk(u.get(k), v.get(k), f"{at}/{k}")
+        elif isinstance(u, list) and isinstance(v, list) and len(u) == len(v):
+            for i, (a, b) in enumerate(zip(u, v, strict=True)):
+                walk(a, b, f"{at}[{i}]")
+        elif u == v or (isinstance(u, float) and isinstance(v, float) and u != u and v != v):
+            return  # equal, or both NaN
+        elif (
+            isinstance(u, float)
+            and isinstance(v, float)
+            and abs(u - v) <= BASELINE_REL * max(abs(u), abs(v))
+        ):
+            close.append(f"{at}: {u!r} vs {v!r}")
+        else:
+            different.append(f"{at}: {u!r} != {v!r}")
+
+    walk(x, y, path)
+    return close, different
+
+
+def baseline_note(what: str, close: list, different: list) -> str:
+    """One phrase for a benchmark's row about its results against the baseline's."""
+    if different:
+        return f"{what} differs from the baseline's at {len(different)} values: {different[:3]}"
+    if close:
+        return (
+            f"{what} equal to the baseline's within {BASELINE_REL:g} relative "
+            f"({len(close)} values moved, largest by the fixed-mode change 7b58470)"
+        )
+    return f"{what} identical to the baseline's"
+
+
 _SHIM = '''\
 """Benchmark shim: import powerassist from {base} instead of {root} (benchmarks/_bench.py)."""
 import sys

@@ -5,7 +5,7 @@
    ``--repeat`` times interleaved with the same command on the baseline revision's sources
    (``--baseline-rev``; ``--no-baseline`` skips it): medians of CPU time (the child's user +
    system) and of wall time. The two margins.json are compared value by value (``seconds``
-   aside): a difference is reported, and fails the benchmark.
+   aside): a difference is reported; beyond _bench.BASELINE_REL, or not a float, it fails the benchmark.
 2. BLAS threads, in this process: ``analyze("low", validate=False)`` with
    :data:`powerassist.analysis.stability.SMALL_LINALG_THREADS` = 1 (the default) and ``None``
    (OpenBLAS' own thread count), interleaved, CPU medians; the faster is the one to keep.
@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import tempfile
 import time
@@ -27,26 +26,6 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _bench as b  # the benchmarks' shared helpers, beside this file
-
-
-def _differences(x, y, path=""):
-    """Paths where two JSON values differ (``seconds`` aside)."""
-    if isinstance(x, dict) and isinstance(y, dict):
-        out = []
-        for k in sorted(set(x) | set(y)):
-            if k != "seconds":
-                out += _differences(x.get(k), y.get(k), f"{path}/{k}")
-        return out
-    if isinstance(x, list) and isinstance(y, list) and len(x) == len(y):
-        return [
-            d
-            for i, (u, v) in enumerate(zip(x, y, strict=True))
-            for d in _differences(u, v, f"{path}[{i}]")
-        ]
-    same = x == y or (
-        isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y)
-    )
-    return [] if same else [f"{path}: {x!r} != {y!r}"]
 
 
 def blas_threads(repeat: int) -> dict:
@@ -99,12 +78,12 @@ def main(argv=None) -> list[dict]:
         bcpu, bwall = b.medians(got["base"]) if "base" in got else (None, None)
         note = ""
         if "base" in outs:
-            diff = _differences(*(json.loads((outs[k] / "margins.json").read_text())
-                                  for k in ("base", "now")))  # fmt: skip
-            note = "margins.json identical to the baseline's" if not diff else (
-                f"margins.json differs from the baseline's at {len(diff)} values: {diff[:3]}"
-            )  # fmt: skip
-            if diff:
+            close, diff = b.compare_with_baseline(
+                *(json.loads((outs[k] / "margins.json").read_text()) for k in ("base", "now")),
+                skip=("seconds",),
+            )
+            note = b.baseline_note("margins.json", close, diff)
+            if diff or close:
                 print(note, file=sys.stderr)
         rows.append(b.row("analyze fspac --apparatus low: CPU", cpu, "s", bcpu, None,
                           f"median of {a.repeat}; {note}"))  # fmt: skip

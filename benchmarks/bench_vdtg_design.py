@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import statistics
 import sys
 import tempfile
@@ -36,24 +35,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _bench as b  # the benchmarks' shared helpers, beside this file
 
 SKIP = ("seconds", "timings", "mc_runs_per_second", "commit", "version")
-
-
-def _differences(x, y, path=""):
-    """Paths where two results differ (timing fields aside)."""
-    if isinstance(x, dict) and isinstance(y, dict):
-        out = []
-        for k in sorted(set(x) | set(y), key=str):
-            if not any(s in str(k) for s in SKIP):
-                out += _differences(x.get(k), y.get(k), f"{path}/{k}")
-        return out
-    if isinstance(x, list) and isinstance(y, list) and len(x) == len(y):
-        return [
-            d
-            for i, (u, v) in enumerate(zip(x, y, strict=True))
-            for d in _differences(u, v, f"{path}[{i}]")
-        ]
-    nan = isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y)
-    return [] if x == y or nan else [f"{path}: {x!r} != {y!r}"]
 
 
 def executors(n_plants: int, repeat: int) -> dict:
@@ -149,10 +130,10 @@ def main(argv=None) -> list[dict]:
     bcpu, bwall = b.medians(got["base"]) if "base" in got else (None, None)
     note = f"median of {a.repeat}"
     if "base" in res:
-        diff = _differences(res["base"]["metrics"], res["now"]["metrics"])
-        note += "; metrics identical to the baseline's" if not diff else (
-            f"; metrics differ from the baseline's at {len(diff)} values: {diff[:3]}"
-        )  # fmt: skip
+        close, diff = b.compare_with_baseline(
+            res["base"]["metrics"], res["now"]["metrics"], skip=SKIP
+        )
+        note += "; " + b.baseline_note("metrics", close, diff)
     goal = "<= 60 s wall, quiet (issue #22)" if not a.quick else None
     rows.append(b.row(f"run vdtg_design ({kind}): CPU", cpu, "s", bcpu, None, note))
     rows.append(b.row(f"run vdtg_design ({kind}): wall", wall, "s", bwall, goal, "shared machine"))

@@ -40,6 +40,9 @@ ROWS = [
     ("bench_vdtg_design.py", []),
     ("bench_supervise.py", ["--repeat", "5"]),
 ]
+#: The ROWS benchmarks whose baseline is another git revision (--baseline-rev); the others
+#: measure their baseline in the same run (bench_supervise: the same command unsupervised).
+BASELINE_REVS = {"bench_startup.py", "bench_analyze.py", "bench_vdtg_design.py"}
 #: Benchmarks with their own printed report (short settings), run with --all.
 REPORTS = [
     ("bench_fmu.py", ["--stop-time", "1.0", "--repeat", "3"]),
@@ -115,6 +118,7 @@ def main(argv=None) -> int:
         for script, args in ROWS:
             extra = ["--quick"] if script == "bench_vdtg_design.py" and not a.full else []
             base = ["--no-baseline"] if a.no_baseline else ["--baseline-rev", a.baseline_rev]
+            base = base if script in BASELINE_REVS else []
             out = Path(tmp) / f"{script}.json"
             before = load()
             print(f"== {script} {' '.join(args + extra)} (load {before})", flush=True)
