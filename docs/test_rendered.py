@@ -42,7 +42,12 @@ pytestmark = pytest.mark.skipif(
 
 def _chromium(*args: str) -> subprocess.CompletedProcess:
     cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", *OFFLINE, *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=180, check=False)
+    # headless Chromium with --virtual-time-budget now and then never exits (seen in the tests'
+    # screenshots at load ~5): one more try; a page that cannot render fails both
+    try:
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
+    except subprocess.TimeoutExpired:
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
 
 
 @pytest.fixture(scope="module")
