@@ -31,12 +31,29 @@ SLOW_MODULES = {
 }
 
 
+def _drake_frees_leaf_systems() -> bool:
+    """drake 1.58 frees Python leaf systems with vector outputs (PR #24852); drake 1.51.1, the
+    Python 3.11 fallback, frees none (drake#22515): every fresh diagram stays, ~1 MB each."""
+    from importlib.metadata import version
+
+    return tuple(map(int, version("drake").split(".")[:2])) >= (1, 58)
+
+
+LEAF_SYSTEMS_FREED = _drake_frees_leaf_systems()
+
+
 @pytest.hookimpl(tryfirst=True)  # before -m deselects by marker
 def pytest_collection_modifyitems(config, items):
     root = Path(__file__).parent
     for item in items:
         if item.path.relative_to(root).as_posix() in SLOW_MODULES:
             item.add_marker(pytest.mark.slow)
+        if not LEAF_SYSTEMS_FREED and item.get_closest_marker("frees_leaf_systems"):
+            item.add_marker(
+                pytest.mark.xfail(
+                    strict=True, reason="drake < 1.58 never frees Python leaf systems (drake#22515)"
+                )
+            )
     if getattr(config.option, "loadgroup", False):  # a worker of make test's -n 2 --dist loadgroup
         _group_for_workers(items)
 
@@ -64,6 +81,26 @@ def _group_for_workers(items) -> None:
         for item in module_items:
             item.add_marker(pytest.mark.xdist_group(name))
     items.sort(key=lambda item: rank[item.path])  # stable: modules stay in their order
+
+
+@pytest.fixture(scope="session")
+def leaf_systems_freed() -> bool:
+    """Whether this drake frees Python leaf systems (:func:`_drake_frees_leaf_systems`)."""
+    return LEAF_SYSTEMS_FREED
+
+
+@pytest.fixture(scope="session")
+def rss_mb():
+    """``rss_mb() -> float``: this process's resident set size now (MB, VmRSS)."""
+
+    def read() -> float:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024
+        raise RuntimeError("no VmRSS in /proc/self/status")
+
+    return read
 
 
 class QuickRuns:

@@ -14,30 +14,14 @@ failure (strict: it fails loudly once the leak is fixed, so the marker goes).
 """
 
 import gc
-from importlib.metadata import version
 
 import numpy as np
 import pytest
 
 WARMUP, N = 20, 200
-#: drake 1.51.1 (the Python 3.11 fallback) never frees Python leaf systems (drake#22515; fixed
-#: for vector outputs by PR #24852, in 1.58): every fresh diagram stays, ~1.0 MB native and
-#: 1.1 MB with the FMU plant (measured on 3.11 / drake 1.51.1), so the bound cannot hold there
-LEAF_SYSTEMS_IMMORTAL = tuple(map(int, version("drake").split(".")[:2])) < (1, 58)
-_IMMORTAL = pytest.mark.xfail(
-    LEAF_SYSTEMS_IMMORTAL,
-    strict=True,
-    reason="drake < 1.58 never frees Python leaf systems (drake#22515)",
-)
-BOUND_MB = 0.1  # per diagram: the issue's bound
-
-
-def _rss_mb() -> float:
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    raise RuntimeError("no VmRSS in /proc/self/status")
+BOUND_MB = 0.1  # per diagram: the issue's bound; on drake < 1.58 (every Python leaf system
+# stays: ~1.0 MB native, 1.1 MB with the FMU plant, measured on 3.11 / drake 1.51.1) the
+# native and Co-Simulation cases are strict expected failures (marker frees_leaf_systems)
 
 
 def _one(kind, app, fmu):
@@ -57,8 +41,8 @@ def _one(kind, app, fmu):
 @pytest.mark.parametrize(
     "kind",
     [
-        pytest.param("native", marks=_IMMORTAL),
-        pytest.param("fmu_cs", marks=_IMMORTAL),
+        pytest.param("native", marks=pytest.mark.frees_leaf_systems),
+        pytest.param("fmu_cs", marks=pytest.mark.frees_leaf_systems),
         pytest.param(
             "fmu_me",
             marks=pytest.mark.xfail(
@@ -70,7 +54,7 @@ def _one(kind, app, fmu):
         ),
     ],
 )
-def test_200_fresh_door_diagrams_grow_rss_by_less_than_0_1_mb_each(kind):
+def test_200_fresh_door_diagrams_grow_rss_by_less_than_0_1_mb_each(kind, rss_mb):
     from powerassist.fmus.build import ensure_fmu
     from powerassist.systems.door.door_apparatus import LOW_FRICTION
 
@@ -78,9 +62,9 @@ def test_200_fresh_door_diagrams_grow_rss_by_less_than_0_1_mb_each(kind):
     for _ in range(WARMUP):
         _one(kind, LOW_FRICTION, fmu)
     gc.collect()
-    before = _rss_mb()
+    before = rss_mb()
     for _ in range(N):
         _one(kind, LOW_FRICTION, fmu)
     gc.collect()
-    per = (_rss_mb() - before) / N
+    per = (rss_mb() - before) / N
     assert per < BOUND_MB, f"{kind}: {per:.3f} MB per diagram"

@@ -1,7 +1,6 @@
 """The door's FSPAC controller is the generic controller behind a thin adapter (issue #19)."""
 
 import gc
-from importlib.metadata import version
 
 import numpy as np
 import pytest
@@ -67,29 +66,20 @@ def test_the_door_keeps_its_extra_delay_in_the_generic_design():
     assert door_fspac_design(app).delay_samples == 3
 
 
-def _rss_mb() -> float:
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    raise RuntimeError("no VmRSS")
-
-
 @pytest.mark.slow
-def test_fresh_diagrams_simulated_and_dropped_are_freed():
+def test_fresh_diagrams_simulated_and_dropped_are_freed(rss_mb, leaf_systems_freed):
     # the _SIMULATORS cache keyed by id(diagram) kept every simulated diagram: 3.4 MB each
     for _ in range(2):
         simulate_fspac(make_fspac_door_diagram(LOW_FRICTION, "vdtg", "weight"), 0.002)
     gc.collect()
-    before = _rss_mb()
+    before = rss_mb()
     for _ in range(20):
         simulate_fspac(make_fspac_door_diagram(LOW_FRICTION, "vdtg", "weight"), 0.002)
     gc.collect()
-    grown = _rss_mb() - before
+    grown = rss_mb() - before
     # 20 x 3.4 MB = 68 MB with the cache; allocator noise here is a few MB. drake 1.51.1 (the
     # Python 3.11 fallback) never frees Python leaf systems (drake#22515): 1.0 MB a diagram of
     # its own (measured there: 20.1 MB over 20), so the bound there is 20 x (1.0 + 1.0) MB,
     # still far below the cache's 68 MB
-    immortal = tuple(map(int, version("drake").split(".")[:2])) < (1, 58)
-    bound = 40.0 if immortal else 20.0
+    bound = 20.0 if leaf_systems_freed else 40.0
     assert grown < bound, f"RSS grew by {grown:.1f} MB over 20 fresh diagrams"

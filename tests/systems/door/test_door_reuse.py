@@ -17,14 +17,6 @@ KINDS = [
 ]
 
 
-def _rss_mb() -> float:
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    raise RuntimeError("no VmRSS in /proc/self/status")
-
-
 @pytest.mark.parametrize(("app", "user"), [(LOW_FRICTION, "weight"), (HIGH_FRICTION, "hand")])
 def test_a_reused_diagram_reproduces_a_fresh_one_exactly(app, user):
     d = make_fspac_door_diagram(app, "vdtg", user)
@@ -37,14 +29,14 @@ def test_a_reused_diagram_reproduces_a_fresh_one_exactly(app, user):
         np.testing.assert_array_equal(fresh[k], first[k])
 
 
-def test_500_door_cases_in_one_process_grow_rss_by_less_than_50_mb():
+def test_500_door_cases_in_one_process_grow_rss_by_less_than_50_mb(rss_mb):
     # short runs (2 ms): the test is about what each case leaves behind, not about the physics
     for k in KINDS:
         fspac_door._simulate(*k, 0.002, 50.0)
-    before = _rss_mb()
+    before = rss_mb()
     for i in range(500):
         fspac_door._simulate(*KINDS[i % len(KINDS)], 0.002, 50.0)
-    grown = _rss_mb() - before
+    grown = rss_mb() - before
     assert grown < 50.0, f"RSS grew by {grown:.1f} MB over 500 door cases"
 
 
