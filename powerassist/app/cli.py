@@ -122,7 +122,7 @@ def run_study(
         for page in write_replays(study_dir / "runs.mcap", study_dir):
             print(f"{name}: Meshcat replay -> {page}")
     results.figures = mod.plot(results, study_dir)
-    results.save(study_dir)
+    results.save(study_dir, series=False)  # the figures' names; the series are written
     verdicts = results.verdicts()
     n_fail = sum(v == "fail" for v in verdicts.values())
     n_pass = sum(v == "pass" for v in verdicts.values())

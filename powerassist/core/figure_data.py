@@ -15,8 +15,8 @@ so a reader of the report can take the numbers of any curve without re-running t
 from __future__ import annotations
 
 import csv
+import io
 import json
-import math
 import re
 from pathlib import Path
 
@@ -51,12 +51,25 @@ def _series(ax):
     return out
 
 
+def _column(v: np.ndarray) -> list[str]:
+    """``repr`` of each value (the shortest string that reads back exactly); "" where not finite."""
+    out = list(map(repr, v.tolist()))
+    for i in np.flatnonzero(~np.isfinite(v)).tolist():
+        out[i] = ""
+    return out
+
+
 def write_figure_data(fig, png_path) -> tuple[Path, Path]:
-    """Write ``NAME.csv`` and ``NAME.json`` beside ``png_path`` for ``fig``; return both paths."""
+    """Write ``NAME.csv`` and ``NAME.json`` beside ``png_path`` for ``fig``; return both paths.
+
+    Both are written atomically (complete or absent; a full disk is one line naming the file).
+    """
+    from powerassist.core.atomic import atomic_open, atomic_write_text
+
     png_path = Path(png_path)
     csv_path, json_path = png_path.with_suffix(".csv"), png_path.with_suffix(".json")
     panels = []
-    with open(csv_path, "w", newline="") as fh:
+    with atomic_open(csv_path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["panel", "series", "x", "y"])
         for i, ax in enumerate(fig.axes):
@@ -65,11 +78,20 @@ def write_figure_data(fig, png_path) -> tuple[Path, Path]:
             name = " ".join(ax.get_title().split()) or f"panel {i}"
             series = _series(ax)
             for label, x, y in series:
-                for xv, yv in zip(x, y, strict=False):
-                    w.writerow(
-                        [name, label]
-                        + [repr(float(v)) if math.isfinite(v) else "" for v in (xv, yv)]
+                # the quoted "panel,series," once per series, then the rows as csv.writer
+                # would write them (its default dialect ends rows with \r\n)
+                buf = io.StringIO()
+                csv.writer(buf).writerow([name, label, ""])
+                prefix = buf.getvalue()[:-2]  # "panel,series," without the row's end
+                n = min(x.size, y.size)
+                fh.write(
+                    "".join(
+                        [
+                            f"{prefix}{a},{b}\r\n"
+                            for a, b in zip(_column(x[:n]), _column(y[:n]), strict=True)
+                        ]
                     )
+                )
             panels.append(
                 {
                     "panel": name,
@@ -86,7 +108,7 @@ def write_figure_data(fig, png_path) -> tuple[Path, Path]:
         "results": "results.json",
         "panels": panels,
     }
-    json_path.write_text(json.dumps(meta, indent=2, ensure_ascii=False) + "\n")
+    atomic_write_text(json_path, json.dumps(meta, indent=2, ensure_ascii=False) + "\n")
     return csv_path, json_path
 
 

@@ -221,8 +221,11 @@ class Results:
             }
         )
 
-    def save(self, out_dir: Path) -> Path:
+    def save(self, out_dir: Path, *, series: bool = True) -> Path:
         """Write ``results.json``, then the series CSVs, into ``out_dir``; return the JSON path.
+
+        ``series=False`` rewrites ``results.json`` alone (after the figures were added to a
+        results whose series are already on disk).
 
         Every file is written atomically (:mod:`powerassist.core.atomic`): complete or absent,
         never truncated. ``results.json`` goes first, so a full disk loses no numbers that were
@@ -233,7 +236,7 @@ class Results:
         out_dir.mkdir(parents=True, exist_ok=True)
         path = out_dir / "results.json"
         atomic_write_text(path, json.dumps(self.to_json(), indent=2) + "\n")
-        for name, table in self.series.items():
+        for name, table in self.series.items() if series else ():
             write_csv(out_dir / f"series_{name}.csv", table)
         return path
 
@@ -265,10 +268,11 @@ def write_csv(path: Path, table: dict[str, np.ndarray]) -> None:
     if len(lengths) > 1:
         raise ValueError(f"{path.name}: columns have different lengths {sorted(lengths)}")
     with atomic_open(path, "w", newline="") as fh:  # complete or absent, never truncated
-        w = csv.writer(fh)
-        w.writerow(cols)
-        for row in zip(*cols.values(), strict=True):
-            w.writerow([repr(float(x)) for x in row])
+        csv.writer(fh).writerow(cols)
+        # the rows as csv.writer writes them (repr of each float: it reads back exactly;
+        # rows end with \r\n), formatted a column at a time
+        texts = [list(map(repr, v.tolist())) for v in cols.values()]
+        fh.write("".join([",".join(row) + "\r\n" for row in zip(*texts, strict=True)]))
 
 
 def read_csv(path: Path) -> dict[str, np.ndarray]:

@@ -103,3 +103,23 @@ class _Serial:
         from concurrent.futures import ThreadPoolExecutor
 
         return ThreadPoolExecutor(max_workers=1)
+
+
+def test_a_figure_on_a_full_disk_leaves_no_truncated_png(small_disk):
+    from powerassist.core.plotting import pyplot, save
+
+    plt = pyplot()
+    (small_disk / "keep.txt").write_text("kept\n")
+    fd = os.open(small_disk / "filler", os.O_WRONLY | os.O_CREAT)
+    try:  # leave less room than one PNG of this figure needs
+        while os.fstatvfs(fd).f_bavail * os.fstatvfs(fd).f_frsize > 8192:
+            os.write(fd, b"\0" * 4096)
+    finally:
+        os.close(fd)
+    fig, ax = plt.subplots(figsize=(8, 6))
+    rng = np.random.default_rng(0)
+    ax.imshow(rng.random((300, 400)))  # noise: the PNG does not compress below ~100 kB
+    with pytest.raises(AtomicWriteError) as e:
+        save(fig, small_disk, "fig.png")
+    _one_line_naming(e.value, small_disk / "fig.png")
+    assert sorted(os.listdir(small_disk)) == ["filler", "keep.txt"]
