@@ -146,8 +146,13 @@ def _rk4_samples(y0, Xd, par, Tv, V, method, h, n_steps, per_sample):
     return out
 
 
-def _fixed_step_settling(method, q0, Xd, h=2e-5, t_final=3.0):
-    """RK4 at ``h`` (s); settling from the 1 ms samples with settling()'s interpolation."""
+def _fixed_step_settling(method, q0, Xd, h=1e-4, t_final=3.0):
+    """RK4 at ``h`` (s); settling from the 1 ms samples with settling()'s interpolation.
+
+    The reference's own error at h = 1e-4 s, measured against h = 2e-5 s on the cases below:
+    at most 1.6e-6 s in a settling time (PDC; it falls as h^4: 1e-7 s at 5e-5) and 2e-11 s
+    (NLPDC), 600 times below the 1 ms the test allows.
+    """
     n = len(Xd)
     y0 = np.column_stack([q0, np.zeros((n, 2))])
     par, Tv, V = pack_constants()
