@@ -243,7 +243,12 @@ def test_run_supervised_returns_the_result_and_passes_errors_as_one_line(capsys)
 
 def _faulty_case(fault):
     import contextlib
+    import faulthandler
     import io
+
+    # this worker is a fork of pytest's process, which enables faulthandler: its dump of the
+    # deliberate segfault would land in make test's output (the sweep's one line is the test)
+    faulthandler.disable()
 
     from powerassist.app.fmu_cli import fmu_simulate
     from powerassist.fmus.build import cached_fmu
