@@ -11,6 +11,12 @@ PYTHON ?= $(shell for p in python3.12 $$(ls -d $$HOME/.pyenv/versions/3.12*/bin/
             $$p -c 'import sys; assert sys.version_info >= (3, 12)' >/dev/null 2>&1 && { echo $$p; exit 0; }; \
           done; echo python3)
 VENV   ?= .venv
+
+# Where the environment sets PYTHONDONTWRITEBYTECODE (this machine image does), every Python
+# process compiles the project's sources again and pytest rewrites every test module again: a
+# test worker's collection took 9.5 s, 4.4 s with the caches. The project's commands keep
+# bytecode (__pycache__/, ignored by git; a read-only tree only skips the caching).
+unexport PYTHONDONTWRITEBYTECODE
 PY     := $(VENV)/bin/python
 OUT    ?= out
 STAMP  := $(VENV)/.powerassist-installed
