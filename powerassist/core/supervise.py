@@ -100,23 +100,27 @@ def in_supervised_child() -> bool:
 
 def note_call(fmu_name: str, fn: str, t: float | None, fmi3: bool, in_call: bool = True) -> None:
     """Record the FMI call about to run (``in_call``) or just finished; cheap, a no-op unless
-    supervised. ``t`` None keeps the last time noted."""
-    if _crumb is None:
+    supervised. ``t`` None keeps the last time noted.
+
+    The FMU's name and the call go in pre-packed (one packing per FMU and call, as
+    :func:`noting` does), then the time, then the in-call flag: a crash between two of these
+    writes still leaves a readable breadcrumb."""
+    crumb = _crumb
+    if crumb is None:
         return
-    if t is None:
-        t = _CRUMB.unpack_from(_crumb, 0)[1]
-    _CRUMB.pack_into(
-        _crumb,
-        0,
-        1 if in_call else 0,
-        float(t),
-        3 if fmi3 else 2,
-        fmu_name.encode()[:96],
-        fn.encode()[:48],
-    )
+    key = (fmu_name, fn, fmi3)
+    head = _HEADS.get(key)
+    if head is None:
+        head = _HEADS[key] = _HEAD.pack(3 if fmi3 else 2, fmu_name.encode()[:96], fn.encode()[:48])
+    crumb[16:161] = head
+    if t is not None:
+        _TIME.pack_into(crumb, 8, float(t))
+    crumb[0] = 1 if in_call else 0
 
 
 _HEAD = struct.Struct("<B96s48s")  # fmi major, FMU name, function: bytes 16..161 of the crumb
+_TIME = struct.Struct("<d")  # the time: bytes 8..16
+_HEADS: dict = {}  # (FMU name, call, fmi3) -> its packed head (a few per FMU)
 
 
 def noting(
