@@ -250,11 +250,17 @@ def joint_torque_from_actuators(actuator_torque) -> np.ndarray:
     )
 
 
+def check_elbow(elbow):
+    """``elbow`` if it is +1 or -1 (the branch of :func:`inverse_kinematics`), else ValueError."""
+    if elbow not in (1, -1):
+        raise ValueError(f"inverse_kinematics: elbow must be +1 or -1; got {elbow!r}")
+    return elbow
+
+
 def inverse_kinematics(X, lengths=(1.0, 1.0), elbow: float = 1.0):
     """Joint angles (rad) for end-effector ``X`` (m, shape ``(..., 2)``); ``elbow`` +1 or -1 picks the branch."""
     X = as_array(X, "inverse_kinematics: X [m]", last_dim=2)
-    if elbow not in (1, -1):
-        raise ValueError(f"inverse_kinematics: elbow must be +1 or -1; got {elbow!r}")
+    check_elbow(elbow)
     l1, l2 = check_lengths(lengths)
     return np.stack(inverse_kinematics_entries(X, X[..., 0], X[..., 1], l1, l2, elbow), -1)
 

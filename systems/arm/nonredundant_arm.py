@@ -7,6 +7,7 @@ from pydrake.systems.framework import LeafSystem
 
 from powerassist.core.validation import as_array, positive
 from powerassist.systems.arm.arm_kinematics import (
+    check_elbow,
     check_lengths,
     inverse_kinematics,
     inverse_kinematics_entries,
@@ -38,14 +39,30 @@ def saturate(T_des, configuration: str, tau_max=(1.0, 1.0)):
     """
     T_des = as_array(T_des, "saturate: T_des (T1*, T2*) [Nm]", last_dim=2)
     m_a, m_b = positive(tau_max, "saturate: tau_max (two actuator limits) [Nm]", 2)
+    if configuration not in CONFIGURATIONS:
+        raise ValueError(f"configuration must be one of {CONFIGURATIONS}; got {configuration!r}")
+    tau, T = saturate_entries(T_des[..., 0], T_des[..., 1], configuration, m_a, m_b)
+    tau = np.stack(tau, -1)
+    return (tau, tau) if configuration == "mono-mono" else (tau, np.stack(T, -1))
+
+
+def clip_float(v: float, lo: float, hi: float) -> float:
+    """``np.clip`` of one finite float: the same value, without numpy's per-call cost."""
+    return min(max(v, lo), hi)
+
+
+def saturate_entries(T1, T2, configuration: str, m_a, m_b, clip=np.clip):
+    """Kernel of (E.11)/(E.12): ``((tau_a, tau_b), (T1, T2))`` (Nm) of checked inputs.
+
+    ``configuration`` one of :data:`CONFIGURATIONS`, ``m_a, m_b`` the checked limits; ``clip``
+    ``np.clip`` (arrays, :func:`saturate`) or :func:`clip_float` (one float pair, the system).
+    """
     if configuration == "mono-mono":
-        tau = np.stack([np.clip(T_des[..., 0], -m_a, m_a), np.clip(T_des[..., 1], -m_b, m_b)], -1)
+        tau = (clip(T1, -m_a, m_a), clip(T2, -m_b, m_b))
         return tau, tau
-    if configuration == "mono-bi":
-        t3 = np.clip(T_des[..., 1], -m_b, m_b)
-        t1 = np.clip(T_des[..., 0] - t3, -m_a, m_a)
-        return np.stack([t1, t3], -1), np.stack([t1 + t3, t3], -1)
-    raise ValueError(f"configuration must be one of {CONFIGURATIONS}; got {configuration!r}")
+    t3 = clip(T2, -m_b, m_b)
+    t1 = clip(T1 - t3, -m_a, m_a)
+    return (t1, t3), (t1 + t3, t3)
 
 
 def max_force_two_actuators(theta_f, q, lengths, limit: float, configuration: str):
@@ -86,16 +103,10 @@ class NonRedundantSaturation(LeafSystem):
         )
 
     def _sat(self, context):
-        # saturate() of the checked input, its limits checked once; the clips on floats
-        # (min/max of finite values: np.clip's results)
+        # saturate() of the checked input, its limits checked once, on Python floats
         T1, T2 = eval_input(self, self._T, context).tolist()
-        m_a, m_b = self._m
-        if self._cfg == "mono-mono":
-            tau = np.array([min(max(T1, -m_a), m_a), min(max(T2, -m_b), m_b)])
-            return tau, tau
-        t3 = min(max(T2, -m_b), m_b)
-        t1 = min(max(T1 - t3, -m_a), m_a)
-        return np.array([t1, t3]), np.array([t1 + t3, t3])
+        tau, T = saturate_entries(T1, T2, self._cfg, *self._m, clip=clip_float)
+        return np.array(tau), np.array(T)
 
 
 def cubic_path(t, x0, xf, tf):
@@ -137,8 +148,7 @@ class CartesianCubicPathSource(LeafSystem):
         super().__init__()
         self._args = (x0, xf, tf)
         self._lengths, self._elbow = tuple(lengths), elbow
-        if elbow not in (1, -1):
-            raise ValueError(f"inverse_kinematics: elbow must be +1 or -1; got {elbow!r}")
+        check_elbow(elbow)
         # checked once: what cubic_path, inverse_kinematics and jacobian check at every call
         self._checked = (x0, xf, positive([tf], "cubic_path: tf [s]", 1)[0])
         self._l1, self._l2 = check_lengths(lengths)

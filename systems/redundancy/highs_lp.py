@@ -84,8 +84,7 @@ class HighsLp:
             # _linprog_highs: separate bounds; the rows lhs <= A x <= rhs, inf -> kHighsInf
             lb, ub = b.T.copy()
             self._lb, self._ub = replace_inf(lb), replace_inf(ub)
-            with np.errstate(invalid="ignore"):
-                self._lhs_ub = -np.ones_like(self._b_ub_clean) * np.inf
+            self._lhs_ub = np.full_like(self._b_ub_clean, -np.inf)
 
     def _linprog(self, A_eq, b_eq):
         return linprog(

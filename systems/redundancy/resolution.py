@@ -319,8 +319,11 @@ def two_norm_torques(joint_torque, tau_max=(1.0, 1.0, 1.0)) -> np.ndarray:
     numpy.ndarray, shape (..., 3)
         Actuator torques ``(tau1, tau2, tau3)`` in Nm.
     """
-    T = _joint_torque(joint_torque)
-    w = two_norm_weights(_tau_max(tau_max))
+    return two_norm_resolve(_joint_torque(joint_torque), two_norm_weights(_tau_max(tau_max)))
+
+
+def two_norm_resolve(T, w) -> np.ndarray:
+    """:func:`two_norm_torques` of checked ``T`` (..., 2) with ``w`` of :func:`two_norm_weights`."""
     return np.stack(two_norm_entries(T[..., 0], T[..., 1], *w), axis=-1)
 
 
@@ -428,11 +431,7 @@ def infinity_norm_torques(joint_torque, tau_max=(1.0, 1.0, 1.0)) -> np.ndarray:
 
 def _two_norm_prepared(tau_max):
     w = two_norm_weights(_tau_max(tau_max))
-
-    def resolve(T):
-        return np.stack(two_norm_entries(T[..., 0], T[..., 1], *w), axis=-1)
-
-    return resolve, lambda T1, T2: two_norm_entries(T1, T2, *w)
+    return lambda T: two_norm_resolve(T, w), lambda T1, T2: two_norm_entries(T1, T2, *w)
 
 
 def _infinity_norm_prepared(tau_max):

@@ -125,3 +125,19 @@ def test_the_fast_paths_keep_the_errors():
     plant.GetInputPort("joint_torque").FixValue(ctx, [0.0, 0.0])
     with pytest.raises(ValueError, match="state of arm 0 is not finite"):
         plant.EvalTimeDerivatives(ctx)
+
+
+@pytest.mark.parametrize("configuration", ["mono-mono", "mono-bi"])
+def test_nonredundant_saturation_equals_saturate(configuration):
+    # the system clips Python floats (clip_float), saturate() numpy arrays: the same kernel
+    from powerassist.systems.arm.nonredundant_arm import NonRedundantSaturation, saturate
+
+    lim = (0.7, 1.3)
+    sys_ = NonRedundantSaturation(configuration, lim)
+    ctx = sys_.CreateDefaultContext()
+    T_des = np.vstack([RNG.normal(0, 2, (40, 2)), [[0.7, -1.3], [-0.0, 0.0], [5.0, -5.0]]])
+    for T in T_des:
+        sys_.get_input_port(0).FixValue(ctx, T)
+        tau, joint = saturate(T, configuration, lim)
+        assert np.array_equal(sys_.GetOutputPort("actuator_torque").Eval(ctx), tau)
+        assert np.array_equal(sys_.GetOutputPort("joint_torque").Eval(ctx), joint)
