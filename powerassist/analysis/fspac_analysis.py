@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from powerassist.analysis import stability as st
+from powerassist.core.parallel import Background
 from powerassist.core.results import finite_or_none
 from powerassist.systems.door.door_apparatus import DoorApparatus, door_apparatus
 from powerassist.systems.fspac.velocity_dependent_triangular_gain import (
@@ -231,6 +232,23 @@ def _plant_factory(app, plant: str):
     raise ValueError(f"plant must be one of {PLANTS}; got {plant!r}")
 
 
+def _kmax_scan(app: DoorApparatus, velocities, make_plant) -> tuple[list, list, list, list]:
+    """K_max, open-loop stability, the circle criterion's sector and the linearised VD-TG
+    loop's stability at each velocity (:func:`analyze`'s scan)."""
+    from powerassist.diagrams.fspac_linearization import fspac_loop
+
+    vg_max = app.controller.vdtg.vg_max
+    kmax, ol, csec, vstab = [], [], [], []
+    for v in velocities:
+        lp = fspac_loop(app, v, plant=make_plant)
+        k, ok = st.stable_gain_limit(lp.L)
+        kmax.append(k)
+        ol.append(ok)
+        csec.append(st.circle_criterion(lp.L, vg_max).max_sector if ok else 0.0)
+        vstab.append(st.spectral_radius(np.asarray(lp.closed_loop_vdtg.A)) < 1.0)
+    return kmax, ol, csec, vstab
+
+
 @st.small_linalg()  # BLAS on one thread for the small matrices (issue #22)
 def analyze(
     apparatus_name: str | DoorApparatus,
@@ -257,7 +275,7 @@ def analyze(
         Another constant gain (N m s/rad) or VD-TG ``(v1, v2, v3, VGmax)``
         (:func:`configure_apparatus`).
     """
-    from powerassist.diagrams.fspac_linearization import fspac_loop
+    from powerassist.diagrams.fspac_linearization import fspac_loop, fspac_loop_diagram
 
     t0 = time.perf_counter()
     app = configure_apparatus(apparatus_name, gain, vdtg)
@@ -266,33 +284,50 @@ def analyze(
     c = app.controller
     p = c.vdtg
     vs = _velocity_grid(p.v1, p.v3, n_velocities)
-    kmax, ol, csec, vstab = [], [], [], []
-    loops = {}
-    for v in vs:
-        lp = fspac_loop(app, v, plant=make_plant)
-        loops[float(v)] = lp
-        k, ok = st.stable_gain_limit(lp.L)
-        kmax.append(k)
-        ol.append(ok)
-        csec.append(st.circle_criterion(lp.L, p.vg_max).max_sector if ok else 0.0)
-        vstab.append(st.spectral_radius(np.asarray(lp.closed_loop_vdtg.A)) < 1.0)
-    kmax, ol, csec, vstab = map(np.asarray, (kmax, ol, csec, vstab))
+    v_nom = p.v2  # the velocity of maximum assistance
+    i_nom = int(np.argmin(np.abs(vs - v_nom)))  # the scan's velocity nearest to it
+    # The K_max scan (most of the linearisations) is shared between a helper process, on the
+    # second core, and this one, which also does the margins, the describing function and the
+    # simulations (core.parallel). This process scans the last sixth of the velocities and
+    # the one nearest to v2, whose K_max the simulations need. The nominal loop and both loop
+    # diagrams are made before the fork, so that the helper inherits them.
+    n = len(vs)
+    mine = sorted(set(range(n - n // 6, n)) | {i_nom})
+    theirs = [i for i in range(n) if i not in mine]
+    L = fspac_loop(app, v_nom, with_vdtg=False, plant=make_plant).L
+    fspac_loop_diagram(app, "vdtg", make_plant)
+    with Background(_kmax_scan, app, vs[theirs], make_plant, label="the K_max scan") as scan:
+        w = st.unit_circle_frequencies(c.sample_period, 3000)
+        H = st.frequency_response(L, w)
+        gm, pm, wpc, wgc = st.margins_from_response(c.constant_gain * H, w)
+
+        def f(x):
+            return float(vdtg_gain(x, p)) * x if np.isfinite(x) else 0.0
+
+        # N(a) = 0 inside the dead zone (a <= v1): start just above it
+        amps = np.logspace(np.log10(1.05 * p.v1), np.log10(p.v3 * 2), 60)
+        inter, nvals = st.describing_function_check(L, f, amps)
+        own = _kmax_scan(app, vs[mine], make_plant)
+        validation = {}
+        if validate:
+            k_nom = float(own[0][mine.index(i_nom)])  # K_max at the scan's velocity nearest v2
+
+            def new_plant():
+                return None if make_plant is None else make_plant()
+
+            validation = {
+                "below_k_max": validate_by_simulation(app, 0.8 * k_nom, v_nom, plant=new_plant()),
+                "above_k_max": validate_by_simulation(app, 1.2 * k_nom, v_nom, plant=new_plant()),
+                "vdtg": validate_by_simulation(app, "vdtg", v_nom, plant=new_plant()),
+                "k_max_at_nominal_velocity": k_nom,
+            }
+        other = scan.result()
+    kmax, ol, csec, vstab = (np.empty(n, dtype=d) for d in (float, bool, float, bool))
+    for out, x, y in zip((kmax, ol, csec, vstab), own, other, strict=True):
+        out[mine], out[theirs] = x, y
     active = vs >= p.v1
     circle_sector = float(np.min(csec[active]))
     circle_holds = bool(np.all(ol[active]) and p.vg_max < circle_sector)
-
-    v_nom = p.v2  # the velocity of maximum assistance
-    L = fspac_loop(app, v_nom, with_vdtg=False, plant=make_plant).L
-    w = st.unit_circle_frequencies(c.sample_period, 3000)
-    H = st.frequency_response(L, w)
-    gm, pm, wpc, wgc = st.margins_from_response(c.constant_gain * H, w)
-
-    def f(x):
-        return float(vdtg_gain(x, p)) * x if np.isfinite(x) else 0.0
-
-    # N(a) = 0 inside the dead zone (a <= v1): start just above it
-    amps = np.logspace(np.log10(1.05 * p.v1), np.log10(p.v3 * 2), 60)
-    inter, nvals = st.describing_function_check(L, f, amps)
 
     res = FspacAnalysis(
         apparatus=apparatus_name,
@@ -318,21 +353,14 @@ def analyze(
         frequencies=w,
         loop_response=H,
         loop=L,
+        validation=validation,
     )
-    if validate:
-        k_nom = float(kmax[np.argmin(np.abs(vs - v_nom))])
-
-        def new_plant():
-            return None if make_plant is None else make_plant()
-
-        res.validation = {
-            "below_k_max": validate_by_simulation(app, 0.8 * k_nom, v_nom, plant=new_plant()),
-            "above_k_max": validate_by_simulation(app, 1.2 * k_nom, v_nom, plant=new_plant()),
-            "vdtg": validate_by_simulation(app, "vdtg", v_nom, plant=new_plant()),
-            "k_max_at_nominal_velocity": k_nom,
-        }
     res.seconds = time.perf_counter() - t0
     return res
+
+
+#: The figures' legend: outside the axes, on the right.
+_LEGEND = {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0), "fontsize": 9, "frameon": False}
 
 
 def write_analysis(res: FspacAnalysis, out_dir: Path, suffix: str = "") -> list[str]:
@@ -340,21 +368,38 @@ def write_analysis(res: FspacAnalysis, out_dir: Path, suffix: str = "") -> list[
 
     Bode and Nyquist figures are python-control's (``bode_plot`` on the frequency-response data
     of ``K L``; ``nyquist_response(L).plot()``), with mathtext labels and the legends outside
-    the axes.
+    the axes. The Bode figure is drawn in a helper process (:mod:`powerassist.core.parallel`,
+    where it can fork) while this one draws the other two and writes margins.json.
     """
+    from powerassist.core.atomic import atomic_write_text
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with Background(_bode_figure, res, out_dir, suffix, label="the Bode figure") as job:
+        nyquist = _nyquist_figure(res, out_dir, suffix)
+        gains = _gain_figure(res, out_dir, suffix)
+        atomic_write_text(
+            out_dir / f"margins{suffix}.json",
+            json.dumps(finite_or_none(res.margins_json()), indent=2) + "\n",
+        )
+        return [job.result(), nyquist, gains]
+
+
+def _common(res: FspacAnalysis) -> tuple:
+    """``(frequencies, L(e^{jwT}), constant gain, title)`` of the Bode and Nyquist figures."""
+    title = f"{res.apparatus} friction, $v = {res.nominal_velocity:g}$ rad/s"
+    return res.frequencies, res.loop_response, res.constant_gain, title
+
+
+def _bode_figure(res: FspacAnalysis, out_dir: Path, suffix: str) -> str:
+    """bode.png: python-control's Bode plot of the frequency-response data of K L."""
     import control
 
     from powerassist.core.plotting import pyplot, save
 
     plt = pyplot()
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    files = []
-    w, H = res.frequencies, res.loop_response
-    Kc = res.constant_gain
-    title = f"{res.apparatus} friction, $v = {res.nominal_velocity:g}$ rad/s"
-    legend = {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0), "fontsize": 9, "frameon": False}
-
+    w, H, Kc, title = _common(res)
+    legend = _LEGEND
     # Bode: python-control's plot of the frequency-response data of K L
     fig = plt.figure(figsize=(9.5, 6))
     labels = [f"constant gain $K = {Kc:g}$", f"$\\mathrm{{VG}}_{{max}} = {res.vg_max:g}$"]
@@ -387,8 +432,18 @@ def write_analysis(res: FspacAnalysis, out_dir: Path, suffix: str = "") -> list[
     ax_ph.set_xlabel("frequency $\\omega$ [rad/s] (up to Nyquist, $\\pi/T$)")
     ax_mag.legend(handles=ax_mag.get_lines()[:2], **legend)
     fig.tight_layout()
-    files.append(save(fig, out_dir, f"bode{suffix}.png"))
+    return save(fig, out_dir, f"bode{suffix}.png")
 
+
+def _nyquist_figure(res: FspacAnalysis, out_dir: Path, suffix: str) -> str:
+    """nyquist.png: python-control's response of L, the -1/K points and the circle bound."""
+    import control
+
+    from powerassist.core.plotting import pyplot, save
+
+    plt = pyplot()
+    w, H, Kc, title = _common(res)
+    legend = _LEGEND
     # Nyquist: python-control's response of L, with the -1/K points and the circle bound
     L = res.loop
     fig, ax = plt.subplots(1, 2, figsize=(13, 5.2))
@@ -434,8 +489,16 @@ def write_analysis(res: FspacAnalysis, out_dir: Path, suffix: str = "") -> list[
             a.get_legend().remove()
     ax[1].legend(**legend)
     fig.tight_layout()
-    files.append(save(fig, out_dir, f"nyquist{suffix}.png"))
+    return save(fig, out_dir, f"nyquist{suffix}.png")
 
+
+def _gain_figure(res: FspacAnalysis, out_dir: Path, suffix: str) -> str:
+    """gain_vs_margin.png: the gains against K_max(v) and the circle bound."""
+    from powerassist.core.plotting import pyplot, save
+
+    plt = pyplot()
+    Kc = res.constant_gain
+    legend = _LEGEND
     fig, ax = plt.subplots(figsize=(10, 5))
     vs = res.velocities
     vv = np.linspace(0, res.v3 * 1.05, 600)
@@ -474,9 +537,4 @@ def write_analysis(res: FspacAnalysis, out_dir: Path, suffix: str = "") -> list[
     ax.legend(**legend)
     ax.grid(alpha=0.3, which="both")
     fig.tight_layout()
-    files.append(save(fig, out_dir, f"gain_vs_margin{suffix}.png"))
-
-    (out_dir / f"margins{suffix}.json").write_text(
-        json.dumps(finite_or_none(res.margins_json()), indent=2) + "\n"
-    )
-    return files
+    return save(fig, out_dir, f"gain_vs_margin{suffix}.png")

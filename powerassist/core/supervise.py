@@ -516,29 +516,42 @@ def _served_process(**kwargs):
     return _ServedProcess(**kwargs)
 
 
+def fork_with_pipe(child_main: Callable[[int], None]) -> tuple[int, int]:
+    """Fork this (single-threaded) process; the child runs ``child_main(write_fd)`` and must
+    leave with ``os._exit``. Returns ``(pid, read_fd)`` in the parent.
+
+    ``gc.freeze()`` around the fork: the child never collects (finalizes) what it inherited.
+    Also used by :mod:`powerassist.core.parallel`.
+    """
+    rfd, wfd = os.pipe()
+    with warnings.catch_warnings():
+        # Python 3.12 warns when the process has other OS threads; here the only other
+        # ones are native pools (OpenBLAS's), which are fork-aware
+        warnings.simplefilter("ignore", DeprecationWarning)
+        gc.freeze()
+        pid = -1
+        try:
+            pid = os.fork()
+        finally:
+            if pid != 0:
+                gc.unfreeze()
+    if pid == 0:  # the child
+        os.close(rfd)
+        try:
+            child_main(wfd)
+        finally:
+            os._exit(1)  # child_main leaves with its own status; this is the last resort
+    os.close(wfd)
+    return pid, rfd
+
+
 class _Forked:
     """The child as a fork of this process (this process has one Python thread)."""
 
     def __init__(self, target, tmp: str):
-        rfd, wfd = os.pipe()
-        with warnings.catch_warnings():
-            # Python 3.12 warns when the process has other OS threads; here the only other
-            # ones are native pools (OpenBLAS's), which are fork-aware
-            warnings.simplefilter("ignore", DeprecationWarning)
-            gc.freeze()  # the child never collects (finalizes) what it inherited
-            pid = -1
-            try:
-                pid = os.fork()
-            finally:
-                if pid != 0:
-                    gc.unfreeze()
-        if pid == 0:  # the child
-            os.close(rfd)
-            _child(target, wfd, tmp)
-        os.close(wfd)
-        self.pid, self.rfd = pid, rfd
+        self.pid, self.rfd = fork_with_pipe(lambda wfd: _child(target, wfd, tmp))
         try:
-            self.sentinel = os.pidfd_open(pid)
+            self.sentinel = os.pidfd_open(self.pid)
         except (AttributeError, OSError):  # no pidfd: the pipe's end-of-file alone
             self.sentinel = None
 
