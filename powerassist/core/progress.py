@@ -58,6 +58,14 @@ class _LineWriter:
         self._stream.flush()
 
 
+class _Bar(tqdm):
+    """tqdm without its monitor thread: a process with a second Python thread cannot fork
+    its helpers (:mod:`powerassist.core.parallel`, :mod:`powerassist.core.supervise`), and
+    these bars refresh by count anyway."""
+
+    monitor_interval = 0
+
+
 def progress(iterable=None, *, total=None, file=None, **kwargs) -> tqdm:
     """A tqdm bar under the rules of this module; arguments as for ``tqdm``.
 
@@ -76,7 +84,7 @@ def progress(iterable=None, *, total=None, file=None, **kwargs) -> tqdm:
     if quiet():
         kwargs["disable"] = True
     if _isatty(stream) or kwargs.get("disable"):
-        return tqdm(iterable, total=total, file=stream, **kwargs)
+        return _Bar(iterable, total=total, file=stream, **kwargs)
     if total is None and iterable is not None:
         try:
             total = len(iterable)
@@ -86,12 +94,12 @@ def progress(iterable=None, *, total=None, file=None, **kwargs) -> tqdm:
     kwargs.setdefault("ascii", True)
     kwargs.setdefault("ncols", 80)
     kwargs.pop("dynamic_ncols", None)
-    return tqdm(
+    return _Bar(
         iterable,
         total=total,
         file=_LineWriter(stream),
         miniters=step,  # at most one refresh per tenth of the total
         mininterval=0,
-        maxinterval=float("inf"),  # tqdm's monitor thread must not refresh in between
+        maxinterval=float("inf"),  # no refresh by time in between
         **kwargs,
     )

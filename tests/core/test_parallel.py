@@ -2,7 +2,7 @@
 
 A pytest-xdist worker has other Python threads (execnet's), so there ``Background`` never
 forks: the forked path is tested in a fresh single-threaded interpreter (a subprocess), the
-inline path here.
+inline path here. ``analyze fspac`` forked against serial: tests/studies/test_fspac_studies.py.
 """
 
 import json
@@ -10,7 +10,6 @@ import os
 import subprocess
 import sys
 import textwrap
-import time
 
 import pytest
 
@@ -122,38 +121,3 @@ def test_threads_prevent_the_fork(monkeypatch):
     finally:
         stop.set()
         t.join()
-
-
-ANALYSIS = textwrap.dedent(
-    r"""
-    import json, os
-    import numpy as np
-    from powerassist.analysis.fspac_analysis import analyze
-
-    def run():
-        r = analyze("high", n_velocities=3)
-        m = r.margins_json()
-        m.pop("seconds")
-        return r, m
-
-    forked, a = run()
-    os.environ["POWERASSIST_SERIAL"] = "1"
-    serial, b = run()
-    i = int(np.argmin(np.abs(forked.velocities - forked.nominal_velocity)))
-    print(json.dumps({
-        "equal": json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True),
-        "k_nom_is_scanned": forked.validation["k_max_at_nominal_velocity"] == float(forked.k_max[i]),
-        "n": len(forked.velocities),
-    }))
-    """
-)
-
-
-@pytest.mark.skipif(not hasattr(os, "fork"), reason="os.fork: POSIX only (inline there)")
-def test_analyze_forked_equals_serial():
-    # analyze fspac splits its K_max scan between the helper and this process, and takes the
-    # simulations' K_max from its own share: every value of margins.json is the serial run's,
-    # exactly (the same deterministic computations, in another order and process)
-    t0 = time.monotonic()
-    out = _run(ANALYSIS)
-    assert out["equal"] and out["k_nom_is_scanned"] and out["n"] == 6, (out, time.monotonic() - t0)
