@@ -288,11 +288,11 @@ def analyze(
     i_nom = int(np.argmin(np.abs(vs - v_nom)))  # the scan's velocity nearest to it
     # The K_max scan (most of the linearisations) is shared between a helper process, on the
     # second core, and this one, which also does the margins, the describing function and the
-    # simulations (core.parallel). This process scans the last sixth of the velocities and
+    # simulations (core.parallel). This process scans the last twelfth of the velocities and
     # the one nearest to v2, whose K_max the simulations need. The nominal loop and both loop
     # diagrams are made before the fork, so that the helper inherits them.
     n = len(vs)
-    mine = sorted(set(range(n - n // 6, n)) | {i_nom})
+    mine = sorted(set(range(n - n // 12, n)) | {i_nom})
     theirs = [i for i in range(n) if i not in mine]
     L = fspac_loop(app, v_nom, with_vdtg=False, plant=make_plant).L
     fspac_loop_diagram(app, "vdtg", make_plant)
