@@ -101,7 +101,7 @@ _D1, _D3, _D4, _D5, _D6, _D7 = (
 )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # as arm_jit's helpers: no reference counting per call
 def _err(y, par, xd0, xd1):
     x, z = position_entries(y[THETA1], y[THETA2], par[PAR_DYN], par[PAR_L2])
     return np.hypot(xd0 - x, xd1 - z)

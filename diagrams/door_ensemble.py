@@ -267,7 +267,10 @@ def _tuples(p):
     return plant, fr, g
 
 
-@njit(cache=True)
+# inline="always" (numba inlines these two into _lane): called as functions, each call counted
+# references on the lane's arrays it was given (atomic operations, several per evaluation);
+# inlined, a lane takes 25 % less CPU with every result bit for bit the same (issue #22)
+@njit(cache=True, inline="always")
 def _external_torque(t, th, om, p, strokes, latched, th0):
     """The weight's or the hand's torque (N m) and the hand force (N) at time ``t``.
 
@@ -286,7 +289,7 @@ def _external_torque(t, th, om, p, strokes, latched, th0):
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rhs(t, th, om, t0, f0, f_held, p, plant, fr, g, strokes, latched, th0):
     """``(status, dtheta, domega)`` of the plant; the force is held (``f_held``) or, with the
     drive lag, its exact response from ``f0`` at the interval's start ``t0``."""

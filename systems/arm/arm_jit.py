@@ -140,7 +140,12 @@ def pack(params: TwoLinkArmParameters, gains, limits: rr.MuscleLimits, margin: f
     return par, np.ascontiguousarray(Tv), np.ascontiguousarray(V)
 
 
-@njit(cache=True)
+# inline="always" on the per-evaluation helpers below: called as functions, each call counted
+# references on the arrays it was given (atomic operations); numba inlines them into the
+# integrator, which takes 38 % less CPU with every result bit for bit the same (issue #22).
+# The registered kernels stay calls (inlining them all saved 20 % more but tripled the cold
+# compile time, 5 s -> 16 s, and max_force_controller trips a numba IR check when inlined)
+@njit(cache=True, inline="always")
 def _dyn(par):
     """The dynamics constants as a tuple (no array view: no reference counting in the loop)."""
     i = PAR_DYN
@@ -150,13 +155,13 @@ def _dyn(par):
     )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _limits6(par):
     i = PAR_LIMITS
     return (par[i], par[i + 1], par[i + 2], par[i + 3], par[i + 4], par[i + 5])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _controller(y, xd0, xd1, par, Tv, V, method, act, work):
     dyn = _dyn(par)
     return arm_control.max_force_controller(
@@ -197,7 +202,7 @@ def closed_loop_rhs(y, xd0, xd1, par, Tv, V, method, out):
     return closed_loop_rhs_into(y, xd0, xd1, par, Tv, V, method, out, np.empty((3, 6)), np.empty(6))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def closed_loop_rhs_into(y, xd0, xd1, par, Tv, V, method, out, work, act):
     """:func:`closed_loop_rhs` with its scratch space given: ``work`` (3, 6), ``act`` (6,)."""
     if abs(np.sin(y[THETA2])) < par[PAR_MARGIN]:
