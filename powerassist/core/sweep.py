@@ -595,11 +595,20 @@ def _drive(ex: Executor, fn, todo, fh, fps, desc, total, initial):
             if len(in_flight) >= width:
                 return
 
+    unnamed = []  # pool breaks with no case to name (a worker died between cases)
+
     def broken(err):
-        """The pool broke: name the crashed case, record it failed, run the others again."""
+        """The pool broke: name the crashed case, record it failed, run the others again.
+
+        A break that names no case (a worker died outside any case, or its exit status was
+        not in yet) restarts the pool and runs the cases again, once: a case that crashed
+        then crashes again and is named. A second such break raises."""
         found = ex.crashed_cases()
         if not found:
-            raise err
+            if unnamed:
+                raise err
+            unnamed.append(err)
+            _say(f"{desc}: a worker process died outside any case; its cases run again")
         crashed.update(found)
         for key, msg in found.items():
             if fh is not None:

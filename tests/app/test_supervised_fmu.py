@@ -11,6 +11,7 @@ those tests run in this process with a thread of their own started (``threaded``
 
 import os
 import re
+import signal
 import subprocess
 import sys
 import tempfile
@@ -274,6 +275,29 @@ def test_a_sweep_names_the_crashed_case_and_fmu_and_keeps_the_others(faulty, tmp
     assert sorted(kept) == ["c0", "c1", "c2", "c4", "c5"]
     assert all(v == pytest.approx(0.36788, abs=1e-4) for v in kept.values())  # e^-1, RK4
     assert read_store(store).failed == 1  # c3 recorded as failed (redone on --resume)
+
+
+def _dies_once_outside_a_case(args):
+    # the first run of case c1 clears its worker's breadcrumb (as between cases) and kills the
+    # worker: a pool break that names no case
+    marker, x = args
+    if x == 1 and not os.path.exists(marker):
+        from powerassist.core import supervise, sweep
+
+        open(marker, "w").close()
+        supervise._crumb[sweep._CASE_AT : sweep._CASE_AT + 2] = b"\0\0"
+        os.kill(os.getpid(), signal.SIGKILL)
+    return 2 * x
+
+
+def test_a_worker_dying_outside_a_case_restarts_the_pool_once(tmp_path, capsys):
+    from powerassist.core.sweep import run_sweep
+
+    marker = str(tmp_path / "died")
+    cases = {f"c{i}": (marker, i) for i in range(4)}
+    out = run_sweep(_dies_once_outside_a_case, cases, store=tmp_path / "sweep.jsonl")
+    assert out == {f"c{i}": 2 * i for i in range(4)} and os.path.exists(marker)
+    assert "a worker process died outside any case; its cases run again" in capsys.readouterr().err
 
 
 # ---- a parent with other threads: the child is a clean (forkserver) process ---------------------
