@@ -287,26 +287,32 @@ def analyze(
     v_nom = p.v2  # the velocity of maximum assistance
     i_nom = int(np.argmin(np.abs(vs - v_nom)))  # the scan's velocity nearest to it
     # The K_max scan (most of the linearisations) is shared between a helper process, on the
-    # second core, and this one, which also does the margins, the describing function and the
-    # simulations (core.parallel). This process scans the last twelfth of the velocities and
-    # the one nearest to v2, whose K_max the simulations need. The nominal loop and both loop
-    # diagrams are made before the fork, so that the helper inherits them.
+    # second core, and this one (core.parallel). The helper also does the describing
+    # function, this process the margins and the simulations; it scans the last third of the
+    # velocities and the one nearest to v2, whose K_max the simulations need. The nominal loop
+    # and both loop diagrams are made before the fork, so that the helper inherits them.
     n = len(vs)
-    mine = sorted(set(range(n - n // 12, n)) | {i_nom})
+    mine = sorted(set(range(n - n // 3, n)) | {i_nom})
     theirs = [i for i in range(n) if i not in mine]
     L = fspac_loop(app, v_nom, with_vdtg=False, plant=make_plant).L
     fspac_loop_diagram(app, "vdtg", make_plant)
-    with Background(_kmax_scan, app, vs[theirs], make_plant, label="the K_max scan") as scan:
+
+    def f(x):
+        return float(vdtg_gain(x, p)) * x if np.isfinite(x) else 0.0
+
+    # N(a) = 0 inside the dead zone (a <= v1): start just above it
+    amps = np.logspace(np.log10(1.05 * p.v1), np.log10(p.v3 * 2), 60)
+
+    def helpers_part():
+        return (
+            _kmax_scan(app, vs[theirs], make_plant),
+            st.describing_function_check(L, f, amps),
+        )
+
+    with Background(helpers_part, label="the K_max scan and the describing function") as job:
         w = st.unit_circle_frequencies(c.sample_period, 3000)
         H = st.frequency_response(L, w)
         gm, pm, wpc, wgc = st.margins_from_response(c.constant_gain * H, w)
-
-        def f(x):
-            return float(vdtg_gain(x, p)) * x if np.isfinite(x) else 0.0
-
-        # N(a) = 0 inside the dead zone (a <= v1): start just above it
-        amps = np.logspace(np.log10(1.05 * p.v1), np.log10(p.v3 * 2), 60)
-        inter, nvals = st.describing_function_check(L, f, amps)
         own = _kmax_scan(app, vs[mine], make_plant)
         validation = {}
         if validate:
@@ -321,7 +327,7 @@ def analyze(
                 "vdtg": validate_by_simulation(app, "vdtg", v_nom, plant=new_plant()),
                 "k_max_at_nominal_velocity": k_nom,
             }
-        other = scan.result()
+        other, (inter, nvals) = job.result()
     kmax, ol, csec, vstab = (np.empty(n, dtype=d) for d in (float, bool, float, bool))
     for out, x, y in zip((kmax, ol, csec, vstab), own, other, strict=True):
         out[mine], out[theirs] = x, y
