@@ -18,7 +18,8 @@ in this process when :meth:`Background.result` is asked for: the same result, on
 **Results.** The helper sends the return value back pickled; an exception raised there is
 raised again here (same type, a note saying it came from the helper). A helper that dies of
 a signal is a ``RuntimeError`` naming the signal and ``label``. Leaving the ``with`` block
-early (an error here, Ctrl-C) kills and reaps the helper: none outlives the command.
+early (an error here, Ctrl-C) kills and reaps the helper, and a command killed outright takes
+its helper with it (``PR_SET_PDEATHSIG`` on Linux): none outlives the command.
 
 The helper starts with everything this process imported and computed (copy-on-write): its
 work runs 10-20 % slower than here (page faults of the copy), and a fork costs ~10 ms
@@ -60,10 +61,13 @@ def can_fork() -> bool:
     )
 
 
-def _helper(fn: Callable, args: tuple, kwargs: dict, wfd: int) -> None:
+def _helper(fn: Callable, args: tuple, kwargs: dict, wfd: int, parent: int) -> None:
     global _in_helper
     _in_helper = True
     status = 1
+    from powerassist.core.supervise import die_with_parent
+
+    die_with_parent(parent)  # a command killed outright (SIGKILL) leaves no helper running
     with contextlib.suppress(Exception):  # Ctrl-C is the parent's to handle (it kills us)
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
@@ -107,7 +111,10 @@ class Background:
             for stream in (sys.stdout, sys.stderr):  # buffered text must not be written twice
                 with contextlib.suppress(Exception):
                     stream.flush()
-            self._pid, self._rfd = fork_with_pipe(lambda wfd: _helper(fn, args, kwargs, wfd))
+            parent = os.getpid()
+            self._pid, self._rfd = fork_with_pipe(
+                lambda wfd: _helper(fn, args, kwargs, wfd, parent)
+            )
 
     @property
     def forked(self) -> bool:

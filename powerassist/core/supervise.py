@@ -516,6 +516,20 @@ def _served_process(**kwargs):
     return _ServedProcess(**kwargs)
 
 
+def die_with_parent(parent_pid: int) -> None:
+    """In a child: the kernel kills it (SIGKILL) when its parent dies (Linux; elsewhere a
+    no-op). Leaves at once if the parent died before the request took effect."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):  # not Linux: the parent's own clean-up still applies
+        pass
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+
 def fork_with_pipe(child_main: Callable[[int], None]) -> tuple[int, int]:
     """Fork this (single-threaded) process; the child runs ``child_main(write_fd)`` and must
     leave with ``os._exit``. Returns ``(pid, read_fd)`` in the parent.

@@ -24,7 +24,6 @@ that fails (a full disk) raises one line naming the store. A tqdm bar shows prog
 
 from __future__ import annotations
 
-import ctypes
 import hashlib
 import json
 import os
@@ -98,13 +97,9 @@ def check_executor_spec(spec: str | None, probe: bool = False) -> str:
 
 def _die_with_parent(parent_pid: int) -> None:
     """Pool-worker initializer: the kernel kills this worker when its parent dies (Linux)."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
-    except (OSError, AttributeError):  # not Linux: the parent's atexit shutdown still applies
-        pass
-    if os.getppid() != parent_pid:  # the parent died before prctl took effect
-        os._exit(1)
+    from powerassist.core.supervise import die_with_parent
+
+    die_with_parent(parent_pid)
     # SIGINT goes to the whole process group on Ctrl-C: the parent decides, workers go on
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 

@@ -10,6 +10,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 
 import pytest
 
@@ -91,6 +92,44 @@ def test_background_forks_and_reports_like_a_call():
         assert out["nested"] == [False, True]  # a helper's own Background runs inline in it
         assert out["killed"] and out["close_s"] < 5  # SIGKILL and reap: no helper outlives us
     assert out["serial_forks"] is False  # POWERASSIST_SERIAL=1
+
+
+ORPHAN = textwrap.dedent(
+    r"""
+    import sys, time
+    from powerassist.core.parallel import Background
+
+    job = Background(time.sleep, 120)
+    print(job._pid, flush=True)
+    time.sleep(120)
+    """
+)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")  # a zombie is dead
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/stat"), reason="PR_SET_PDEATHSIG: Linux")
+def test_a_command_killed_outright_takes_its_helper_with_it():
+    p = subprocess.Popen([sys.executable, "-c", ORPHAN], stdout=subprocess.PIPE, text=True)
+    try:
+        helper = int(p.stdout.readline())
+        assert _alive(helper)
+        p.kill()  # SIGKILL: no clean-up in the command runs
+        p.wait()
+        deadline = time.monotonic() + 10  # the kernel's SIGKILL, then reaping: milliseconds
+        while _alive(helper) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert not _alive(helper)
+    finally:
+        p.kill()
+        p.wait()
+        p.stdout.close()
 
 
 def test_background_inline_where_it_must_not_fork(monkeypatch):
