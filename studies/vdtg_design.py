@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from powerassist.core.parallel import Background
 from powerassist.core.results import Check, Results, finite_or_none
 from powerassist.core.study import Computed, RunOptions, Study
 
@@ -763,6 +764,21 @@ def _check_table(cfg: VdtgDesignConfig) -> dict[str, Check]:
 def plot(results: Results, out_dir: Path) -> list[str]:
     """The certified region with the Monte Carlo map, the gain curves, the outcome fractions, the
     worst certified plant's time responses and the design's objective."""
+    # the other apparatus' three figures in a helper process (powerassist.core.parallel, where
+    # it can fork) while this one draws the first apparatus' and the two shared ones: the same
+    # files, listed in the same order
+    first, *others = APPARATUS
+    with Background(
+        _apparatus_figures, results, out_dir, others, label="the vdtg_design figures"
+    ) as job:
+        files = _apparatus_figures(results, out_dir, [first])
+        shared = _shared_figures(results, out_dir)
+        return [*files, *job.result(), *shared]
+
+
+def _apparatus_figures(results: Results, out_dir: Path, apparatus) -> list[str]:
+    """Per apparatus: the certified region with the Monte Carlo map, the gain laws and the
+    design's objective, the worst certified plant's time responses."""
     from powerassist.core.plotting import pyplot, save
 
     plt = pyplot()
@@ -778,7 +794,7 @@ def plot(results: Results, out_dir: Path) -> list[str]:
         "stable": (".", "0.6"),
     }
     marker = {i: style.get(o, ("o", "k")) for i, o in enumerate(outcomes)}
-    for a in APPARATUS:
+    for a in apparatus:
         g = results.series[f"grid_{a}"]
         mc = results.series[f"mc_{a}"]
         fig, axes = plt.subplots(
@@ -886,6 +902,17 @@ def plot(results: Results, out_dir: Path) -> list[str]:
         )
         fig.tight_layout()
         files.append(save(fig, out_dir, f"worst_certified_plant_{a}.png"))
+    return files
+
+
+def _shared_figures(results: Results, out_dir: Path) -> list[str]:
+    """Both apparatus: robustness at equal peak gain, the Monte Carlo's failure-free fractions."""
+    from powerassist.core.plotting import pyplot, save
+
+    plt = pyplot()
+    out_dir = Path(out_dir)
+    files = []
+    m = results.metrics
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), sharey=True)
     for ax, a in zip(axes, APPARATUS, strict=True):
