@@ -38,6 +38,8 @@ extensions = [
 source_suffix = {".md": "myst-nb", ".ipynb": "myst-nb", ".rst": "restructuredtext"}
 exclude_patterns = ["_build", "jupyter_execute", ".gitignore", "**.ipynb_checkpoints"]
 root_doc = "index"
+# command-line options stay as typed: no "--help" turned into an en dash, no curly quotes
+smartquotes = False
 
 # MyST
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
@@ -65,6 +67,7 @@ napoleon_use_rtype = False
 add_module_names = False
 
 html_theme = "furo"
+html_css_files = ["tables.css"]  # wide tables: a smaller font (the benchmarks page)
 html_title = f"powerassist {release}"
 html_static_path = ["_static"]
 html_logo = None
