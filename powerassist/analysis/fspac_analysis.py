@@ -381,13 +381,14 @@ def write_analysis(res: FspacAnalysis, out_dir: Path, suffix: str = "") -> list[
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    # the numbers first: a full disk loses no margins.json to a figure
+    atomic_write_text(
+        out_dir / f"margins{suffix}.json",
+        json.dumps(finite_or_none(res.margins_json()), indent=2) + "\n",
+    )
     with Background(_bode_figure, res, out_dir, suffix, label="the Bode figure") as job:
         nyquist = _nyquist_figure(res, out_dir, suffix)
         gains = _gain_figure(res, out_dir, suffix)
-        atomic_write_text(
-            out_dir / f"margins{suffix}.json",
-            json.dumps(finite_or_none(res.margins_json()), indent=2) + "\n",
-        )
         return [job.result(), nyquist, gains]
 
 

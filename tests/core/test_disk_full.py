@@ -123,3 +123,27 @@ def test_a_figure_on_a_full_disk_leaves_no_truncated_png(small_disk):
         save(fig, small_disk, "fig.png")
     _one_line_naming(e.value, small_disk / "fig.png")
     assert sorted(os.listdir(small_disk)) == ["filler", "keep.txt"]
+
+
+def test_analyze_fspac_on_a_full_disk_keeps_margins_json(small_disk):
+    # the numbers first: margins.json is written before the figures, which then fill the disk
+    from powerassist.analysis.fspac_analysis import analyze, write_analysis
+
+    res = analyze("low", n_velocities=3, validate=False)
+    out = small_disk / "a"
+    fd = os.open(small_disk / "filler", os.O_WRONLY | os.O_CREAT)
+    try:  # room for margins.json (~7 kB), not for the figures (~60 kB a PNG)
+        while os.fstatvfs(fd).f_bavail * os.fstatvfs(fd).f_frsize > 24576:
+            os.write(fd, b"\0" * 4096)
+    finally:
+        os.close(fd)
+    with pytest.raises(AtomicWriteError) as e:
+        write_analysis(res, out)
+    msg = str(e.value)
+    assert "\n" not in msg and str(out) in msg and "No space left on device" in msg, msg
+    m = json.loads((out / "margins.json").read_text())
+    assert m["apparatus"] == "low" and len(m["k_max"]) == len(res.velocities)
+    for f in os.listdir(out):  # what is there is whole: no temporary or truncated file
+        assert f in {"margins.json"} or f.split(".")[-1] in {"png", "csv", "json"}, f
+        if f.endswith(".png"):
+            assert (out / f).read_bytes().endswith(b"IEND\xaeB`\x82"), f
