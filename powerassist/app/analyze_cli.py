@@ -265,6 +265,22 @@ def _analyze_factory(args) -> int:
     import control
 
     first = next(iter(loops.values()))
+    from powerassist.core.atomic import atomic_write_text
+    from powerassist.core.results import finite_or_none
+
+    report = {
+        "diagram": diagram.get_name() or args.target,
+        "factory": args.target,
+        "break_at": first.at,
+        "convention": "L = -(returned / injected): negative feedback, the diagram's own loop is K = 1",
+        "gain": gain,
+        "units": {"frequency": "rad/s", "phase": "deg", "gain": "factor on the loop"},
+        "null": "no bound (inf) where a bound is meant, else not defined",
+        "operating_points": points,
+        "seconds": time.perf_counter() - t0,
+    }
+    # the numbers first: a full disk loses no margins.json to a figure
+    atomic_write_text(out / "margins.json", json.dumps(finite_or_none(report), indent=2) + "\n")
     # no plot of an L that is identically zero (its Bode is empty, python-control warns)
     shown = {k: lp for k, lp in loops.items() if not verdicts[k].identically_zero}
     files = []
@@ -290,21 +306,6 @@ def _analyze_factory(args) -> int:
                     ax=ax, label=label, title=f"Nyquist of $K\\,L$ ($K = {gain:g}$)"
                 )
             files.append(save(fig, out, "nyquist.png"))
-    from powerassist.core.atomic import atomic_write_text
-    from powerassist.core.results import finite_or_none
-
-    report = {
-        "diagram": diagram.get_name() or args.target,
-        "factory": args.target,
-        "break_at": first.at,
-        "convention": "L = -(returned / injected): negative feedback, the diagram's own loop is K = 1",
-        "gain": gain,
-        "units": {"frequency": "rad/s", "phase": "deg", "gain": "factor on the loop"},
-        "null": "no bound (inf) where a bound is meant, else not defined",
-        "operating_points": points,
-        "seconds": time.perf_counter() - t0,
-    }
-    atomic_write_text(out / "margins.json", json.dumps(finite_or_none(report), indent=2) + "\n")
     print(f"{report['diagram']}: loop cut at {', '.join(first.at)} ({report['seconds']:.1f} s)")
     for label, verdict in verdicts.items():
         lines = verdict.lines()
