@@ -288,8 +288,9 @@ def analyze(
     i_nom = int(np.argmin(np.abs(vs - v_nom)))  # the scan's velocity nearest to it
     # The K_max scan (most of the linearisations) is shared between a helper process, on the
     # second core, and this one (core.parallel). The helper also does the describing
-    # function, this process the margins and the simulations; it scans the last third of the
-    # velocities and the one nearest to v2, whose K_max the simulations need. The nominal loop
+    # function, this process the margins and the simulations; this process scans the last
+    # third of the velocities and the one nearest to v2, whose K_max the simulations need
+    # (the helper the rest, "theirs"). The nominal loop
     # and both loop diagrams are made before the fork, so that the helper inherits them.
     n = len(vs)
     mine = sorted(set(range(n - n // 3, n)) | {i_nom})
@@ -374,8 +375,9 @@ def write_analysis(res: FspacAnalysis, out_dir: Path, suffix: str = "") -> list[
 
     Bode and Nyquist figures are python-control's (``bode_plot`` on the frequency-response data
     of ``K L``; ``nyquist_response(L).plot()``), with mathtext labels and the legends outside
-    the axes. The Bode figure is drawn in a helper process (:mod:`powerassist.core.parallel`,
-    where it can fork) while this one draws the other two and writes margins.json.
+    the axes. margins.json is written first (a full disk keeps it); then the Bode figure is
+    drawn in a helper process (:mod:`powerassist.core.parallel`, where it can fork) while this
+    one draws the other two.
     """
     from powerassist.core.atomic import atomic_write_text
 

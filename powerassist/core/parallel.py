@@ -78,8 +78,8 @@ def _helper(fn: Callable, args: tuple, kwargs: dict, wfd: int, parent: int) -> N
         try:
             data = pickle.dumps(outcome, protocol=pickle.HIGHEST_PROTOCOL)
         except Exception as err:  # an unpicklable result or exception: its one line
-            kind = "result" if outcome[0] == "result" else "error"
-            what = f"{type(err).__name__}: {err}" if kind == "result" else repr(outcome[1])
+            kind, value = outcome
+            what = f"{type(err).__name__}: {err}" if kind == "result" else repr(value)
             data = pickle.dumps(("error", RuntimeError(f"the helper's {kind}: {what}")))
         with os.fdopen(wfd, "wb") as fh:
             fh.write(struct.pack("<Q", len(data)) + data)
