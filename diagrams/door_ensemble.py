@@ -267,37 +267,43 @@ def _tuples(p):
     return plant, fr, g
 
 
-# inline="always" (numba inlines these two into _lane): called as functions, each call counted
-# references on the lane's arrays it was given (atomic operations, several per evaluation);
-# inlined, a lane takes 25 % less CPU with every result bit for bit the same (issue #22)
+# inline="always" (numba inlines these two into _lane), and neither takes an array: an array
+# handed to a function, inlined or not, is a reference numba counts (an atomic increment and
+# decrement per array and call). With the lane's parameter row and stroke table passed in, 28 %
+# of a lane's CPU went to those counts (perf, issue #22); the rows' values now come as tuples of
+# floats, which are not counted.
 @njit(cache=True, inline="always")
-def _external_torque(t, th, om, p, strokes, latched, th0):
+def _external_torque(t, th, om, user, hand):
     """The weight's or the hand's torque (N m) and the hand force (N) at time ``t``.
 
-    ``strokes = (starts, ends, table)``: the lane's own arrays (no slicing in the hot loop:
-    a view's reference count on an array shared by the threads costs an atomic operation).
+    ``user = (is_hand, weight_mass, door_length, pulley_x, pulley_y, home_angle, lever,
+    stiffness, damping)`` (:func:`_user_args`); ``hand = (latched, start, end, direction,
+    stroke, start_angle)``: the latched stroke (``latched < 0``: none). The strokes of a
+    schedule do not overlap (HandParameters checks it), so the latched stroke is active at
+    ``t`` exactly when :func:`active_stroke` finds it there.
     """
-    if p[P_USER] == 0.0:
-        tau = weight_torque_entry(th, p[P_WMASS], p[P_DLEN], p[P_PX], p[P_PY], p[P_HOME])
+    if user[0] == 0.0:
+        tau = weight_torque_entry(th, user[1], user[2], user[3], user[4], user[5])
         return tau, 0.0
-    starts, ends, tab = strokes
-    i = active_stroke(t, starts, ends)
-    if i < 0 or latched != i:
+    latched, start, end, direction, stroke, th0 = hand
+    if latched < 0 or not (start <= t < end):
         return 0.0, 0.0
     return hand_contact_entry(
-        t, th0, tab[i, 0], tab[i, 1], tab[i, 2], tab[i, 3], th, om, p[P_LEVER], p[P_KH], p[P_CH]
+        t, th0, start, end, direction, stroke, th, om, user[6], user[7], user[8]
     )
 
 
 @njit(cache=True, inline="always")
-def _rhs(t, th, om, t0, f0, f_held, p, plant, fr, g, strokes, latched, th0):
+def _rhs(t, th, om, t0, f0, f_held, box, plant, fr, g, user, hand):
     """``(status, dtheta, domega)`` of the plant; the force is held (``f_held``) or, with the
-    drive lag, its exact response from ``f0`` at the interval's start ``t0``."""
-    if not (p[P_LO] - WORKSPACE_MARGIN <= th <= p[P_HI] + WORKSPACE_MARGIN):
+    drive lag, its exact response from ``f0`` at the interval's start ``t0``.
+
+    ``box = (angle_lo, angle_hi, drive_time_constant)``."""
+    if not (box[0] - WORKSPACE_MARGIN <= th <= box[1] + WORKSPACE_MARGIN):
         return LEFT_WORKSPACE, 0.0, 0.0
-    tau_c = p[P_TAUC]
+    tau_c = box[2]
     force = drive_lag_force(f0, f_held, t - t0, tau_c) if tau_c > 0.0 else f_held
-    tau, _ = _external_torque(t, th, om, p, strokes, latched, th0)
+    tau, _ = _external_torque(t, th, om, user, hand)
     acc = door_acceleration_entry(th, om, force, tau, plant, fr, g)
     if not np.isfinite(acc):
         return NONFINITE, 0.0, 0.0
@@ -305,11 +311,29 @@ def _rhs(t, th, om, t0, f0, f_held, p, plant, fr, g, strokes, latched, th0):
 
 
 @njit(cache=True)
+def _user_args(p):
+    """The ``user`` tuple of :func:`_external_torque` from a lane's parameter row."""
+    return (p[P_USER], p[P_WMASS], p[P_DLEN], p[P_PX], p[P_PY], p[P_HOME], p[P_LEVER],
+            p[P_KH], p[P_CH])  # fmt: skip
+
+
+@njit(cache=True)
+def _latched_stroke(latched, table, start_angle):
+    """The ``hand`` tuple of :func:`_external_torque`: stroke ``latched`` of ``table``."""
+    if latched < 0:
+        return (-1, 0.0, 0.0, 0.0, 0.0, start_angle)
+    return (latched, table[latched, 0], table[latched, 1], table[latched, 2],
+            table[latched, 3], start_angle)  # fmt: skip
+
+
+@njit(cache=True)
 def _lane(p, table, n_samples, rtol, atol, max_steps, quantize, trace, feat, F_log):
     """Simulate one lane for ``n_samples`` sample intervals; fill ``feat`` (and ``trace``)."""
     plant, fr, g = _tuples(p)
+    user = _user_args(p)
+    box = (p[P_LO], p[P_HI], p[P_TAUC])
     ns = int(p[P_NSTROKES])
-    st = (table[:ns, 0].copy(), table[:ns, 1].copy(), table)
+    starts, ends = table[:ns, 0].copy(), table[:ns, 1].copy()
     Ts = p[P_TS]
     tau_c = p[P_TAUC]
     lag = tau_c > 0.0
@@ -328,6 +352,7 @@ def _lane(p, table, n_samples, rtol, atol, max_steps, quantize, trace, feat, F_l
     vm = 0.0
     latched = -1
     th0_hand = 0.0
+    hand = _latched_stroke(latched, table, th0_hand)
     # features
     status = OK
     t_stop = 0.0
@@ -370,7 +395,7 @@ def _lane(p, table, n_samples, rtol, atol, max_steps, quantize, trace, feat, F_l
         F_cmd = drive_force(ref, transmission_ratio_entry(thm, g), p[P_FLIM])
         applied_ref = buf_ref[head]
         applied_F = buf_F[head]
-        tau_ext, f_hand = _external_torque(t, th, om, p, st, latched, th0_hand)
+        tau_ext, f_hand = _external_torque(t, th, om, user, hand)
         if not (np.isfinite(thm) and np.isfinite(F_cmd) and np.isfinite(tau_ext)):
             status = NONFINITE
             t_stop = t
@@ -431,13 +456,13 @@ def _lane(p, table, n_samples, rtol, atol, max_steps, quantize, trace, feat, F_l
         head = (head + 1) % nd
         f_held = buf_F[head]  # the oldest entry after the update: what the plant gets
         if p[P_USER] == 1.0:
-            i = active_stroke(t, st[0], st[1])
+            i = active_stroke(t, starts, ends)
             latched, th0_hand = hand_latch(i, latched, th0_hand, th)
+            hand = _latched_stroke(latched, table, th0_hand)
         # ---- the plant over [t_k, t_k+1] with the held force ----
         t_end = (k + 1) * Ts
         tt = t
-        code, k1a, k1b = _rhs(tt, th, om, t, f_lag, f_held, p, plant, fr, g, st, latched,
-                              th0_hand)  # fmt: skip
+        code, k1a, k1b = _rhs(tt, th, om, t, f_lag, f_held, box, plant, fr, g, user, hand)
         evals += 1
         n_int = 0
         while code == OK and tt < t_end:
@@ -451,20 +476,20 @@ def _lane(p, table, n_samples, rtol, atol, max_steps, quantize, trace, feat, F_l
             hh = t_end - tt if last else h
             code, k2a, k2b = _rhs(
                 tt + _B21 * hh, th + _B21 * hh * k1a, om + _B21 * hh * k1b,
-                t, f_lag, f_held, p, plant, fr, g, st, latched, th0_hand,
+                t, f_lag, f_held, box, plant, fr, g, user, hand,
             )  # fmt: skip
             if code != OK:
                 break
             code, k3a, k3b = _rhs(
                 tt + _B32 * hh, th + _B32 * hh * k2a, om + _B32 * hh * k2b,
-                t, f_lag, f_held, p, plant, fr, g, st, latched, th0_hand,
+                t, f_lag, f_held, box, plant, fr, g, user, hand,
             )  # fmt: skip
             if code != OK:
                 break
             y1 = th + hh * (_B41 * k1a + _B42 * k2a + _B43 * k3a)
             y2 = om + hh * (_B41 * k1b + _B42 * k2b + _B43 * k3b)
-            code, k4a, k4b = _rhs(tt + hh, y1, y2, t, f_lag, f_held, p, plant, fr, g, st,
-                                  latched, th0_hand)  # fmt: skip
+            code, k4a, k4b = _rhs(tt + hh, y1, y2, t, f_lag, f_held, box, plant, fr, g, user,
+                                  hand)  # fmt: skip
             evals += 3
             n_int += 1
             if code != OK:
