@@ -386,9 +386,12 @@ def _robustness(app, unc, des, points, cfg: VdtgDesignConfig, known=()) -> tuple
 
 def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
     """Design, certify, simulate; the metrics state units in their names or notes."""
-    from powerassist.analysis.design import certify, compare_with_thesis
+    from concurrent.futures import ThreadPoolExecutor
+
+    from powerassist.analysis.design import UncertaintySet, certify, compare_with_thesis
     from powerassist.core.sweep import check_executor_spec, run_sweep
     from powerassist.diagrams.door_ensemble import OUTCOMES
+    from powerassist.systems.door.door_apparatus import door_apparatus
     from powerassist.systems.fspac.velocity_dependent_triangular_gain import (
         VdtgParameters,
         vdtg_gain,
@@ -407,140 +410,194 @@ def compute(cfg: VdtgDesignConfig, options: RunOptions) -> Computed:
     # the non-linear door runs simulated, by part (the design's objective runs are 4 s each)
     simulated = {"design_objective": 0, "probes": 0, "monte_carlo": 0, "robustness": 0, "traces": 0}
     t_all = time.perf_counter()
-    # 1-3: design and certificates (linearisations shared through one PlantLoops per apparatus)
+    # the Monte Carlo's plants, and the laws that need no design (constant, thesis VD-TG):
+    # their runs start at once, beside the design (issue #22)
     for a in APPARATUS:
-        t0 = time.perf_counter()
-        app, unc, des = _design(a, cfg)
-        designs[a] = (app, unc, des)
-        th = app.controller.vdtg
-        bound = des.vg_max * cfg.margin  # the margin-free bound of the designed shape
-        t1 = time.perf_counter()
-        fails, first, n_probe = _probe(app, unc, des, cfg)
-        simulated["probes"] += n_probe
-        simulated["design_objective"] += len(des.v2_candidates)
-        timings[f"probes_{a}"] = time.perf_counter() - t1
-        # twice the smallest multiple that failed on the grid's worst plants: at that multiple
-        # itself the failures sit at the grid's corners, which few sampled plants reach
-        # (measured, low friction, 500 sampled plants: 0 fail at 16x, 16 at 32x)
-        over = 2.0 * first if first is not None else cfg.probe_factors[-1]
-        metrics[f"probe_failures_by_factor_{a}"] = {f"{f:g}": n for f, n in fails.items()}
-        metrics[f"smallest_failing_factor_of_bound_{a}"] = first
-        # how far above the certified VGmax (with its margin) the first failure was found
-        metrics[f"certificate_conservatism_{a}"] = None if first is None else first * cfg.margin
-        metrics[f"above_certified_vg_max_{a}"] = bound * over
-        laws = {
-            "constant": app.controller.constant_gain,
-            "thesis_vdtg": th,
-            "designed_vdtg": des.params,
-            "above_certified": VdtgParameters(vg_max=bound * over, v1=des.v1, v2=des.v2, v3=des.v3),
-        }
-        loops = des.certificate.loops
-        certs[a] = {}
-        for law, g in laws.items():
-            if law == "designed_vdtg":
-                certs[a][law] = des.certificate
-                continue
-            certs[a][law] = certify(
-                app, g, unc, cfg.margin, grid=cfg.grid, velocities=cfg.n_velocities, loops=loops
-            )
-        timings[f"design_and_certificates_{a}"] = time.perf_counter() - t0
-        cmp = compare_with_thesis(des, app)
-        for k in ("v1", "v2", "v3", "vg_max"):
-            metrics[f"designed_{k}_{a}"] = cmp[k]["designed"]
-            metrics[f"thesis_{k}_{a}"] = cmp[k]["thesis"]
-            metrics[f"designed_over_thesis_{k}_{a}"] = cmp[k]["ratio"]
-            metrics[f"recovered_{k}_{a}"] = cmp[k]["recovered"]
-        for k in ("v2_over_v1", "vg_max_over_p"):
-            metrics[f"designed_{k}_{a}"] = cmp[k]["designed"]
-            metrics[f"rule_of_thumb_{k}_recovered_{a}"] = cmp[k]["recovered"]
-        metrics[f"v2_at_edge_of_candidates_{a}"] = des.v2_at_edge
-        metrics[f"certified_vg_max_{a}"] = des.vg_max
-        for law, c in certs[a].items():
-            metrics[f"grid_certified_fraction_{law}_{a}"] = c.fraction_certified
-            metrics[f"grid_limit_min_{law}_{a}"] = float(min(p.limit for p in c.plants))
-        b = des.certificate.binding()
-        metrics[f"binding_worst_plant_{a}"] = b["worst"]["label"]
-        metrics[f"binding_worst_frequency_rad_s_{a}"] = b["worst"]["frequency_rad_s"]
-        metrics[f"binding_sector_by_axis_{a}"] = b["per_axis"]
-        metrics[f"mismatch_free_limit_min_{a}"] = float(
-            min(p["limit"] for p in b["mismatch_free_plants"])
-        )
-        params[f"design_{a}"] = des.as_dict()
-        params[f"comparison_with_thesis_{a}"] = cmp
-        v = np.geomspace(1e-3, max(th.v3, des.v3) * 1.3, 600)
-        series[f"gains_{a}"] = {
-            "velocity_rad_s": v,
-            "constant_Nms_rad": np.full_like(v, app.controller.constant_gain),
-            "thesis_vdtg_Nms_rad": vdtg_gain(v, th),
-            "designed_vdtg_Nms_rad": vdtg_gain(v, des.params),
-            "above_certified_Nms_rad": vdtg_gain(v, laws["above_certified"]),
-        }
-        series[f"v2_objective_{a}"] = {
-            "v2_rad_s": des.v2_candidates,
-            "hand_effort_N2s": des.v2_costs,
-        }
-        c = des.certificate
-        series[f"grid_{a}"] = {
-            "inertia_ratio": np.asarray([p.point.inertia_ratio for p in c.plants], dtype=float),
-            "friction_scale": np.asarray([p.point.friction_scale for p in c.plants], dtype=float),
-            "drive_time_constant_s": np.asarray(
-                [p.point.drive_time_constant for p in c.plants], dtype=float
-            ),
-            "extra_delay_samples": np.asarray(
-                [p.point.extra_delay_samples for p in c.plants], dtype=float
-            ),
-            # per law: its limit on each grid plant (the circle sector for a VD-TG, K_max for
-            # the constant gain; the smallest over its velocities and the door angles), N m s/rad
-            **{f"limit_{law}_Nms_rad": np.asarray([p.limit for p in certs[a][law].plants])
-               for law in LAWS},
-            **{f"certified_{law}": np.asarray([float(p.certified) for p in certs[a][law].plants])
-               for law in LAWS},
-        }  # fmt: skip
-        params[f"laws_{a}"] = {k: _law_spec(g) for k, g in laws.items()}
-        samples[a] = unc.sample(cfg.mc_plants, cfg.seed)
+        samples[a] = UncertaintySet(**(cfg.fixed_axes or {})).sample(cfg.mc_plants, cfg.seed)
+    given = {}
+    for a in APPARATUS:
+        c = door_apparatus(a).controller
+        given[a] = {"constant": _law_spec(c.constant_gain), "thesis_vdtg": _law_spec(c.vdtg)}
 
-    # 4: the Monte Carlo through the sweep engine (chunks of plants as cases)
-    t0 = time.perf_counter()
-    cases = {}
-    for a in APPARATUS:
-        pts = [p.as_dict() for p in samples[a]]
-        for law in LAWS:
-            n = cfg.over_plants if law == "above_certified" else cfg.mc_plants
-            for u in USERS:
-                for s in range(0, n, cfg.chunk):
-                    chunk = pts[s : min(s + cfg.chunk, n)]
-                    cases[f"{a}/{law}/{u}/{s}-{s + len(chunk)}"] = {
-                        "apparatus": a,
-                        "law": params[f"laws_{a}"][law],
-                        "user": u,
-                        "points": chunk,
-                        "duration": cfg.duration,
-                        "fixed_axes": cfg.fixed_axes,
-                        "initial_angle_deg": _start_angle_deg(designs[a][0], u, cfg),
-                    }
+    def design_and_certify():
+        """1-3: design and certificates (linearisations shared through one PlantLoops per
+        apparatus); fills designs, certs, metrics, series, params and timings."""
+        for a in APPARATUS:
+            t0 = time.perf_counter()
+            app, unc, des = _design(a, cfg)
+            designs[a] = (app, unc, des)
+            th = app.controller.vdtg
+            bound = des.vg_max * cfg.margin  # the margin-free bound of the designed shape
+            t1 = time.perf_counter()
+            fails, first, n_probe = _probe(app, unc, des, cfg)
+            simulated["probes"] += n_probe
+            simulated["design_objective"] += len(des.v2_candidates)
+            timings[f"probes_{a}"] = time.perf_counter() - t1
+            # twice the smallest multiple that failed on the grid's worst plants: at that multiple
+            # itself the failures sit at the grid's corners, which few sampled plants reach
+            # (measured, low friction, 500 sampled plants: 0 fail at 16x, 16 at 32x)
+            over = 2.0 * first if first is not None else cfg.probe_factors[-1]
+            metrics[f"probe_failures_by_factor_{a}"] = {f"{f:g}": n for f, n in fails.items()}
+            metrics[f"smallest_failing_factor_of_bound_{a}"] = first
+            # how far above the certified VGmax (with its margin) the first failure was found
+            metrics[f"certificate_conservatism_{a}"] = None if first is None else first * cfg.margin
+            metrics[f"above_certified_vg_max_{a}"] = bound * over
+            laws = {
+                "constant": app.controller.constant_gain,
+                "thesis_vdtg": th,
+                "designed_vdtg": des.params,
+                "above_certified": VdtgParameters(
+                    vg_max=bound * over, v1=des.v1, v2=des.v2, v3=des.v3
+                ),
+            }
+            loops = des.certificate.loops
+            certs[a] = {}
+            for law, g in laws.items():
+                if law == "designed_vdtg":
+                    certs[a][law] = des.certificate
+                    continue
+                certs[a][law] = certify(
+                    app, g, unc, cfg.margin, grid=cfg.grid, velocities=cfg.n_velocities, loops=loops
+                )
+            timings[f"design_and_certificates_{a}"] = time.perf_counter() - t0
+            cmp = compare_with_thesis(des, app)
+            for k in ("v1", "v2", "v3", "vg_max"):
+                metrics[f"designed_{k}_{a}"] = cmp[k]["designed"]
+                metrics[f"thesis_{k}_{a}"] = cmp[k]["thesis"]
+                metrics[f"designed_over_thesis_{k}_{a}"] = cmp[k]["ratio"]
+                metrics[f"recovered_{k}_{a}"] = cmp[k]["recovered"]
+            for k in ("v2_over_v1", "vg_max_over_p"):
+                metrics[f"designed_{k}_{a}"] = cmp[k]["designed"]
+                metrics[f"rule_of_thumb_{k}_recovered_{a}"] = cmp[k]["recovered"]
+            metrics[f"v2_at_edge_of_candidates_{a}"] = des.v2_at_edge
+            metrics[f"certified_vg_max_{a}"] = des.vg_max
+            for law, c in certs[a].items():
+                metrics[f"grid_certified_fraction_{law}_{a}"] = c.fraction_certified
+                metrics[f"grid_limit_min_{law}_{a}"] = float(min(p.limit for p in c.plants))
+            b = des.certificate.binding()
+            metrics[f"binding_worst_plant_{a}"] = b["worst"]["label"]
+            metrics[f"binding_worst_frequency_rad_s_{a}"] = b["worst"]["frequency_rad_s"]
+            metrics[f"binding_sector_by_axis_{a}"] = b["per_axis"]
+            metrics[f"mismatch_free_limit_min_{a}"] = float(
+                min(p["limit"] for p in b["mismatch_free_plants"])
+            )
+            params[f"design_{a}"] = des.as_dict()
+            params[f"comparison_with_thesis_{a}"] = cmp
+            v = np.geomspace(1e-3, max(th.v3, des.v3) * 1.3, 600)
+            series[f"gains_{a}"] = {
+                "velocity_rad_s": v,
+                "constant_Nms_rad": np.full_like(v, app.controller.constant_gain),
+                "thesis_vdtg_Nms_rad": vdtg_gain(v, th),
+                "designed_vdtg_Nms_rad": vdtg_gain(v, des.params),
+                "above_certified_Nms_rad": vdtg_gain(v, laws["above_certified"]),
+            }
+            series[f"v2_objective_{a}"] = {
+                "v2_rad_s": des.v2_candidates,
+                "hand_effort_N2s": des.v2_costs,
+            }
+            c = des.certificate
+            series[f"grid_{a}"] = {
+                "inertia_ratio": np.asarray([p.point.inertia_ratio for p in c.plants], dtype=float),
+                "friction_scale": np.asarray([p.point.friction_scale for p in c.plants], dtype=float),
+                "drive_time_constant_s": np.asarray(
+                    [p.point.drive_time_constant for p in c.plants], dtype=float
+                ),
+                "extra_delay_samples": np.asarray(
+                    [p.point.extra_delay_samples for p in c.plants], dtype=float
+                ),
+                # per law: its limit on each grid plant (the circle sector for a VD-TG, K_max for
+                # the constant gain; the smallest over its velocities and the door angles), N m s/rad
+                **{f"limit_{law}_Nms_rad": np.asarray([p.limit for p in certs[a][law].plants])
+                   for law in LAWS},
+                **{f"certified_{law}": np.asarray([float(p.certified) for p in certs[a][law].plants])
+                   for law in LAWS},
+            }  # fmt: skip
+            params[f"laws_{a}"] = {k: _law_spec(g) for k, g in laws.items()}
+
+    # 4: the Monte Carlo through the sweep engine (chunks of plants as cases), in two parts:
+    # the laws given (constant, thesis VD-TG) beside the design, then the designed ones
+    def mc_cases(laws: dict) -> dict:
+        cases = {}
+        for a in APPARATUS:
+            pts = [p.as_dict() for p in samples[a]]
+            for law in LAWS:
+                if law not in laws[a]:
+                    continue
+                n = cfg.over_plants if law == "above_certified" else cfg.mc_plants
+                for u in USERS:
+                    for s in range(0, n, cfg.chunk):
+                        chunk = pts[s : min(s + cfg.chunk, n)]
+                        cases[f"{a}/{law}/{u}/{s}-{s + len(chunk)}"] = {
+                            "apparatus": a,
+                            "law": laws[a][law],
+                            "user": u,
+                            "points": chunk,
+                            "duration": cfg.duration,
+                            "fixed_axes": cfg.fixed_axes,
+                            "initial_angle_deg": _start_angle_deg(door_apparatus(a), u, cfg),
+                        }
+        return cases
+
     store = Path(options.work_dir) / "sweep.jsonl" if options.work_dir is not None else None
     executor, threads = options.executor, None
     if check_executor_spec(executor) == "local":
         # this machine's cores: the chunks on threads, not processes. The compiled ensemble
         # releases the GIL (_ensemble_serial is nogil), so no worker process imports pydrake
         # and unpickles the cases (issue #22; measured in benchmarks/bench_vdtg_design.py)
-        from concurrent.futures import ThreadPoolExecutor
-
         executor = threads = ThreadPoolExecutor(max_workers=os.cpu_count() or 1)
-    try:
-        res = run_sweep(
+    context = {"study": NAME, "config": dataclasses.asdict(cfg)}
+
+    def monte_carlo(cases: dict, part: str, first: bool) -> dict:
+        t0 = time.perf_counter()
+        out = run_sweep(
             _mc_chunk,
             cases,
             store=store,
             executor=executor,
             resume=options.resume,
-            desc="VD-TG Monte Carlo (chunks of plants)",
-            context={"study": NAME, "config": dataclasses.asdict(cfg)},
+            desc=f"VD-TG Monte Carlo, {part} (chunks of plants)",
+            context=context,
+            # one store for both parts: the first starts it anew unless resuming
+            keep_others=options.resume or not first,
         )
+        timings[f"monte_carlo_{part.replace(' ', '_')}"] = time.perf_counter() - t0
+        return out
+
+    given_cases = mc_cases(given)
+    # beside the design on threads of this process (the design holds the GIL, the chunks
+    # release it), only with the local threads: a pool of processes or dask would fork or
+    # serialise beside a running design. POWERASSIST_SERIAL=1: one after the other
+    beside = threads is not None and os.environ.get("POWERASSIST_SERIAL", "") in ("", "0")
+    sweeper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="vdtg-mc") if beside else None
+    try:
+        if sweeper is not None:
+            first = sweeper.submit(monte_carlo, given_cases, "given laws", True)
+            design_and_certify()
+            res = first.result()
+        else:
+            design_and_certify()
+            res = monte_carlo(given_cases, "given laws", True)
+        for a in APPARATUS:  # the given laws' runs are those the design's laws name
+            for law, spec in given[a].items():
+                if params[f"laws_{a}"][law] != spec:
+                    raise RuntimeError(f"vdtg_design: the {law} law of {a} changed in the design")
+        designed = {
+            a: {law: params[f"laws_{a}"][law] for law in ("designed_vdtg", "above_certified")}
+            for a in APPARATUS
+        }
+        res.update(monte_carlo(mc_cases(designed), "designed laws", False))
     finally:
+        if threads is not None:  # an error or Ctrl-C: no chunk starts, the running ones end
+            threads.shutdown(wait=False, cancel_futures=True)
+        if sweeper is not None:
+            sweeper.shutdown(wait=True)
         if threads is not None:
-            threads.shutdown(wait=True, cancel_futures=True)
-    timings["monte_carlo"] = time.perf_counter() - t0
+            threads.shutdown(wait=True)
+    cases = mc_cases({a: {law: params[f"laws_{a}"][law] for law in LAWS} for a in APPARATUS})
+    res = {k: res[k] for k in cases}
+    timings["monte_carlo"] = (
+        timings["monte_carlo_given_laws"] + timings["monte_carlo_designed_laws"]
+    )
     n_runs = sum(len(c["points"]) for c in cases.values())
     metrics["mc_runs"] = n_runs
     simulated["monte_carlo"] = n_runs

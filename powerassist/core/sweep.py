@@ -485,6 +485,7 @@ def run_sweep(
     desc: str = "sweep",
     context=None,
     report: Callable[[str], None] | None = None,
+    keep_others: bool = False,
 ) -> dict[str, object]:
     """Run ``fn(args)`` for every case and return ``{key: result}`` in the order of ``cases``.
 
@@ -506,6 +507,10 @@ def run_sweep(
         config); part of each record's fingerprint.
     report : callable, optional
         Receives the one-line resume summary (default: printed to stderr).
+    keep_others : bool
+        Keep the store's records of keys that are not cases of this call as they are (a study
+        whose sweep runs in parts, one store for all). Without it the store holds this call's
+        cases only.
     """
     cases = dict(cases)
     if not isinstance(executor, Executor):
@@ -516,8 +521,9 @@ def run_sweep(
     if store is not None:
         store = Path(store)
         store.parent.mkdir(parents=True, exist_ok=True)
+        got = read_store(store) if (resume or keep_others) else StoreContents()
+        others = {k: v for k, v in got.records.items() if k not in cases} if keep_others else {}
         if resume:
-            got = read_store(store)
             stale = 0
             for k, (fp, r) in got.records.items():
                 if k in cases and fp == fps[k]:
@@ -533,6 +539,8 @@ def run_sweep(
             )
         # rewrite the store with only what is kept (atomic), then append
         with atomic_open(store, "w") as fh:
+            for k, (fp, r) in others.items():
+                fh.write(store_line(k, fp, r))
             for k, r in results.items():
                 fh.write(store_line(k, fps[k], r))
     elif resume:

@@ -55,6 +55,28 @@ def test_resume_runs_nothing_when_complete(tmp_path):
     assert run_sweep(never, cases, store=store, resume=True) == {"c0": 0, "c1": 1}
 
 
+def test_a_sweep_in_parts_shares_one_store(tmp_path):
+    """keep_others: a study whose sweep runs in parts (vdtg_design) keeps one store for all of
+    them. A fresh first part starts it anew; each later part keeps the others' records, and a
+    resumed part reuses its own without touching the rest."""
+    store = tmp_path / "s.jsonl"
+    store.write_text(store_line("old", None, 1))  # an earlier run's record: dropped anew
+    assert run_sweep(square, {"a": 2, "b": 3}, store=store) == {"a": 4, "b": 9}
+    assert run_sweep(square, {"c": 4}, store=store, keep_others=True) == {"c": 16}
+    assert load_store(store) == {"a": 4, "b": 9, "c": 16}
+    said = []
+    part1 = run_sweep(never, {"a": 2, "b": 3}, store=store, resume=True, keep_others=True,
+                      report=said.append)  # fmt: skip
+    part2 = run_sweep(never, {"c": 4}, store=store, resume=True, keep_others=True,
+                      report=said.append)  # fmt: skip
+    assert (part1, part2) == ({"a": 4, "b": 9}, {"c": 16})
+    assert "2 of 2 cases kept, 0 redone" in said[0] and "1 of 1 cases kept, 0 redone" in said[1]
+    assert load_store(store) == {"a": 4, "b": 9, "c": 16}
+    # without keep_others a sweep's store holds its own cases only (as before)
+    run_sweep(square, {"c": 4}, store=store, resume=True)
+    assert load_store(store) == {"c": 16}
+
+
 def test_dask_local_cluster():
     pytest.importorskip("dask.distributed")
     out = run_sweep(square, {f"c{i}": i for i in range(4)}, executor="dask-local")
