@@ -39,6 +39,10 @@ BASELINE_REV = "e7da65a"
 #: difference is counted and shown, and one beyond this bound, or of any other kind (a verdict,
 #: a count, a missing key), fails the benchmark.
 BASELINE_REL = 1e-6
+#: The commit of that change: results since then must be identical (no tolerance). Where the
+#: baseline's differ beyond BASELINE_REL (the full vdtg_design: moved limits change which grid
+#: plant binds and one probe's failure count), a benchmark compares with this revision too.
+NUMBERS_REV = "7b58470"
 
 
 def compare_with_baseline(x, y, skip=(), path=""):

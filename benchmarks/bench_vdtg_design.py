@@ -5,8 +5,11 @@
    (``--baseline-rev``, default the commit issue #22 was measured at; ``--no-baseline`` skips
    it): medians of CPU time (user + system of the process and its worker processes) and of wall
    time, and every metric of the two results.json compared value by value (timing fields
-   aside: a difference is reported and fails the benchmark). The time of each step, as the
-   study records it, is printed from today's run.
+   aside: a difference is reported and fails the benchmark). Where they differ beyond the
+   tolerance (the full study: the fixed-mode change 7b58470 moved the limits, which changes
+   the binding grid plant), the study runs once more at ``--numbers-rev`` (default 7b58470),
+   whose metrics today's must equal exactly, and the differences must all be its. The time of
+   each step, as the study records it, is printed from today's run.
 2. The Monte Carlo's executor: the same sweep cases (``--mc-plants`` plants of the thesis' VD-TG,
    weight and hand, chunks of 60) through ``run_sweep`` on threads (what the study uses now:
    the compiled lanes release the GIL) and on the local process pool (before), interleaved.
@@ -97,12 +100,44 @@ def loop_per_simulated_second(runs: int) -> float:
     return statistics.median(per_s)
 
 
+def numbers_note(a, diff: list, base: dict, now: dict) -> tuple[bool, str]:
+    """Run the study once at ``a.numbers_rev`` (not timed): whether today's metrics equal its
+    exactly and differ from the baseline's only where its do, and the row's phrase."""
+    tree = b.baseline_tree(a.numbers_rev)
+    env = b.baseline_env(tree)
+    b.warm_numba(tree, env)
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [b.python(), "-m", "powerassist", "run", "vdtg_design", "--out", tmp,
+               *(["--quick"] if a.quick else [])]  # fmt: skip
+        b.run_command(cmd, env=env, cwd=tmp)
+        there = json.loads((Path(tmp) / "vdtg_design" / "results.json").read_text())["metrics"]
+    close, same = b.compare_with_baseline(there, now, skip=SKIP)
+    if close or same:
+        return False, (
+            f"metrics differ from the baseline's at {len(diff)} values and from "
+            f"{a.numbers_rev}'s at {len(close) + len(same)}: {(same + close)[:3]}"
+        )
+    moved = b.compare_with_baseline(base, there, skip=SKIP)[1]
+    if sorted(moved) != sorted(diff):
+        return False, f"metrics identical to {a.numbers_rev}'s but not the baseline's: {diff[:3]}"
+    return True, (
+        f"metrics identical to {a.numbers_rev}'s (the fixed-mode change, issue #19); the "
+        f"{len(diff)} values that differ from the baseline's are those it changed"
+    )
+
+
 def main(argv=None) -> list[dict]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="the study's --quick config")
     ap.add_argument("--repeat", type=int, default=1, help="runs of the study (default 1)")
     ap.add_argument("--baseline-rev", default=b.BASELINE_REV, help="git revision to compare with")
     ap.add_argument("--no-baseline", action="store_true", help="only today's tree")
+    ap.add_argument(
+        "--numbers-rev",
+        default=b.NUMBERS_REV,
+        help="where the metrics differ from the baseline's beyond its tolerance, the revision "
+        "whose metrics they must equal exactly (default: the last change of the numbers)",
+    )
     ap.add_argument("--mc-plants", type=int, default=120, help="plants of the executor test")
     ap.add_argument("--loop-runs", type=int, default=3, help="simulate_fspac runs timed")
     ap.add_argument("--rows", help="also write the result rows as JSON to this file")
@@ -133,7 +168,14 @@ def main(argv=None) -> list[dict]:
         close, diff = b.compare_with_baseline(
             res["base"]["metrics"], res["now"]["metrics"], skip=SKIP
         )
-        note += "; " + b.baseline_note("metrics", close, diff)
+        if diff and a.numbers_rev:
+            # the baseline predates a change of the numbers: today's must equal exactly those
+            # of the commit that made it, and differ from the baseline's where it did
+            ok, said = numbers_note(a, diff, res["base"]["metrics"], res["now"]["metrics"])
+            note += "; " + said
+            diff = [] if ok else diff
+        else:
+            note += "; " + b.baseline_note("metrics", close, diff)
     goal = "<= 60 s wall, quiet (issue #22)" if not a.quick else None
     rows.append(b.row(f"run vdtg_design ({kind}): CPU", cpu, "s", bcpu, None, note))
     rows.append(b.row(f"run vdtg_design ({kind}): wall", wall, "s", bwall, goal, "shared machine"))
