@@ -200,6 +200,19 @@ def warm_numba(tree: Path, env: dict) -> None:
     stamp.write_text("numba cache filled\n")
 
 
+def arguments(doc: str, repeat: int, what: str = "runs of each, medians"):
+    """The argument parser every baseline benchmark starts from: ``--repeat``,
+    ``--baseline-rev``, ``--no-baseline``, ``--rows``."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    ap.add_argument("--repeat", type=int, default=repeat, help=f"{what} (default {repeat})")
+    ap.add_argument("--baseline-rev", default=BASELINE_REV, help="git revision to compare with")
+    ap.add_argument("--no-baseline", action="store_true", help="only today's tree")
+    ap.add_argument("--rows", help="also write the result rows as JSON to this file")
+    return ap
+
+
 def cores() -> int:
     return os.cpu_count() or 1
 

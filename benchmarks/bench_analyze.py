@@ -17,7 +17,6 @@ Goal (issue #22): the command in <= 3 s wall on a quiet 2-core machine.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import tempfile
@@ -52,11 +51,7 @@ def blas_threads(repeat: int) -> dict:
 
 
 def main(argv=None) -> list[dict]:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--repeat", type=int, default=3, help="runs of each, medians (default 3)")
-    ap.add_argument("--baseline-rev", default=b.BASELINE_REV, help="git revision to compare with")
-    ap.add_argument("--no-baseline", action="store_true", help="only today's tree")
-    ap.add_argument("--rows", help="also write the result rows as JSON to this file")
+    ap = b.arguments(__doc__, 3)
     a = ap.parse_args(argv)
     envs = {"now": b.current_env()}
     if not a.no_baseline:

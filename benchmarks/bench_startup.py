@@ -15,7 +15,6 @@ Goals (issue #22, on a quiet machine): ``import powerassist.analysis`` < 1 s,
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -34,11 +33,7 @@ COMMANDS = {
 
 
 def main(argv=None) -> list[dict]:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--repeat", type=int, default=5, help="runs of each, medians (default 5)")
-    ap.add_argument("--baseline-rev", default=b.BASELINE_REV, help="git revision to compare with")
-    ap.add_argument("--no-baseline", action="store_true", help="only today's tree")
-    ap.add_argument("--rows", help="also write the result rows as JSON to this file")
+    ap = b.arguments(__doc__, 5)
     a = ap.parse_args(argv)
     envs = {"now": b.current_env()}
     if not a.no_baseline:

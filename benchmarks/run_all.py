@@ -39,10 +39,12 @@ ROWS = [
     ("bench_analyze.py", ["--repeat", "3"]),
     ("bench_vdtg_design.py", []),
     ("bench_supervise.py", ["--repeat", "5"]),
+    ("bench_test_suite.py", ["--repeat", "1"]),
 ]
 #: The ROWS benchmarks whose baseline is another git revision (--baseline-rev); the others
 #: measure their baseline in the same run (bench_supervise: the same command unsupervised).
-BASELINE_REVS = {"bench_startup.py", "bench_analyze.py", "bench_vdtg_design.py"}
+BASELINE_REVS = {"bench_startup.py", "bench_analyze.py", "bench_vdtg_design.py",
+                 "bench_test_suite.py"}  # fmt: skip
 #: Benchmarks with their own printed report (short settings), run with --all.
 REPORTS = [
     ("bench_fmu.py", ["--stop-time", "1.0", "--repeat", "3"]),
