@@ -98,7 +98,7 @@ def main(argv=None) -> list[dict]:
         b.row("make test: wall", wall, "s", bwall, GOAL, "shared machine"),
     ]
     b.emit(rows, a.rows)
-    if any(w in s for s in said["now"] for w in ("failed", "exited", "no summary")):
+    if any(re.search(r"\d+ failed|ruff check failed|exited|no summary", s) for s in said["now"]):
         sys.exit(1)
     return rows
 
