@@ -161,7 +161,9 @@ def main(argv=None) -> int:
         "is in the table: on a shared machine the CPU times (user + system, children included, "
         "medians) and the ratios to the baseline measured in the same run are the figures to "
         "trust; wall times and goals stated for a quiet machine are not met or missed here "
-        "unless the load was near 0.",
+        "unless the load was near 0. A virtual machine can also run slower without any load "
+        "showing (measured here: the same baseline 1.6x slower from one hour to the next): the "
+        "baseline's own figures say how fast the machine ran.",
         "",
         "Ratio: value / baseline (below 1: faster than the baseline).",
         "",
