@@ -80,6 +80,7 @@ from powerassist.systems.door.hand_contact_input import (
     default_hand_schedule,
     hand_contact_entry,
     hand_latch,
+    stroke_active,
 )
 from powerassist.systems.door.hanging_weight_input import weight_torque_entry
 from powerassist.systems.fspac.discrete_filters import (
@@ -286,7 +287,7 @@ def _external_torque(t, th, om, user, hand):
         tau = weight_torque_entry(th, user[1], user[2], user[3], user[4], user[5])
         return tau, 0.0
     latched, start, end, direction, stroke, th0 = hand
-    if latched < 0 or not (start <= t < end):
+    if latched < 0 or not stroke_active(t, start, end):
         return 0.0, 0.0
     return hand_contact_entry(
         t, th0, start, end, direction, stroke, th, om, user[6], user[7], user[8]

@@ -63,6 +63,7 @@ KERNELS = (
     hanging_weight_input.wire_torque,
     hanging_weight_input.weight_torque_entry,
     hand_contact_input.minimum_jerk_polynomial,
+    hand_contact_input.stroke_active,
     hand_contact_input.active_stroke,
     hand_contact_input.hand_latch,
     hand_contact_input.hand_contact_entry,

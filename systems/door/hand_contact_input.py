@@ -69,10 +69,15 @@ def minimum_jerk(tau):
 
 
 # ---- kernels of the contact (numba via door_jit) ------------------------------------------
+def stroke_active(t, start, end):
+    """Whether a stroke from ``start`` to ``end`` (s) is on at time ``t``: ``start <= t < end``."""
+    return start <= t < end
+
+
 def active_stroke(t, starts, ends):
-    """Index of the stroke with ``start <= t < end`` (s), or -1."""
+    """Index of the stroke that is on at ``t`` (:func:`stroke_active`), or -1."""
     for i in range(len(starts)):
-        if starts[i] <= t < ends[i]:
+        if stroke_active(t, starts[i], ends[i]):
             return i
     return -1
 
